@@ -1,0 +1,2 @@
+//! codec (being written)
+pub fn decode() {} pub fn encode() {}
