@@ -13,6 +13,7 @@
 pub mod beacon;
 pub mod camera;
 pub mod codec;
+pub mod files;
 pub mod keys;
 pub mod messages;
 pub mod target;
