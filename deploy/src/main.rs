@@ -1,1 +1,53 @@
-fn main() {}
+//! `lps`: one command for every LPS role and tool. Thin: each subcommand parses its arguments
+//! and calls into the libraries (`schemas`, `edge`, `fleet`, `robot_agent`).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod camera_cmd;
+
+/// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
+#[derive(Debug, Parser)]
+#[command(name = "lps", version, about, long_about = None)]
+struct Cli {
+    /// Log filter (tracing's EnvFilter syntax), e.g. `info`, `edge=debug`. Default: `RUST_LOG`, else `warn`.
+    #[arg(long, global = true)]
+    log: Option<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Camera files: check one.
+    #[command(subcommand)]
+    Camera(camera_cmd::CameraCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.log.as_deref());
+    let result = match cli.command {
+        Command::Camera(cmd) => camera_cmd::run(cmd),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn init_logging(filter: Option<&str>) {
+    use tracing_subscriber::EnvFilter;
+    let filter = match filter {
+        Some(f) => EnvFilter::new(f),
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")),
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}

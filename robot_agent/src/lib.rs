@@ -1,1 +1,4 @@
-//! robot_agent
+//! The robot agent's logic: setpoint intake with watchdog and limits, drive backends (the
+//! simulated differential drive first), odometry.
+
+pub mod sim;

@@ -1,0 +1,1 @@
+//! Beacon detection and tagging (paper §3).

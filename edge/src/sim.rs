@@ -1,0 +1,1 @@
+//! The simulated camera: renders the frames a camera would capture from ground-truth poses.

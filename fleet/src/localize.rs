@@ -1,0 +1,1 @@
+//! Robot pose from one, two or many cameras (paper §4).

@@ -1,0 +1,1 @@
+//! Guidance (paper §5): map, path, cubic spline, speed profile, tracking law.

@@ -1,0 +1,1 @@
+//! The simulated differential-drive robot: a drive backend with wheel slip and noisy encoders.
