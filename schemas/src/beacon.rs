@@ -369,9 +369,8 @@ mod tests {
 
     #[test]
     fn refuses_a_bar_that_is_not_straight() {
-        let bent = DESIGN_EXAMPLE
-            .replace("\"C\": [0.0, 0.0, 0.30]", "\"C\": [0.0, 0.0, 0.30]")
-            .replace("\"D\": [0.0, -0.06, 0.30]", "\"D\": [0.02, -0.06, 0.30]");
+        let bent =
+            DESIGN_EXAMPLE.replace("\"D\": [0.0, -0.06, 0.30]", "\"D\": [0.02, -0.06, 0.30]");
         let e = parse(&bent).unwrap_err().to_string();
         assert!(e.contains("collinear"), "{e}");
         assert!(e.contains("beacons[0].elements"), "{e}");

@@ -102,11 +102,46 @@ pub fn parse_yaml(path: &Path, text: &str) -> Result<Value, FileError> {
             format: "YAML",
             message: e.to_string(),
         })?;
-    serde_json::to_value(yaml).map_err(|e| FileError::Syntax {
-        path: path.to_path_buf(),
-        format: "YAML",
-        message: e.to_string(),
-    })
+    Ok(yaml_to_json(yaml))
+}
+
+/// YAML to the JSON tree. YAML has `.nan` and `.inf`, JSON has neither: they become strings, so
+/// that the field's error says "must be a finite number, not \"NaN\"".
+fn yaml_to_json(yaml: serde_yaml_ng::Value) -> Value {
+    use serde_yaml_ng::Value as Y;
+    match yaml {
+        Y::Null => Value::Null,
+        Y::Bool(b) => Value::Bool(b),
+        Y::Number(n) => {
+            if let Some(i) = n.as_i64() {
+                Value::from(i)
+            } else if let Some(u) = n.as_u64() {
+                Value::from(u)
+            } else {
+                let x = n.as_f64().unwrap_or(f64::NAN);
+                serde_json::Number::from_f64(x)
+                    .map(Value::Number)
+                    .unwrap_or_else(|| Value::String(format!("{x}")))
+            }
+        }
+        Y::String(s) => Value::String(s),
+        Y::Sequence(items) => Value::Array(items.into_iter().map(yaml_to_json).collect()),
+        Y::Mapping(m) => Value::Object(
+            m.into_iter()
+                .map(|(k, v)| {
+                    let key = match k {
+                        Y::String(s) => s,
+                        other => serde_yaml_ng::to_string(&other)
+                            .unwrap_or_default()
+                            .trim()
+                            .to_string(),
+                    };
+                    (key, yaml_to_json(v))
+                })
+                .collect(),
+        ),
+        Y::Tagged(t) => yaml_to_json(t.value),
+    }
 }
 
 /// A cursor over one JSON object of a file, which knows the file and the path of the object
