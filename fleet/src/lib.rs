@@ -3,5 +3,9 @@
 //! nalgebra types; the Zenoh transport lives in its own module.
 
 pub mod ekf;
+pub mod grouping;
 pub mod localize;
 pub mod plan;
+pub mod stats;
+pub mod tracker;
+pub mod transport;

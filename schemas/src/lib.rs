@@ -12,10 +12,13 @@
 
 pub mod beacon;
 pub mod camera;
+pub mod clock;
 pub mod codec;
 pub mod files;
 pub mod keys;
 pub mod messages;
+#[cfg(feature = "zenoh")]
+pub mod net;
 pub mod target;
 
 pub use codec::{decode, encode};

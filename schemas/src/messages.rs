@@ -967,6 +967,10 @@ pub struct BeaconAdvert {
     pub element_diameter: f64,
     /// Element positions in the robot frame, metres.
     pub elements: BeaconElements,
+    /// Distance between the wheels' contact points, metres: the fleet's odometry model needs it
+    /// (eq. 38–39). Absent from a plain registry entry.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_base_m: Option<f64>,
 }
 
 impl BeaconAdvert {
@@ -978,6 +982,9 @@ impl BeaconAdvert {
             for v in p {
                 finite(&format!("elements.{name}"), v)?;
             }
+        }
+        if let Some(b) = self.wheel_base_m {
+            positive("wheel_base_m", b)?;
         }
         Ok(())
     }

@@ -354,13 +354,18 @@ fn fleet_state() -> impl Strategy<Value = FleetState> {
 
 fn beacon_advert() -> impl Strategy<Value = BeaconAdvert> {
     let p = || [finite(), finite(), finite()];
-    (id(), 1e-4..1.0f64, [p(), p(), p(), p()]).prop_map(|(robot, element_diameter, e)| {
-        BeaconAdvert {
+    (
+        id(),
+        1e-4..1.0f64,
+        [p(), p(), p(), p()],
+        proptest::option::of(0.05..2.0f64),
+    )
+        .prop_map(|(robot, element_diameter, e, wheel_base_m)| BeaconAdvert {
             robot,
             element_diameter,
             elements: BeaconElements::from_array(e),
-        }
-    })
+            wheel_base_m,
+        })
 }
 
 fn round_trips<T: WireMessage + PartialEq + std::fmt::Debug>(msg: &T) -> Result<(), TestCaseError> {

@@ -1,0 +1,129 @@
+//! `lps status`: ask the fleet for its state (`lps/fleet/state`) and print it as a table. It is
+//! a Zenoh client like any other.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use schemas::codec::decode_json;
+use schemas::keys;
+use schemas::messages::{FleetState, LocalizationMode};
+use schemas::net::NetOptions;
+
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    /// Zenoh endpoint to connect to (the embedded system's, or a router's).
+    #[arg(long, default_value = schemas::net::DEFAULT_LISTEN)]
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 config file instead of --connect.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Print the state as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// How long to wait for the fleet's answer, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    pub timeout: f64,
+}
+
+pub async fn run(args: StatusArgs) -> Result<ExitCode> {
+    let mut net = NetOptions::client_of(args.connect.clone());
+    net.config_file = args.config.clone();
+    let session = net.open().await?;
+    let timeout = Duration::from_secs_f64(args.timeout.clamp(0.1, 600.0));
+    let replies = session
+        .get(keys::FLEET_STATE)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow::anyhow!("query {}: {e}", keys::FLEET_STATE))?;
+    let mut state = None;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            let bytes = sample.payload().to_bytes();
+            state = Some(
+                decode_json::<FleetState>(&bytes)
+                    .with_context(|| format!("the reply on {}", keys::FLEET_STATE))?,
+            );
+            break;
+        }
+    }
+    let _ = session.close().await;
+    let Some(state) = state else {
+        bail!(
+            "no fleet answered on {} within {:.1} s (is `lps up` or `lps fleet` running, and is {} its endpoint?)",
+            keys::FLEET_STATE,
+            args.timeout,
+            args.connect.join(", ")
+        );
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&state)?);
+    } else {
+        print!("{}", table(&state));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The fleet state as a human table.
+pub fn table(state: &FleetState) -> String {
+    let mut s = format!(
+        "{:<10} {:<14} {:>9} {:>9} {:>8} {:>9} {:>10}  {}\n",
+        "robot", "mode", "x [m]", "y [m]", "yaw [°]", "σxy [mm]", "age [ms]", "cameras"
+    );
+    for r in &state.robots {
+        let mode = match r.mode {
+            LocalizationMode::Uninitialized => "uninitialized",
+            LocalizationMode::Vision => "vision",
+            LocalizationMode::OdometryOnly => "odometry only",
+        };
+        let (x, y, yaw, sigma) = match &r.estimate {
+            Some(e) => (
+                format!("{:.4}", e.pose.x_m),
+                format!("{:.4}", e.pose.y_m),
+                format!("{:.2}", e.pose.yaw_rad.to_degrees()),
+                format!("{:.2}", (e.cov.xx.max(0.0) + e.cov.yy.max(0.0)).sqrt() * 1000.0),
+            ),
+            None => ("-".into(), "-".into(), "-".into(), "-".into()),
+        };
+        let age = r
+            .last_update_age_ns
+            .map(|a| format!("{:.0}", a as f64 * 1e-6))
+            .unwrap_or_else(|| "-".into());
+        s += &format!(
+            "{:<10} {:<14} {:>9} {:>9} {:>8} {:>9} {:>10}  {}\n",
+            r.robot,
+            mode,
+            x,
+            y,
+            yaw,
+            sigma,
+            age,
+            r.cameras.join(",")
+        );
+    }
+    let online: Vec<&str> = state
+        .cameras
+        .iter()
+        .filter(|c| c.online)
+        .map(|c| c.camera.as_str())
+        .collect();
+    s += &format!(
+        "cameras online: {}/{} ({})\n",
+        online.len(),
+        state.cameras.len(),
+        online.join(", ")
+    );
+    if let Some(l) = &state.latency {
+        s += &format!(
+            "latency capture→estimate: p50 {:.2} ms, p99 {:.2} ms ({} samples)\n",
+            l.p50_ns as f64 * 1e-6,
+            l.p99_ns as f64 * 1e-6,
+            l.samples
+        );
+    }
+    let bad: u64 = state.counters.values().map(|c| c.malformed).sum();
+    let dropped: u64 = state.counters.values().map(|c| c.dropped).sum();
+    s += &format!("messages: {bad} malformed, {dropped} dropped\n");
+    s
+}

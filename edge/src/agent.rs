@@ -1,0 +1,148 @@
+//! The edge agent's per-frame logic, without transport: windows of interest from the fleet's
+//! predictions (§3.1: projected beacon ± k·σ, grown ×2 on each miss up to the whole frame),
+//! whole-frame scans at start and every N frames to find newcomers, detection, and the
+//! observation to publish.
+//!
+//! Times are capture stamps (ns) of the frames; predictions carry the stamp they are for.
+
+use std::collections::BTreeMap;
+
+use schemas::beacon::{BeaconDesign, BeaconRegistry};
+use schemas::camera::Camera;
+use schemas::messages::{Observation, PixelWindow, Prediction, Scan};
+
+use crate::detect::{
+    DetectConfig, DetectError, DetectionResult, FrameView, PosePrediction, Sample, detect_beacons,
+    window_of_interest,
+};
+
+/// Windows span the predicted beacon ± this many standard deviations (3σ holds 99.7 % of a
+/// Gaussian per axis).
+pub const WINDOW_K_SIGMA: f64 = 3.0;
+/// A whole-frame scan this often finds robots nobody predicted yet (once a second at 30 Hz).
+pub const DEFAULT_FULL_SCAN_EVERY: u64 = 30;
+/// A prediction further than this from the frame's capture time is not used (3 frames at 30 Hz).
+pub const PREDICTION_MAX_AGE_NS: u64 = 100_000_000;
+
+/// The edge's state between frames.
+#[derive(Debug, Clone)]
+pub struct EdgeCore {
+    camera: Camera,
+    registry: BeaconRegistry,
+    config: DetectConfig,
+    predictions: BTreeMap<String, Prediction>,
+    misses: BTreeMap<String, u32>,
+    frames: u64,
+    full_scan_every: u64,
+}
+
+impl EdgeCore {
+    pub fn new(camera: Camera, registry: BeaconRegistry, config: DetectConfig) -> Self {
+        EdgeCore {
+            camera,
+            registry,
+            config,
+            predictions: BTreeMap::new(),
+            misses: BTreeMap::new(),
+            frames: 0,
+            full_scan_every: DEFAULT_FULL_SCAN_EVERY,
+        }
+    }
+
+    pub fn with_full_scan_every(mut self, n: u64) -> Self {
+        self.full_scan_every = n.max(1);
+        self
+    }
+
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    pub fn registry(&self) -> &BeaconRegistry {
+        &self.registry
+    }
+
+    /// Learn (or update) a robot's design. A design that would make the registry ambiguous is
+    /// refused with the reason.
+    pub fn add_design(&mut self, design: BeaconDesign) -> Result<(), String> {
+        let mut next = self.registry.clone();
+        next.designs.retain(|d| d.robot != design.robot);
+        next.designs.push(design);
+        next.validate()?;
+        self.registry = next;
+        Ok(())
+    }
+
+    /// Take the fleet's prediction of a robot for an upcoming capture.
+    pub fn on_prediction(&mut self, p: Prediction) {
+        self.predictions.insert(p.robot.clone(), p);
+    }
+
+    /// The windows for a frame captured at `stamp_ns`; `None` means scan the whole frame.
+    pub fn windows_for(&self, stamp_ns: u64) -> Option<Vec<PixelWindow>> {
+        if self.frames.is_multiple_of(self.full_scan_every) {
+            return None;
+        }
+        let mut windows = Vec::new();
+        for (robot, p) in &self.predictions {
+            if p.stamp_ns.abs_diff(stamp_ns) > PREDICTION_MAX_AGE_NS {
+                continue;
+            }
+            let Some(design) = self.registry.get(robot) else {
+                continue;
+            };
+            let misses = self.misses.get(robot).copied().unwrap_or(0);
+            let pred = PosePrediction::from_message(p);
+            match window_of_interest(&self.camera, design, &pred, WINDOW_K_SIGMA, misses) {
+                Ok(Some(w)) => windows.push(w),
+                Ok(None) => {}
+                Err(e) => tracing::debug!(robot, "no window: {e}"),
+            }
+        }
+        Some(windows)
+    }
+
+    /// Detect in one frame and build its observation.
+    pub fn process<T: Sample>(
+        &mut self,
+        frame: &FrameView<'_, T>,
+        seq: u64,
+        stamp_ns: u64,
+    ) -> Result<Observation, DetectError> {
+        let windows = self.windows_for(stamp_ns);
+        self.frames += 1;
+        let result = match &windows {
+            // No robot is predicted in view: nothing to look at until the next full scan.
+            Some(w) if w.is_empty() => DetectionResult {
+                beacons: vec![],
+                blobs: vec![],
+                scan: Scan::Windows(vec![]),
+            },
+            Some(w) => detect_beacons(frame, &self.registry, Some(&self.camera), w, &self.config)?,
+            None => detect_beacons(frame, &self.registry, Some(&self.camera), &[], &self.config)?,
+        };
+        // Misses grow the window of a predicted robot; a find resets it.
+        if let Some(ws) = &windows
+            && !ws.is_empty()
+        {
+            for robot in self.predictions.keys() {
+                let found = result.beacons.iter().any(|b| b.robot.as_deref() == Some(robot));
+                let m = self.misses.entry(robot.clone()).or_insert(0);
+                *m = if found { 0 } else { m.saturating_add(1) };
+            }
+        } else {
+            for b in &result.beacons {
+                if let Some(r) = &b.robot {
+                    self.misses.insert(r.clone(), 0);
+                }
+            }
+        }
+        Ok(result.to_observation(
+            &self.camera.name,
+            seq,
+            stamp_ns,
+            frame.width(),
+            frame.height(),
+        ))
+    }
+}

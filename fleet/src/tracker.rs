@@ -1,0 +1,685 @@
+//! The fleet service's state machine, without any transport: cameras and robots known, the
+//! observations of each trigger instant grouped and fused (§4) into vision poses, one EKF per
+//! robot fed with odometry and vision (§5), predictions for the edges' windows of interest, and
+//! the state replies of DESIGN.md.
+//!
+//! Times: `stamp_ns` of messages is the physical event's (capture, encoder read). [`Now`] carries
+//! two readings, both passed in explicitly: `clock_ns`, the service's clock (host or sim: the
+//! clock of the stamps, for latency and modes), and `wall_ns`, a monotonic host clock for what is
+//! about message delivery (how long to wait for a camera's report, whether a camera is online),
+//! which does not speed up with an accelerated simulation.
+
+use std::collections::BTreeMap;
+
+use nalgebra::Vector3;
+use schemas::beacon::BeaconDesign;
+use schemas::camera::Camera;
+use schemas::messages::{
+    CameraStatus, FleetState, LocalizationMode, MessageCounters, MissionProgress, Observation,
+    Odometry, PoseEstimate as WirePoseEstimate, Prediction, RobotState,
+};
+
+use crate::ekf::{EkfConfig, EkfError, OdometryReading, RobotEkf, VisionPose, VisionStatus};
+use crate::grouping::{Group, Grouper};
+use crate::localize::{self, BeaconView, Method};
+use crate::stats::LatencyWindow;
+
+/// A camera is online while its last observation arrived at most this long ago (host time; 10
+/// frames at 30 Hz).
+pub const CAMERA_ONLINE_TIMEOUT_NS: u64 = 333_000_000;
+
+/// The two clocks the tracker is told about (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Now {
+    /// The service's clock: the clock of the messages' stamps.
+    pub clock_ns: u64,
+    /// A monotonic host clock, for delivery timeouts.
+    pub wall_ns: u64,
+}
+
+/// Settings of the tracker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerConfig {
+    pub method: Method,
+    /// The cameras' frame period: predictions are made for the next capture.
+    pub frame_period_ns: u64,
+    pub group_tolerance_ns: u64,
+    pub group_max_wait_ns: u64,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            method: Method::Default,
+            frame_period_ns: 33_333_333,
+            group_tolerance_ns: crate::grouping::DEFAULT_TOLERANCE_NS,
+            group_max_wait_ns: crate::grouping::DEFAULT_MAX_WAIT_NS,
+        }
+    }
+}
+
+/// Errors the tracker reports to its caller (which counts and logs them).
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerError {
+    #[error("camera {camera} has no extrinsics: it cannot localize")]
+    CameraNotPlaced { camera: String },
+    #[error("robot {robot}: {source}")]
+    Robot {
+        robot: String,
+        #[source]
+        source: EkfError,
+    },
+    #[error("robot {robot} is unknown")]
+    UnknownRobot { robot: String },
+}
+
+#[derive(Debug)]
+struct CameraEntry {
+    camera: Camera,
+    last_stamp_ns: Option<u64>,
+    last_arrival_ns: Option<u64>,
+    frames: u64,
+    first_arrival_ns: Option<u64>,
+    robots: Vec<String>,
+}
+
+#[derive(Debug)]
+struct Track {
+    design: BeaconDesign,
+    ekf: RobotEkf,
+    cameras: Vec<String>,
+    latency: LatencyWindow,
+    counters: BTreeMap<String, MessageCounters>,
+    mission: MissionProgress,
+    last_update_ns: Option<u64>,
+}
+
+impl Track {
+    fn count(&mut self, what: &str, f: impl FnOnce(&mut MessageCounters)) {
+        f(self.counters.entry(what.to_string()).or_default());
+    }
+}
+
+/// What processing a trigger group produced.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GroupOutcome {
+    pub stamp_ns: u64,
+    /// Robots whose estimate the group updated.
+    pub updated: Vec<String>,
+    /// Robots whose vision pose was rejected (shape misfit, gating), with the reason.
+    pub rejected: Vec<(String, String)>,
+    /// Predictions for the next capture, one per localized robot.
+    pub predictions: Vec<Prediction>,
+}
+
+/// The fleet's state.
+#[derive(Debug)]
+pub struct Tracker {
+    config: TrackerConfig,
+    cameras: BTreeMap<String, CameraEntry>,
+    robots: BTreeMap<String, Track>,
+    grouper: Grouper,
+    latency: LatencyWindow,
+    counters: BTreeMap<String, MessageCounters>,
+}
+
+impl Tracker {
+    pub fn new(config: TrackerConfig) -> Self {
+        let grouper = Grouper::new(config.group_tolerance_ns, config.group_max_wait_ns);
+        Tracker {
+            config,
+            cameras: BTreeMap::new(),
+            robots: BTreeMap::new(),
+            grouper,
+            latency: LatencyWindow::default(),
+            counters: BTreeMap::new(),
+        }
+    }
+
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// Add or replace a camera. Only placed cameras (with extrinsics) can localize.
+    pub fn add_camera(&mut self, camera: Camera) -> Result<(), TrackerError> {
+        if camera.camera_from_world.is_none() {
+            return Err(TrackerError::CameraNotPlaced {
+                camera: camera.name.clone(),
+            });
+        }
+        let name = camera.name.clone();
+        self.cameras.insert(
+            name,
+            CameraEntry {
+                camera,
+                last_stamp_ns: None,
+                last_arrival_ns: None,
+                frames: 0,
+                first_arrival_ns: None,
+                robots: vec![],
+            },
+        );
+        Ok(())
+    }
+
+    pub fn has_camera(&self, name: &str) -> bool {
+        self.cameras.contains_key(name)
+    }
+
+    /// Add a robot with its beacon design and wheel base. Re-adding the same design keeps the
+    /// robot's filter; a changed design starts it anew.
+    pub fn add_robot(&mut self, design: BeaconDesign, wheel_base_m: f64) -> Result<(), TrackerError> {
+        let robot = design.robot.clone();
+        if let Some(t) = self.robots.get(&robot)
+            && t.design == design
+            && t.ekf.config().wheel_base_m == wheel_base_m
+        {
+            return Ok(());
+        }
+        let ekf = RobotEkf::new(EkfConfig::new(wheel_base_m)).map_err(|source| {
+            TrackerError::Robot {
+                robot: robot.clone(),
+                source,
+            }
+        })?;
+        self.robots.insert(
+            robot,
+            Track {
+                design,
+                ekf,
+                cameras: vec![],
+                latency: LatencyWindow::default(),
+                counters: BTreeMap::new(),
+                mission: MissionProgress::idle(),
+                last_update_ns: None,
+            },
+        );
+        Ok(())
+    }
+
+    pub fn robot_ids(&self) -> Vec<String> {
+        self.robots.keys().cloned().collect()
+    }
+
+    pub fn design(&self, robot: &str) -> Option<&BeaconDesign> {
+        self.robots.get(robot).map(|t| &t.design)
+    }
+
+    /// The robot's current estimate.
+    pub fn estimate(&self, robot: &str) -> Option<crate::ekf::PoseEstimate> {
+        self.robots.get(robot).and_then(|t| t.ekf.estimate())
+    }
+
+    pub fn mode(&self, robot: &str, now_ns: u64) -> Option<LocalizationMode> {
+        self.robots.get(robot).map(|t| t.ekf.mode(now_ns))
+    }
+
+    /// Set a robot's mission progress (the planner's report) for the state replies.
+    pub fn set_mission(&mut self, robot: &str, progress: MissionProgress) {
+        if let Some(t) = self.robots.get_mut(robot) {
+            t.mission = progress;
+        }
+    }
+
+    fn count(&mut self, what: &str, f: impl FnOnce(&mut MessageCounters)) {
+        f(self.counters.entry(what.to_string()).or_default());
+    }
+
+    /// Take one camera's observation. Returns the outcomes of the groups it completes.
+    pub fn on_observation(&mut self, obs: Observation, now: Now) -> Vec<GroupOutcome> {
+        let Some(cam) = self.cameras.get_mut(&obs.camera) else {
+            self.count("observations_unknown_camera", |c| c.dropped += 1);
+            return vec![];
+        };
+        cam.last_stamp_ns = Some(cam.last_stamp_ns.map_or(obs.stamp_ns, |s| s.max(obs.stamp_ns)));
+        cam.last_arrival_ns = Some(now.wall_ns);
+        cam.first_arrival_ns.get_or_insert(now.wall_ns);
+        cam.frames += 1;
+        cam.robots = obs.beacons.iter().filter_map(|b| b.robot.clone()).collect();
+        self.refresh_expected(now.wall_ns);
+        let groups = self.grouper.push(obs, now.wall_ns);
+        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+    }
+
+    /// Release and process the groups that waited long enough for missing cameras.
+    pub fn poll(&mut self, now: Now) -> Vec<GroupOutcome> {
+        self.refresh_expected(now.wall_ns);
+        let groups = self.grouper.poll(now.wall_ns);
+        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+    }
+
+    /// Release and process everything pending (shutdown, tests).
+    pub fn flush(&mut self, now: Now) -> Vec<GroupOutcome> {
+        let groups = self.grouper.flush();
+        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+    }
+
+    /// When [`Tracker::poll`] should next be called, on the wall clock of [`Now::wall_ns`].
+    pub fn next_deadline_ns(&self) -> Option<u64> {
+        self.grouper.next_deadline_ns()
+    }
+
+    fn refresh_expected(&mut self, wall_ns: u64) {
+        let online: Vec<String> = self
+            .cameras
+            .iter()
+            .filter(|(_, c)| {
+                c.last_arrival_ns
+                    .is_some_and(|t| wall_ns.saturating_sub(t) <= CAMERA_ONLINE_TIMEOUT_NS)
+            })
+            .map(|(n, _)| n.clone())
+            .collect();
+        self.grouper.set_expected(online);
+    }
+
+    /// Take a robot's odometry.
+    pub fn on_odometry(&mut self, odo: &Odometry, now_ns: u64) -> Result<(), TrackerError> {
+        let Some(t) = self.robots.get_mut(&odo.robot) else {
+            self.count("odometry_unknown_robot", |c| c.dropped += 1);
+            return Err(TrackerError::UnknownRobot {
+                robot: odo.robot.clone(),
+            });
+        };
+        match t.ekf.add_odometry(OdometryReading::from(odo)) {
+            Ok(_) => {
+                t.count("odometry", |c| c.received += 1);
+                t.last_update_ns = Some(now_ns);
+                Ok(())
+            }
+            Err(source) => {
+                t.count("odometry", |c| {
+                    c.received += 1;
+                    c.dropped += 1;
+                });
+                Err(TrackerError::Robot {
+                    robot: odo.robot.clone(),
+                    source,
+                })
+            }
+        }
+    }
+
+    fn process(&mut self, group: Group, now_ns: u64) -> GroupOutcome {
+        let mut out = GroupOutcome {
+            stamp_ns: group.stamp_ns,
+            ..Default::default()
+        };
+        let ids: Vec<String> = self.robots.keys().cloned().collect();
+        for robot in ids {
+            let views: Vec<BeaconView> = group
+                .observations
+                .iter()
+                .filter_map(|o| {
+                    let cam = &self.cameras.get(&o.camera)?.camera;
+                    let b = o
+                        .beacons
+                        .iter()
+                        .find(|b| b.robot.as_deref() == Some(robot.as_str()))?;
+                    Some(BeaconView::from_observation(cam, b))
+                })
+                .collect();
+            let Some(track) = self.robots.get_mut(&robot) else {
+                continue;
+            };
+            if views.is_empty() {
+                continue;
+            }
+            let pose = match localize::locate(&track.design, &views, self.config.method) {
+                Ok(p) => p,
+                Err(e) => {
+                    track.count("vision", |c| {
+                        c.received += 1;
+                        c.dropped += 1;
+                    });
+                    out.rejected.push((robot.clone(), e.to_string()));
+                    continue;
+                }
+            };
+            let meas = VisionPose {
+                stamp_ns: group.stamp_ns,
+                pose: Vector3::new(pose.position_m.x, pose.position_m.y, pose.yaw_rad),
+                cov: pose.covariance,
+            };
+            match track.ekf.add_vision(meas) {
+                Ok(o) if o.status == VisionStatus::Rejected => {
+                    track.count("vision", |c| {
+                        c.received += 1;
+                        c.dropped += 1;
+                    });
+                    out.rejected.push((
+                        robot.clone(),
+                        format!("gated as an outlier (d² = {:?})", o.mahalanobis_sq),
+                    ));
+                }
+                Ok(_) => {
+                    track.count("vision", |c| c.received += 1);
+                    track.cameras = pose.cameras.clone();
+                    track.last_update_ns = Some(now_ns);
+                    let latency = now_ns.saturating_sub(group.stamp_ns);
+                    track.latency.record(latency);
+                    self.latency.record(latency);
+                    out.updated.push(robot.clone());
+                }
+                Err(e) => {
+                    track.count("vision", |c| {
+                        c.received += 1;
+                        c.dropped += 1;
+                    });
+                    out.rejected.push((robot.clone(), e.to_string()));
+                }
+            }
+        }
+        let next = group.stamp_ns + self.config.frame_period_ns;
+        out.predictions = self.predictions(next);
+        out
+    }
+
+    /// Every localized robot's predicted pose at `at_ns` (for the windows of interest).
+    pub fn predictions(&self, at_ns: u64) -> Vec<Prediction> {
+        self.robots
+            .iter()
+            .filter_map(|(id, t)| {
+                let p = t.ekf.predict(at_ns).ok()?;
+                Some(Prediction {
+                    robot: id.clone(),
+                    stamp_ns: at_ns,
+                    pose: p.pose2(),
+                    cov: p.pose_cov(),
+                })
+            })
+            .collect()
+    }
+
+    /// The state reply of one robot.
+    pub fn robot_state(&self, robot: &str, now_ns: u64) -> Option<RobotState> {
+        let t = self.robots.get(robot)?;
+        let mode = t.ekf.mode(now_ns);
+        let estimate = t.ekf.estimate().map(|e| WirePoseEstimate {
+            stamp_ns: e.stamp_ns,
+            pose: e.pose2(),
+            cov: e.pose_cov(),
+        });
+        let cameras = if mode == LocalizationMode::Vision {
+            t.cameras.clone()
+        } else {
+            vec![]
+        };
+        Some(RobotState {
+            robot: robot.to_string(),
+            estimate,
+            mode,
+            cameras,
+            last_vision_stamp_ns: t.ekf.last_vision_ns(),
+            last_update_age_ns: t.last_update_ns.map(|u| now_ns.saturating_sub(u)),
+            mission: t.mission.clone(),
+            latency: t.latency.stats(),
+            counters: t.counters.clone(),
+        })
+    }
+
+    /// The state reply of the whole fleet; `extra_counters` are the transport's (malformed
+    /// payloads per stream).
+    pub fn fleet_state(
+        &self,
+        now: Now,
+        extra_counters: BTreeMap<String, MessageCounters>,
+    ) -> FleetState {
+        let now_ns = now.clock_ns;
+        let robots = self
+            .robots
+            .keys()
+            .filter_map(|r| self.robot_state(r, now_ns))
+            .collect();
+        let cameras = self
+            .cameras
+            .iter()
+            .map(|(name, c)| {
+                let online = c
+                    .last_arrival_ns
+                    .is_some_and(|t| now.wall_ns.saturating_sub(t) <= CAMERA_ONLINE_TIMEOUT_NS);
+                let rate_hz = match (c.first_arrival_ns, c.last_arrival_ns) {
+                    (Some(a), Some(b)) if b > a && c.frames > 1 => {
+                        (c.frames - 1) as f64 / ((b - a) as f64 * 1e-9)
+                    }
+                    _ => 0.0,
+                };
+                CameraStatus {
+                    camera: name.clone(),
+                    online,
+                    last_stamp_ns: c.last_stamp_ns,
+                    rate_hz,
+                    robots: if online { c.robots.clone() } else { vec![] },
+                }
+            })
+            .collect();
+        let mut counters = self.counters.clone();
+        counters.extend(extra_counters);
+        FleetState {
+            stamp_ns: now_ns,
+            robots,
+            cameras,
+            rates_hz: BTreeMap::new(),
+            counters,
+            latency: self.latency.stats(),
+        }
+    }
+}
+
+/// Synthetic observations for tests and benchmarks: a design at a pose, projected through
+/// cameras, with Gaussian pixel noise of `sigma_px` (0 for exact centroids).
+pub mod synthetic {
+    use nalgebra::{Point3, Vector3};
+    use rand::Rng;
+    use rand_distr::{Distribution, Normal};
+    use schemas::beacon::{BeaconDesign, Element};
+    use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+    use schemas::messages::{BeaconObservation, ElementCentroid, Observation, PixelCov, Scan};
+
+    /// A 768×576 camera (f = 988 px, mild distortion) at `centre` looking at `target`.
+    pub fn camera(name: &str, centre: [f64; 3], target: [f64; 3]) -> Camera {
+        let pose = look_at(
+            &Point3::from(centre),
+            &Point3::from(target),
+            &Vector3::z(),
+        );
+        let intrinsics = Intrinsics {
+            fx: 988.0,
+            fy: 1024.0,
+            cx: 383.5,
+            cy: 287.5,
+            distortion: Distortion {
+                k1: -0.2,
+                k2: 0.05,
+                ..Default::default()
+            },
+        };
+        let cam = Camera::new(name, 768, 576, intrinsics);
+        match pose {
+            Some(p) => cam.with_pose(p),
+            None => cam,
+        }
+    }
+
+    /// The world position of a design's element for a robot at (x, y, yaw).
+    pub fn element_world(design: &BeaconDesign, e: Element, x: f64, y: f64, yaw: f64) -> Point3<f64> {
+        let r = design.element(e);
+        let (s, c) = yaw.sin_cos();
+        Point3::new(x + c * r.x - s * r.y, y + s * r.x + c * r.y, r.z)
+    }
+
+    /// What `camera` would report at `stamp_ns` for robots at the given poses (robots it cannot
+    /// see are left out).
+    pub fn observation<R: Rng>(
+        camera: &Camera,
+        stamp_ns: u64,
+        robots: &[(&BeaconDesign, [f64; 3])],
+        sigma_px: f64,
+        rng: &mut R,
+    ) -> Observation {
+        let noise = Normal::new(0.0, sigma_px.max(1e-12)).ok();
+        let mut beacons = Vec::new();
+        'robots: for (design, [x, y, yaw]) in robots {
+            let mut elements = Vec::with_capacity(4);
+            for e in Element::ALL {
+                let Ok(px) = camera.project(&element_world(design, e, *x, *y, *yaw)) else {
+                    continue 'robots;
+                };
+                if !camera.contains_pixel(&px) {
+                    continue 'robots;
+                }
+                let (du, dv) = match (&noise, sigma_px > 0.0) {
+                    (Some(n), true) => (n.sample(rng), n.sample(rng)),
+                    _ => (0.0, 0.0),
+                };
+                elements.push(ElementCentroid {
+                    u_px: px.x + du,
+                    v_px: px.y + dv,
+                    cov: PixelCov::isotropic(sigma_px.max(0.01)),
+                });
+            }
+            let Ok(elements) = <[ElementCentroid; 4]>::try_from(elements) else {
+                continue;
+            };
+            beacons.push(BeaconObservation {
+                robot: Some(design.robot.clone()),
+                elements,
+                score: 1.0,
+            });
+        }
+        Observation {
+            camera: camera.name.clone(),
+            seq: stamp_ns / 1000,
+            stamp_ns,
+            image_width_px: camera.width,
+            image_height_px: camera.height,
+            scan: Scan::FullFrame,
+            beacons,
+            blobs: vec![],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::synthetic::{camera, observation};
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use schemas::beacon::t_design;
+
+    const PERIOD_NS: u64 = 33_333_333;
+
+    fn tracker() -> (Tracker, Vec<Camera>, BeaconDesign) {
+        let mut t = Tracker::new(TrackerConfig::default());
+        let cams = vec![
+            camera("c1", [-1.8, 1.8, 2.6], [1.2, -1.4, 0.0]),
+            camera("c2", [1.1, -4.4, 2.6], [1.2, -1.0, 0.0]),
+        ];
+        for c in &cams {
+            t.add_camera(c.clone()).unwrap();
+        }
+        let d = t_design("r1", 0.10, 0.06, 0.30);
+        t.add_robot(d.clone(), 0.35).unwrap();
+        (t, cams, d)
+    }
+
+    fn feed(t: &mut Tracker, cams: &[Camera], d: &BeaconDesign, k: u64, pose: [f64; 3], rng: &mut ChaCha8Rng) -> Vec<GroupOutcome> {
+        let stamp = 1_000_000_000 + k * PERIOD_NS;
+        let mut out = vec![];
+        for c in cams {
+            let obs = observation(c, stamp, &[(d, pose)], 0.05, rng);
+            let now = Now { clock_ns: stamp + 2_000_000, wall_ns: stamp + 2_000_000 };
+            out.extend(t.on_observation(obs, now));
+        }
+        out
+    }
+
+    #[test]
+    fn fuses_two_cameras_into_an_estimate_and_predicts_the_next_capture() {
+        let (mut t, cams, d) = tracker();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut outcomes = vec![];
+        for k in 0..10 {
+            outcomes.extend(feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.3], &mut rng));
+        }
+        assert_eq!(outcomes.len(), 10, "one group per trigger");
+        assert!(outcomes.iter().all(|o| o.updated == ["r1"]), "{outcomes:?}");
+        let e = t.estimate("r1").unwrap();
+        assert!((e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3, "{e:?}");
+        let p = &outcomes.last().unwrap().predictions[0];
+        assert_eq!(p.stamp_ns, 1_000_000_000 + 10 * PERIOD_NS);
+        let s = t.robot_state("r1", p.stamp_ns).unwrap();
+        assert_eq!(s.mode, LocalizationMode::Vision);
+        assert_eq!(s.cameras, ["c1", "c2"]);
+    }
+
+    #[test]
+    fn a_late_observation_gives_the_same_estimate_within_a_millimetre() {
+        let pose_at = |k: u64| [0.5 + 0.01 * k as f64, -1.0, 0.0];
+        let run = |delay_k: Option<u64>| {
+            let (mut t, cams, d) = tracker();
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            let mut delayed = vec![];
+            for k in 0..20 {
+                let stamp = 1_000_000_000 + k * PERIOD_NS;
+                let now = Now { clock_ns: stamp + 1_000_000, wall_ns: stamp + 1_000_000 };
+                for c in &cams {
+                    let obs = observation(c, stamp, &[(&d, pose_at(k))], 0.05, &mut rng);
+                    if Some(k) == delay_k && c.name == "c2" {
+                        delayed.push(obs);
+                    } else {
+                        t.on_observation(obs, now);
+                    }
+                }
+                t.poll(Now { clock_ns: stamp + 10_000_000, wall_ns: stamp + 10_000_000 });
+                // the delayed one arrives 200 ms late
+                if let Some(dk) = delay_k
+                    && k == dk + 6
+                {
+                    for obs in delayed.drain(..) {
+                        let now = Now { clock_ns: stamp + 2_000_000, wall_ns: stamp + 2_000_000 };
+                        t.on_observation(obs, now);
+                    }
+                    t.flush(Now { clock_ns: stamp + 3_000_000, wall_ns: stamp + 3_000_000 });
+                }
+            }
+            t.estimate("r1").unwrap()
+        };
+        let on_time = run(None);
+        let late = run(Some(8));
+        let d = ((on_time.pose.x - late.pose.x).powi(2) + (on_time.pose.y - late.pose.y).powi(2)).sqrt();
+        assert!(d < 1e-3, "late observation moved the estimate by {d} m");
+    }
+
+    #[test]
+    fn keeps_tracking_with_one_camera_when_the_other_goes_quiet() {
+        let (mut t, cams, d) = tracker();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for k in 0..5 {
+            feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.0], &mut rng);
+        }
+        for k in 5..40 {
+            let stamp = 1_000_000_000 + k * PERIOD_NS;
+            let now = Now { clock_ns: stamp + 1_000_000, wall_ns: stamp + 1_000_000 };
+            let obs = observation(&cams[0], stamp, &[(&d, [1.0, -1.0, 0.0])], 0.05, &mut rng);
+            t.on_observation(obs, now);
+            t.poll(Now { clock_ns: stamp + 20_000_000, wall_ns: stamp + 20_000_000 });
+        }
+        let now = 1_000_000_000 + 40 * PERIOD_NS;
+        let s = t.robot_state("r1", now).unwrap();
+        assert_eq!(s.mode, LocalizationMode::Vision);
+        assert_eq!(s.cameras, ["c1"]);
+        let fs = t.fleet_state(Now { clock_ns: now, wall_ns: now }, BTreeMap::new());
+        let c2 = fs.cameras.iter().find(|c| c.camera == "c2").unwrap();
+        assert!(!c2.online, "a quiet camera is reported offline");
+    }
+
+    #[test]
+    fn refuses_a_camera_without_extrinsics() {
+        let mut t = Tracker::new(TrackerConfig::default());
+        let mut c = camera("c9", [0.0, 0.0, 2.5], [1.0, 0.0, 0.0]);
+        c.camera_from_world = None;
+        assert!(matches!(t.add_camera(c), Err(TrackerError::CameraNotPlaced { .. })));
+    }
+}
