@@ -1,1 +1,360 @@
-//! Beacon detection and tagging (paper §3).
+//! Beacon detection and tagging (paper §3): find every robot's T beacon in a grey frame, tell
+//! which robot it is, and give each disc's centre with its covariance.
+//!
+//! Pipeline, per window of interest ([`window`], §3.1; the whole frame when there is none):
+//! 1. **Segmentation** (§3.2). [`Method::Default`]: the window's background level and noise
+//!    are estimated from a sparse sample, pixels above level + max(6σ, 5 % of full scale) are
+//!    found by a chunked pre-scan (most of a frame is dark) and grouped into 8-connected
+//!    components on row runs ([`blobs`]). [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
+//!    threshold on the window's histogram of edge magnitude, components of edge pixels
+//!    ([`paper`]).
+//! 2. **Identification** (§3.3). Area filter; per blob a direct least-squares ellipse
+//!    ([`ellipse`], eq. 7–13) and the algebraic-distance, eccentricity (eq. 14–17) and
+//!    perimeter-ratio (eq. 18–19) filters; grouping into T's and the T-geometry check, with the
+//!    metric match against the registry when a calibrated camera is given ([`tee`]).
+//! 3. **Centroid** (§3.4). [`CentroidMethod::Intensity`] (default: the most accurate on the
+//!    accuracy benchmark, see BENCHMARKS.md), the ellipse centre, or the paper's bounding-box
+//!    centre.
+//!
+//! Frames: 8- or 16-bit grey ([`frame`]). Pixels (u, v) raw (distorted), OpenCV convention,
+//! origin at the centre of the top-left pixel; covariances px². Pure functions: no I/O.
+
+pub mod blobs;
+pub mod ellipse;
+pub mod frame;
+pub mod paper;
+pub mod tee;
+pub mod window;
+
+use nalgebra::{Matrix2, Point2};
+use schemas::beacon::BeaconRegistry;
+use schemas::camera::{Camera, CameraError};
+use schemas::messages::{self, Observation, PixelCov, PixelWindow, Scan};
+
+pub use blobs::{
+    Background, BlobConfig, BlobStats, ShapeFigures, Threshold, estimate_background, extract_blobs,
+    extract_blobs_with,
+};
+pub use ellipse::{Ellipse, fit_ellipse};
+pub use frame::{FrameView, Gray16Frame, GrayFrame, Sample};
+pub use window::{PosePrediction, window_of_interest};
+
+/// Errors of detection.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DetectError {
+    #[error("a {width}×{height} frame needs {} samples, the buffer has {len}", *width as usize * *height as usize)]
+    FrameSize { width: u32, height: u32, len: usize },
+    #[error(
+        "the image is {width}×{height} px but camera {camera} is {camera_width}×{camera_height} px"
+    )]
+    SizeMismatch {
+        camera: String,
+        camera_width: u32,
+        camera_height: u32,
+        width: u32,
+        height: u32,
+    },
+    #[error(transparent)]
+    Camera(CameraError),
+    #[error("the predicted pose or its covariance is not finite")]
+    BadPrediction,
+}
+
+/// Which pipeline runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// Background-relative threshold, components, the paper's filters, intensity centroid.
+    #[default]
+    Default,
+    /// Every step as the paper has it: Prewitt + Otsu, components of edge pixels, the filters,
+    /// bounding-box centroid.
+    Paper,
+}
+
+/// How an element's centre is taken from its blob.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CentroidMethod {
+    /// Intensity-weighted centroid on background-subtracted pixels.
+    Intensity,
+    /// Centre of the direct least-squares ellipse (falls back to the intensity centroid for
+    /// blobs too small to fit).
+    EllipseCentre,
+    /// Centre of the bounding box (§3.4).
+    BoxCentre,
+}
+
+/// The paper's algebraic-distance threshold (§3.3: d_w ≤ 0.5 px).
+pub const MAX_ALGEBRAIC_DISTANCE_PX: f64 = 0.5;
+/// Largest eccentricity kept. A horizontal disc seen at elevation α has axis ratio sin α
+/// (E = cos α); the lowest view in the paper's rooms (8 m away, camera 2.5 m up) is α ≈ 16°:
+/// E ≈ 0.96. 0.97 keeps it and drops lines and streaks.
+pub const MAX_ECCENTRICITY: f64 = 0.97;
+/// Perimeter ratio R_p kept (eq. 18): the contour through boundary pixel centres of a digital
+/// disc is 0.9–1.1 times its ellipse's perimeter (measured on discs of 4–20 px in the unit
+/// tests); ragged or cut blobs fall outside.
+pub const PERIMETER_RATIO_RANGE: (f64, f64) = (0.8, 1.2);
+/// Below this area (px) the ellipse fit of a blob's boundary is dominated by pixelisation: the
+/// default method filters such blobs on their moment eccentricity only.
+pub const MIN_ELLIPSE_FILTER_AREA_PX: u32 = 20;
+/// Standard deviation of a bounding-box centre, px, used as the paper method's covariance:
+/// each box edge is quantised to a whole pixel, so the centre errs by up to ½ px, roughly
+/// uniform: σ = 0.5/√3 per axis, rounded up.
+pub const BOX_CENTRE_SIGMA_PX: f64 = 0.3;
+
+/// Everything the detector can be told.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectConfig {
+    pub method: Method,
+    /// `None`: the method's own (intensity for the default method, box centre for the paper's).
+    pub centroid: Option<CentroidMethod>,
+    pub blobs: BlobConfig,
+    pub max_algebraic_distance_px: f64,
+    pub max_eccentricity: f64,
+    pub perimeter_ratio_range: (f64, f64),
+}
+
+impl Default for DetectConfig {
+    fn default() -> Self {
+        DetectConfig {
+            method: Method::Default,
+            centroid: None,
+            blobs: BlobConfig::default(),
+            max_algebraic_distance_px: MAX_ALGEBRAIC_DISTANCE_PX,
+            max_eccentricity: MAX_ECCENTRICITY,
+            perimeter_ratio_range: PERIMETER_RATIO_RANGE,
+        }
+    }
+}
+
+impl DetectConfig {
+    /// The paper's pipeline.
+    pub fn paper() -> Self {
+        DetectConfig {
+            method: Method::Paper,
+            ..DetectConfig::default()
+        }
+    }
+
+    /// The centroid method in force.
+    pub fn centroid_method(&self) -> CentroidMethod {
+        self.centroid.unwrap_or(match self.method {
+            Method::Default => CentroidMethod::Intensity,
+            Method::Paper => CentroidMethod::BoxCentre,
+        })
+    }
+
+    /// Whether a blob passes the disc filters of §3.3.
+    pub fn is_disc(&self, b: &BlobStats) -> bool {
+        if b.touches_frame_edge || b.touches_window_edge {
+            return false;
+        }
+        let shape_ok = |s: &ShapeFigures| {
+            s.algebraic_distance_px <= self.max_algebraic_distance_px
+                && s.eccentricity <= self.max_eccentricity
+                && s.perimeter_ratio >= self.perimeter_ratio_range.0
+                && s.perimeter_ratio <= self.perimeter_ratio_range.1
+        };
+        match self.method {
+            Method::Paper => b.shape.as_ref().is_some_and(shape_ok),
+            Method::Default => {
+                b.moment_eccentricity <= self.max_eccentricity
+                    && (b.area_px < MIN_ELLIPSE_FILTER_AREA_PX
+                        || b.shape.as_ref().is_some_and(shape_ok))
+            }
+        }
+    }
+
+    /// A blob's centre and covariance under the configured centroid method.
+    pub fn element_of(&self, b: &BlobStats) -> ElementEstimate {
+        let box_cov = Matrix2::identity() * BOX_CENTRE_SIGMA_PX * BOX_CENTRE_SIGMA_PX;
+        match self.centroid_method() {
+            CentroidMethod::Intensity => ElementEstimate {
+                centroid: b.centroid,
+                cov: b.cov,
+            },
+            CentroidMethod::EllipseCentre => match &b.ellipse {
+                Some(e) if b.area_px >= MIN_ELLIPSE_FILTER_AREA_PX => ElementEstimate {
+                    centroid: e.centre,
+                    cov: b.cov.zip_map(&box_cov, f64::max),
+                },
+                _ => ElementEstimate {
+                    centroid: b.centroid,
+                    cov: b.cov,
+                },
+            },
+            CentroidMethod::BoxCentre => ElementEstimate {
+                centroid: b.bbox_centre,
+                cov: box_cov,
+            },
+        }
+    }
+}
+
+/// One element's centre, px, and its covariance, px².
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ElementEstimate {
+    pub centroid: Point2<f64>,
+    pub cov: Matrix2<f64>,
+}
+
+impl ElementEstimate {
+    /// √ of the largest eigenvalue of the covariance, px.
+    pub fn sigma_px(&self) -> f64 {
+        let m = self.cov;
+        let tr = m[(0, 0)] + m[(1, 1)];
+        let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+        (tr / 2.0 + (tr * tr / 4.0 - det).max(0.0).sqrt())
+            .max(0.0)
+            .sqrt()
+    }
+
+    fn to_message(self) -> messages::ElementCentroid {
+        messages::ElementCentroid {
+            u_px: self.centroid.x,
+            v_px: self.centroid.y,
+            cov: PixelCov::from_matrix(&self.cov),
+        }
+    }
+}
+
+/// A beacon found in a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectedBeacon {
+    /// The robot, if its T names one (see [`tee`]).
+    pub robot: Option<String>,
+    /// Confidence in [0, 1].
+    pub score: f64,
+    /// Elements A, B, C, D.
+    pub elements: [ElementEstimate; 4],
+    /// The four blobs, A, B, C, D.
+    pub blobs: [BlobStats; 4],
+    /// With a calibrated camera: worst metric deviation from the matched design, m.
+    pub metric_residual_m: Option<f64>,
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectionResult {
+    pub beacons: Vec<DetectedBeacon>,
+    /// Blobs that passed the disc filters but belong to no beacon.
+    pub blobs: Vec<BlobStats>,
+    /// What was scanned.
+    pub scan: Scan,
+}
+
+impl DetectionResult {
+    /// The wire message for this frame.
+    pub fn to_observation(
+        &self,
+        camera: &str,
+        seq: u64,
+        stamp_ns: u64,
+        image_width_px: u32,
+        image_height_px: u32,
+    ) -> Observation {
+        Observation {
+            camera: camera.to_string(),
+            seq,
+            stamp_ns,
+            image_width_px,
+            image_height_px,
+            scan: self.scan.clone(),
+            beacons: self
+                .beacons
+                .iter()
+                .map(|b| messages::BeaconObservation {
+                    robot: b.robot.clone(),
+                    elements: b.elements.map(ElementEstimate::to_message),
+                    score: b.score.clamp(0.0, 1.0),
+                })
+                .collect(),
+            blobs: self
+                .blobs
+                .iter()
+                .map(|b| messages::Blob {
+                    u_px: b.centroid.x,
+                    v_px: b.centroid.y,
+                    area_px2: b.area_px as f64,
+                    cov: PixelCov::from_matrix(&b.cov),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Every blob of the windows (merged where they overlap; the whole frame if `windows` is
+/// empty), measured by the configured method's segmentation.
+pub fn segment<T: Sample>(
+    frame: &FrameView<'_, T>,
+    windows: &[PixelWindow],
+    config: &DetectConfig,
+) -> (Vec<BlobStats>, Scan) {
+    let (regions, scan) = if windows.is_empty() {
+        (vec![frame.full_window()], Scan::FullFrame)
+    } else {
+        let merged = frame::merge_windows(frame, windows);
+        (merged.clone(), Scan::Windows(merged))
+    };
+    let mut all = Vec::new();
+    for w in &regions {
+        let background = estimate_background(frame, w);
+        let mut found = match config.method {
+            Method::Default => extract_blobs_with(frame, w, &config.blobs, background),
+            Method::Paper => paper::paper_blobs(frame, w, &config.blobs, background),
+        };
+        all.append(&mut found);
+    }
+    (all, scan)
+}
+
+/// Find and tag the beacons of `registry` in `frame` (see the module docs). `camera`, if
+/// given, must have the frame's size; with extrinsics it names robots by their metric T.
+/// `windows`: the windows of interest ([`window_of_interest`]); empty = the whole frame.
+pub fn detect_beacons<T: Sample>(
+    frame: &FrameView<'_, T>,
+    registry: &BeaconRegistry,
+    camera: Option<&Camera>,
+    windows: &[PixelWindow],
+    config: &DetectConfig,
+) -> Result<DetectionResult, DetectError> {
+    if let Some(cam) = camera
+        && (cam.width != frame.width() || cam.height != frame.height())
+    {
+        return Err(DetectError::SizeMismatch {
+            camera: cam.name.clone(),
+            camera_width: cam.width,
+            camera_height: cam.height,
+            width: frame.width(),
+            height: frame.height(),
+        });
+    }
+    let (blobs, scan) = segment(frame, windows, config);
+    let discs: Vec<BlobStats> = blobs.into_iter().filter(|b| config.is_disc(b)).collect();
+    let elements: Vec<ElementEstimate> = discs.iter().map(|b| config.element_of(b)).collect();
+    let points: Vec<Point2<f64>> = elements.iter().map(|e| e.centroid).collect();
+    let matches = tee::group_tees(&discs, &points, registry, camera);
+    let mut used = vec![false; discs.len()];
+    let mut beacons = Vec::with_capacity(matches.len());
+    for m in matches {
+        for &i in &m.members {
+            used[i] = true;
+        }
+        beacons.push(DetectedBeacon {
+            robot: m.robot,
+            score: m.score,
+            elements: m.members.map(|i| elements[i]),
+            blobs: m.members.map(|i| discs[i].clone()),
+            metric_residual_m: m.metric_residual_m,
+        });
+    }
+    let blobs = discs
+        .into_iter()
+        .zip(used)
+        .filter_map(|(b, u)| (!u).then_some(b))
+        .collect();
+    Ok(DetectionResult {
+        beacons,
+        blobs,
+        scan,
+    })
+}

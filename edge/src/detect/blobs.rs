@@ -1,0 +1,762 @@
+//! Bright blobs: background and noise estimation, thresholding with a cheap pre-scan,
+//! connected components on row runs, and per-blob measurement (centroids, covariance, ellipse,
+//! shape figures).
+//!
+//! This is the machinery both beacon detection (paper §3.2–3.4) and calibration-target dot
+//! detection use: [`extract_blobs`] gives every bright blob of a window with its
+//! intensity-weighted, background-subtracted centroid and 2×2 covariance. Coordinates are raw
+//! pixels (u, v), OpenCV's convention (pixel centres at integers); intensities are the frame's
+//! native grey levels (8- or 16-bit), never rescaled.
+
+use nalgebra::{Matrix2, Point2};
+use schemas::messages::PixelWindow;
+
+use super::ellipse::{self, Ellipse};
+use super::frame::{FrameView, Sample};
+
+/// Floor on the noise estimate, grey levels: the quantisation noise of one grey level, 1/√12.
+/// Without it a noiseless frame would give σ = 0 and zero covariances.
+pub const NOISE_FLOOR: f64 = 0.288_675_134_594_812_9;
+
+/// Pixels kept around a blob's thresholded extent when its centroid is computed, px: the blur
+/// tails of a disc (σ ≤ 1.5 px in the lighting tests) below the threshold carry part of its
+/// light, and leaving them out biases the centroid towards the blob's pixel grid.
+pub const CENTROID_MARGIN_PX: u32 = 2;
+
+/// MAD to standard deviation for a normal distribution: 1/Φ⁻¹(3/4).
+const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
+
+/// Roughly this many pixels are sampled for the background estimate of a window: enough for a
+/// median good to a fraction of σ, few enough to cost ~10 µs on a full frame.
+const BACKGROUND_SAMPLES: usize = 4096;
+
+/// Background level and noise of a window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Background {
+    /// Median grey level.
+    pub level: f64,
+    /// Standard deviation of the pixel noise, grey levels (from the MAD of differences of
+    /// horizontal neighbours, so a smooth gradient does not count as noise), at least
+    /// [`NOISE_FLOOR`].
+    pub noise_sigma: f64,
+}
+
+/// Estimate the background level and noise of `window` from a sparse grid of samples.
+pub fn estimate_background<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+) -> Background {
+    let Some(w) = frame.clip(window) else {
+        return Background {
+            level: 0.0,
+            noise_sigma: NOISE_FLOOR,
+        };
+    };
+    let (ww, wh) = (
+        (w.u_max_px - w.u_min_px) as usize,
+        (w.v_max_px - w.v_min_px) as usize,
+    );
+    let step = (((ww * wh) as f64 / BACKGROUND_SAMPLES as f64)
+        .sqrt()
+        .floor() as usize)
+        .max(1);
+    let mut values = Vec::with_capacity(BACKGROUND_SAMPLES + ww);
+    let mut diffs = Vec::with_capacity(BACKGROUND_SAMPLES + ww);
+    let mut v = w.v_min_px;
+    while v < w.v_max_px {
+        let row = frame.row(v);
+        let mut u = w.u_min_px as usize;
+        while u < w.u_max_px as usize {
+            let a = row[u].value() as i64;
+            values.push(a);
+            if u + 1 < w.u_max_px as usize {
+                diffs.push((row[u + 1].value() as i64 - a).abs());
+            }
+            u += step;
+        }
+        v += step as u32;
+    }
+    let level = median(&mut values).unwrap_or(0) as f64;
+    // MAD of the differences (whose median is 0): σ_diff = √2·σ.
+    let noise = match median_f(&mut diffs) {
+        Some(m) => m * MAD_TO_SIGMA / std::f64::consts::SQRT_2,
+        None => 0.0,
+    };
+    Background {
+        level,
+        noise_sigma: noise.max(NOISE_FLOOR),
+    }
+}
+
+fn median(values: &mut [i64]) -> Option<i64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    let (_, m, _) = values.select_nth_unstable(mid);
+    Some(*m)
+}
+
+/// Median of non-negative integers, interpolated inside the median's integer bin so that a
+/// small noise (σ ≈ 1 grey level, differences mostly 0 or 1) is not rounded to 0 or 1.
+fn median_f(values: &mut [i64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let n = values.len();
+    let m = median(values)?;
+    let below = values.iter().filter(|&&x| x < m).count();
+    let at = values.iter().filter(|&&x| x == m).count().max(1);
+    // Grouped-data median: bin [m − ½, m + ½] (clipped at 0 for the zero bin).
+    let lower = (m as f64 - 0.5).max(0.0);
+    let width = m as f64 + 0.5 - lower;
+    Some(lower + width * ((n as f64 / 2.0 - below as f64) / at as f64).clamp(0.0, 1.0))
+}
+
+/// How the threshold separating blobs from background is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Threshold {
+    /// Background level + max(k·σ, contrast): `k_sigma` noise deviations, and at least
+    /// `min_contrast_fraction` of the sample type's full scale.
+    Auto {
+        k_sigma: f64,
+        min_contrast_fraction: f64,
+    },
+    /// Pixels strictly above this grey level.
+    Fixed(u32),
+}
+
+/// Six noise deviations: a background pixel exceeds it with probability 1e-9, so a full
+/// 768×576 frame of pure noise gives no blob.
+pub const DEFAULT_K_SIGMA: f64 = 6.0;
+/// At least 5 % of full scale (13 grey levels of 255) above the background: below that a blob
+/// is not an IR LED under the paper's filter (its discs are near saturation, Fig. 6).
+pub const DEFAULT_MIN_CONTRAST_FRACTION: f64 = 0.05;
+
+impl Default for Threshold {
+    fn default() -> Self {
+        Threshold::Auto {
+            k_sigma: DEFAULT_K_SIGMA,
+            min_contrast_fraction: DEFAULT_MIN_CONTRAST_FRACTION,
+        }
+    }
+}
+
+/// What [`extract_blobs`] keeps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlobConfig {
+    pub threshold: Threshold,
+    /// Smallest blob kept, px (pixels above the threshold).
+    pub min_area_px: u32,
+    /// Largest blob kept, px: larger ones (a sunlit wall) are dropped before measurement.
+    pub max_area_px: u32,
+}
+
+/// A disc 3 px across has ~7 pixels above a low threshold; fewer is noise or a hot pixel.
+pub const DEFAULT_MIN_AREA_PX: u32 = 4;
+/// A 2 cm disc at the paper's nearest range (≈1.5 m, f ≈ 1000 px) is ~13 px across, ~140 px;
+/// the bound leaves room for blur and closer views.
+pub const DEFAULT_MAX_AREA_PX: u32 = 2000;
+
+impl Default for BlobConfig {
+    fn default() -> Self {
+        BlobConfig {
+            threshold: Threshold::default(),
+            min_area_px: DEFAULT_MIN_AREA_PX,
+            max_area_px: DEFAULT_MAX_AREA_PX,
+        }
+    }
+}
+
+/// The paper's shape figures of a blob's fitted ellipse (§3.3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapeFigures {
+    /// Mean first-order distance of the fit points to the ellipse, px (eq. 7; see
+    /// [`Ellipse::distance_px`]).
+    pub algebraic_distance_px: f64,
+    /// Eccentricity E (eq. 14).
+    pub eccentricity: f64,
+    /// R_p = P_e / P_c (eq. 18): the ellipse's perimeter (eq. 19) over the blob's contour.
+    pub perimeter_ratio: f64,
+}
+
+/// One bright blob and everything measured on it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlobStats {
+    /// Pixels in the blob (above the threshold, or edge pixels for the paper's segmentation).
+    pub area_px: u32,
+    /// Bounding box of the blob's pixels, half-open.
+    pub bbox: PixelWindow,
+    /// Intensity-weighted centroid of the background-subtracted grey levels over the bounding
+    /// box grown by [`CENTROID_MARGIN_PX`], px.
+    pub centroid: Point2<f64>,
+    /// Covariance of `centroid` from the pixel noise: σ²·Σ wᵢ-derivatives (see
+    /// [`centroid_covariance`]), px².
+    pub cov: Matrix2<f64>,
+    /// Centre of the bounding box (§3.4: the intersection of the diagonals of the smallest
+    /// rectangle holding the blob), px.
+    pub bbox_centre: Point2<f64>,
+    /// Direct least-squares ellipse of the blob's boundary (or edge) points, if one fits.
+    pub ellipse: Option<Ellipse>,
+    /// The paper's figures of that ellipse.
+    pub shape: Option<ShapeFigures>,
+    /// Eccentricity of the blob's intensity second moments: defined for blobs too small for an
+    /// ellipse fit.
+    pub moment_eccentricity: f64,
+    /// Local background level (median of a ring around the blob), grey levels.
+    pub background: f64,
+    /// Brightest sample in the blob, grey levels.
+    pub peak: f64,
+    /// Total background-subtracted light W = Σ wᵢ, grey levels·px.
+    pub flux: f64,
+    /// The noise σ used for the covariance, grey levels.
+    pub noise_sigma: f64,
+    /// The blob reaches the frame's edge: it may be cut, its centroid is not trusted.
+    pub touches_frame_edge: bool,
+    /// The blob reaches the scanned window's edge (inside the frame).
+    pub touches_window_edge: bool,
+}
+
+impl BlobStats {
+    /// Diameter of the disc of the same area, px.
+    pub fn equivalent_diameter_px(&self) -> f64 {
+        2.0 * (self.area_px as f64 / std::f64::consts::PI).sqrt()
+    }
+
+    /// Standard deviation of the centroid along its worst direction, px.
+    pub fn sigma_px(&self) -> f64 {
+        let m = self.cov;
+        let tr = m[(0, 0)] + m[(1, 1)];
+        let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+        let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+        (tr / 2.0 + disc).max(0.0).sqrt()
+    }
+}
+
+/// A horizontal run of pixels of one row: columns `u0..u1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Run {
+    pub v: u32,
+    pub u0: u32,
+    pub u1: u32,
+}
+
+/// The threshold grey level: pixels strictly above it are blob pixels.
+pub fn threshold_level<T: Sample>(threshold: &Threshold, background: &Background) -> u32 {
+    match *threshold {
+        Threshold::Fixed(t) => t,
+        Threshold::Auto {
+            k_sigma,
+            min_contrast_fraction,
+        } => {
+            let above =
+                (k_sigma * background.noise_sigma).max(min_contrast_fraction * T::MAX as f64);
+            (background.level + above).floor().clamp(0.0, T::MAX as f64) as u32
+        }
+    }
+}
+
+/// Chunk of samples checked at once by the dark pre-scan: most chunks of a frame are dark, and
+/// one max over 32 samples is far cheaper than 32 branches.
+const PRESCAN_CHUNK: usize = 32;
+
+/// Runs of samples above `level` in `window`, row by row, columns increasing.
+pub(crate) fn threshold_runs<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    level: u32,
+) -> Vec<Run> {
+    let mut runs = Vec::new();
+    let (u_min, u_max) = (window.u_min_px as usize, window.u_max_px as usize);
+    for v in window.v_min_px..window.v_max_px {
+        let row = &frame.row(v)[u_min..u_max];
+        let mut base = 0;
+        let mut open: Option<usize> = None;
+        for chunk in row.chunks(PRESCAN_CHUNK) {
+            let max = chunk.iter().fold(0u32, |m, s| m.max(s.value()));
+            if max <= level && open.is_none() {
+                base += chunk.len();
+                continue;
+            }
+            for (i, s) in chunk.iter().enumerate() {
+                let on = s.value() > level;
+                match (on, open) {
+                    (true, None) => open = Some(base + i),
+                    (false, Some(start)) => {
+                        runs.push(Run {
+                            v,
+                            u0: (u_min + start) as u32,
+                            u1: (u_min + base + i) as u32,
+                        });
+                        open = None;
+                    }
+                    _ => {}
+                }
+            }
+            base += chunk.len();
+        }
+        if let Some(start) = open {
+            runs.push(Run {
+                v,
+                u0: (u_min + start) as u32,
+                u1: u_max as u32,
+            });
+        }
+    }
+    runs
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[i as usize];
+        parent[i as usize] = parent[p as usize];
+        i = p;
+    }
+    i
+}
+
+/// Group runs (sorted by row, then column) into 8-connected components.
+pub(crate) fn components(runs: &[Run]) -> Vec<Vec<Run>> {
+    let n = runs.len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let (mut prev_start, mut prev_end) = (0usize, 0usize);
+    let mut i = 0;
+    while i < n {
+        let v = runs[i].v;
+        let cur_start = i;
+        while i < n && runs[i].v == v {
+            i += 1;
+        }
+        let cur_end = i;
+        if prev_end > prev_start && runs[prev_start].v + 1 == v {
+            let mut k0 = prev_start;
+            for j in cur_start..cur_end {
+                let cur = runs[j];
+                while k0 < prev_end && runs[k0].u1 < cur.u0 {
+                    k0 += 1;
+                }
+                let mut k = k0;
+                while k < prev_end && runs[k].u0 <= cur.u1 {
+                    let (a, b) = (find(&mut parent, k as u32), find(&mut parent, j as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
+                    }
+                    k += 1;
+                }
+            }
+        }
+        prev_start = cur_start;
+        prev_end = cur_end;
+    }
+    let mut index_of_root = vec![u32::MAX; n];
+    let mut out: Vec<Vec<Run>> = Vec::new();
+    for (j, run) in runs.iter().enumerate() {
+        let r = find(&mut parent, j as u32) as usize;
+        if index_of_root[r] == u32::MAX {
+            index_of_root[r] = out.len() as u32;
+            out.push(Vec::new());
+        }
+        out[index_of_root[r] as usize].push(*run);
+    }
+    out
+}
+
+/// Which points the ellipse is fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum FitPoints {
+    /// The blob's boundary pixels (blob pixels with a 4-neighbour outside it).
+    Boundary,
+    /// Every pixel of the object (the paper's edge points: the object is an edge ring).
+    AllPixels,
+}
+
+pub(crate) struct MeasureContext<'w> {
+    pub window: &'w PixelWindow,
+    pub background: Background,
+    pub fit: FitPoints,
+}
+
+/// Measure one component. `None` when it has no light above its local background.
+pub(crate) fn measure<T: Sample>(
+    frame: &FrameView<'_, T>,
+    runs: &[Run],
+    ctx: &MeasureContext<'_>,
+) -> Option<BlobStats> {
+    let first = runs.first()?;
+    let (mut u0, mut u1, mut v0, mut v1) = (first.u0, first.u1, first.v, first.v + 1);
+    let mut area = 0u32;
+    for r in runs {
+        u0 = u0.min(r.u0);
+        u1 = u1.max(r.u1);
+        v0 = v0.min(r.v);
+        v1 = v1.max(r.v + 1);
+        area += r.u1 - r.u0;
+    }
+    let bbox = PixelWindow {
+        u_min_px: u0,
+        v_min_px: v0,
+        u_max_px: u1,
+        v_max_px: v1,
+    };
+    let (fw, fh) = (frame.width(), frame.height());
+    let touches_frame_edge = u0 == 0 || v0 == 0 || u1 == fw || v1 == fh;
+    let w = ctx.window;
+    let touches_window_edge = (u0 == w.u_min_px && u0 > 0)
+        || (v0 == w.v_min_px && v0 > 0)
+        || (u1 == w.u_max_px && u1 < fw)
+        || (v1 == w.v_max_px && v1 < fh);
+
+    // Local mask with one pixel of padding all round: index (u − u0 + 1, v − v0 + 1).
+    let (bw, bh) = ((u1 - u0 + 2) as usize, (v1 - v0 + 2) as usize);
+    let mut mask = vec![0u8; bw * bh];
+    let mut peak = 0u32;
+    for r in runs {
+        let row = (r.v - v0 + 1) as usize * bw;
+        for u in r.u0..r.u1 {
+            mask[row + (u - u0 + 1) as usize] = 1;
+            peak = peak.max(frame.at(u, r.v));
+        }
+    }
+    // Fill holes (the paper's edge rings): flood the outside from the padding, mark it 2.
+    let mut stack = vec![0usize];
+    mask[0] = 2;
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % bw, i / bw);
+        let mut visit = |j: usize| {
+            if mask[j] == 0 {
+                mask[j] = 2;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < bw {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - bw);
+        }
+        if y + 1 < bh {
+            visit(i + bw);
+        }
+    }
+    let inside = |x: usize, y: usize| mask[y * bw + x] != 2;
+    let mut contour = Vec::new();
+    for y in 1..bh - 1 {
+        for x in 1..bw - 1 {
+            if inside(x, y)
+                && (!inside(x - 1, y)
+                    || !inside(x + 1, y)
+                    || !inside(x, y - 1)
+                    || !inside(x, y + 1))
+            {
+                contour.push(Point2::new(
+                    (x + u0 as usize - 1) as f64,
+                    (y + v0 as usize - 1) as f64,
+                ));
+            }
+        }
+    }
+
+    // Local background: median of the ring just outside the centroid box.
+    let m = CENTROID_MARGIN_PX as i64;
+    let (bx0, by0, bx1, by1) = (u0 as i64 - m, v0 as i64 - m, u1 as i64 + m, v1 as i64 + m);
+    let mut ring = Vec::with_capacity(((bx1 - bx0 + by1 - by0) * 2 + 8) as usize);
+    for u in bx0 - 1..=bx1 {
+        for v in [by0 - 1, by1] {
+            if let Some(s) = frame.get(u, v) {
+                ring.push(s as i64);
+            }
+        }
+    }
+    for v in by0..by1 {
+        for u in [bx0 - 1, bx1] {
+            if let Some(s) = frame.get(u, v) {
+                ring.push(s as i64);
+            }
+        }
+    }
+    let background = median(&mut ring).map_or(ctx.background.level, |b| b as f64);
+
+    // Intensity-weighted centroid on background-subtracted samples over the grown box.
+    let (cx0, cy0) = (bx0.max(0) as u32, by0.max(0) as u32);
+    let (cx1, cy1) = (bx1.min(fw as i64) as u32, by1.min(fh as i64) as u32);
+    let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
+    let (mut muu, mut muv, mut mvv, mut mw) = (0.0, 0.0, 0.0, 0.0);
+    for v in cy0..cy1 {
+        let row = frame.row(v);
+        for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
+            let wgt = s.value() as f64 - background;
+            sw += wgt;
+            su += wgt * u as f64;
+            sv += wgt * v as f64;
+        }
+    }
+    if sw <= 0.0 {
+        return None;
+    }
+    let centroid = Point2::new(su / sw, sv / sw);
+    // Second pass: covariance of the centroid and the intensity second moments.
+    let (mut cuu, mut cuv, mut cvv) = (0.0, 0.0, 0.0);
+    for v in cy0..cy1 {
+        let row = frame.row(v);
+        let dv = v as f64 - centroid.y;
+        for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
+            let du = u as f64 - centroid.x;
+            cuu += du * du;
+            cuv += du * dv;
+            cvv += dv * dv;
+            let wgt = (s.value() as f64 - background).max(0.0);
+            muu += wgt * du * du;
+            muv += wgt * du * dv;
+            mvv += wgt * dv * dv;
+            mw += wgt;
+        }
+    }
+    let noise_sigma = ctx.background.noise_sigma;
+    let k = noise_sigma * noise_sigma / (sw * sw);
+    let cov = Matrix2::new(cuu * k, cuv * k, cuv * k, cvv * k);
+    let moment_eccentricity = if mw > 0.0 {
+        let (a, b, c) = (muu / mw, muv / mw, mvv / mw);
+        let tr = a + c;
+        let disc = ((a - c) * (a - c) / 4.0 + b * b).sqrt();
+        let (l1, l2) = (tr / 2.0 + disc, (tr / 2.0 - disc).max(0.0));
+        if l1 > 0.0 {
+            (1.0 - l2 / l1).max(0.0).sqrt()
+        } else {
+            0.0
+        }
+    } else {
+        0.0
+    };
+
+    let fit_points: Vec<Point2<f64>> = match ctx.fit {
+        FitPoints::Boundary => contour.clone(),
+        FitPoints::AllPixels => runs
+            .iter()
+            .flat_map(|r| (r.u0..r.u1).map(move |u| Point2::new(u as f64, r.v as f64)))
+            .collect(),
+    };
+    let ellipse = ellipse::fit_ellipse(&fit_points);
+    let shape = ellipse.map(|e| {
+        let pc = ellipse::contour_length_px(&contour, &e.centre);
+        ShapeFigures {
+            algebraic_distance_px: e.mean_distance_px(&fit_points),
+            eccentricity: e.eccentricity(),
+            perimeter_ratio: if pc > 0.0 { e.perimeter_px() / pc } else { 0.0 },
+        }
+    });
+    Some(BlobStats {
+        area_px: area,
+        bbox,
+        centroid,
+        cov,
+        bbox_centre: Point2::new(
+            (u0 as f64 + u1 as f64 - 1.0) / 2.0,
+            (v0 as f64 + v1 as f64 - 1.0) / 2.0,
+        ),
+        ellipse,
+        shape,
+        moment_eccentricity,
+        background,
+        peak: peak as f64,
+        flux: sw,
+        noise_sigma,
+        touches_frame_edge,
+        touches_window_edge,
+    })
+}
+
+/// Every bright blob of `window` (clipped to the frame; `None` = the whole frame), with its
+/// centroid, covariance, ellipse and shape figures. Blobs are the 8-connected components of
+/// the pixels above the threshold ([`BlobConfig::threshold`], from the window's background
+/// and noise), kept when their area is within the configured bounds. Order: by first row, then
+/// column.
+pub fn extract_blobs<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: Option<&PixelWindow>,
+    config: &BlobConfig,
+) -> Vec<BlobStats> {
+    let full = frame.full_window();
+    let Some(w) = frame.clip(window.unwrap_or(&full)) else {
+        return Vec::new();
+    };
+    let background = estimate_background(frame, &w);
+    extract_blobs_with(frame, &w, config, background)
+}
+
+/// [`extract_blobs`] with a known background (one estimate shared by several windows).
+pub fn extract_blobs_with<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    config: &BlobConfig,
+    background: Background,
+) -> Vec<BlobStats> {
+    let Some(w) = frame.clip(window) else {
+        return Vec::new();
+    };
+    let level = threshold_level::<T>(&config.threshold, &background);
+    let runs = threshold_runs(frame, &w, level);
+    let ctx = MeasureContext {
+        window: &w,
+        background,
+        fit: FitPoints::Boundary,
+    };
+    components(&runs)
+        .iter()
+        .filter(|c| {
+            let area: u32 = c.iter().map(|r| r.u1 - r.u0).sum();
+            area >= config.min_area_px && area <= config.max_area_px
+        })
+        .filter_map(|c| measure(frame, c, &ctx))
+        .collect()
+}
+
+/// The centroid covariance of an intensity-weighted centroid c = Σ xᵢwᵢ / Σ wᵢ when each wᵢ
+/// carries independent noise of standard deviation σ: ∂c/∂wᵢ = (xᵢ − c)/W, so
+/// Cov(c) = σ²/W² · Σ (xᵢ − c)(xᵢ − c)ᵀ. Exposed for the calibration dots, which use the same
+/// model.
+pub fn centroid_covariance(offsets: &[(f64, f64)], flux: f64, noise_sigma: f64) -> Matrix2<f64> {
+    let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+    for &(du, dv) in offsets {
+        a += du * du;
+        b += du * dv;
+        c += dv * dv;
+    }
+    let k = noise_sigma * noise_sigma / (flux * flux);
+    Matrix2::new(a * k, b * k, b * k, c * k)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    fn frame_with(w: u32, h: u32, on: &[(u32, u32, u8)]) -> Vec<u8> {
+        let mut d = vec![10u8; (w * h) as usize];
+        for &(u, v, s) in on {
+            d[(v * w + u) as usize] = s;
+        }
+        d
+    }
+
+    #[test]
+    fn runs_join_diagonally_into_one_component() {
+        // An X of five pixels: 8-connected, one blob; and a separate pixel far away.
+        let px = [
+            (5, 5, 200),
+            (6, 6, 200),
+            (7, 7, 200),
+            (7, 5, 200),
+            (5, 7, 200),
+            (20, 3, 200),
+        ];
+        let d = frame_with(40, 12, &px);
+        let f = FrameView::new(40, 12, &d).unwrap();
+        let runs = threshold_runs(&f, &f.full_window(), 100);
+        let comps = components(&runs);
+        assert_eq!(comps.len(), 2);
+        let sizes: Vec<u32> = comps
+            .iter()
+            .map(|c| c.iter().map(|r| r.u1 - r.u0).sum())
+            .collect();
+        assert!(sizes.contains(&5) && sizes.contains(&1), "{sizes:?}");
+    }
+
+    #[test]
+    fn u_shape_merges_two_branches() {
+        let mut px = vec![];
+        for v in 2..8 {
+            px.push((3, v, 200));
+            px.push((8, v, 200));
+        }
+        for u in 3..=8 {
+            px.push((u, 8, 200));
+        }
+        let d = frame_with(12, 10, &px);
+        let f = FrameView::new(12, 10, &d).unwrap();
+        let comps = components(&threshold_runs(&f, &f.full_window(), 100));
+        assert_eq!(comps.len(), 1);
+    }
+
+    #[test]
+    fn prescan_finds_runs_across_chunk_boundaries_and_row_ends() {
+        let w = 100;
+        let px: Vec<_> = (28..40)
+            .map(|u| (u, 1, 255))
+            .chain([(99, 2, 255)])
+            .collect();
+        let d = frame_with(w, 4, &px);
+        let f = FrameView::new(w, 4, &d).unwrap();
+        let runs = threshold_runs(&f, &f.full_window(), 100);
+        assert_eq!(
+            runs,
+            vec![
+                Run {
+                    v: 1,
+                    u0: 28,
+                    u1: 40
+                },
+                Run {
+                    v: 2,
+                    u0: 99,
+                    u1: 100
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn background_and_noise_of_a_gradient_are_its_median_and_not_its_slope() {
+        // A horizontal ramp 0..199 with no noise: the noise estimate stays at the floor's
+        // order (differences are all 1), not the ramp's spread.
+        let (w, h) = (200u32, 50u32);
+        let d: Vec<u8> = (0..w * h).map(|i| (i % w) as u8).collect();
+        let f = FrameView::new(w, h, &d).unwrap();
+        let b = estimate_background(&f, &f.full_window());
+        assert!((b.level - 100.0).abs() < 3.0, "{b:?}");
+        assert!(b.noise_sigma < 1.5, "{b:?}");
+    }
+
+    #[test]
+    fn symmetric_blob_centroid_is_its_centre_and_covariance_scales_with_noise() {
+        // A plus-shaped blob centred on (10, 7).
+        let px = [
+            (10, 7, 250),
+            (9, 7, 150),
+            (11, 7, 150),
+            (10, 6, 150),
+            (10, 8, 150),
+        ];
+        let d = frame_with(30, 20, &px);
+        let f = FrameView::new(30, 20, &d).unwrap();
+        let cfg = BlobConfig {
+            threshold: Threshold::Fixed(100),
+            min_area_px: 1,
+            max_area_px: 100,
+        };
+        let blobs = extract_blobs(&f, None, &cfg);
+        assert_eq!(blobs.len(), 1);
+        let b = &blobs[0];
+        assert!((b.centroid - Point2::new(10.0, 7.0)).norm() < 1e-12);
+        assert_eq!(b.bbox_centre, Point2::new(10.0, 7.0));
+        assert_eq!(b.area_px, 5);
+        assert_eq!(b.background, 10.0);
+        assert!(b.cov[(0, 0)] > 0.0 && (b.cov[(0, 0)] - b.cov[(1, 1)]).abs() < 1e-15);
+        // σ = floor (noise-free frame); doubling σ would quadruple the covariance.
+        let expect = centroid_covariance(
+            // The 3×3 box grown by the 2 px margin: offsets −3..=3.
+            &(-3..=3)
+                .flat_map(|dv| (-3..=3).map(move |du| (du as f64, dv as f64)))
+                .collect::<Vec<_>>(),
+            b.flux,
+            b.noise_sigma,
+        );
+        assert!(
+            (b.cov - expect).norm() < 1e-12 * expect.norm(),
+            "{} vs {expect}",
+            b.cov
+        );
+    }
+}

@@ -1,0 +1,320 @@
+//! Grouping candidate discs into T beacons and telling whose they are (paper §3.3, last step,
+//! extended to several robots per frame).
+//!
+//! In the image (raw pixels, u right, v down): B–C–D collinear with C between B and D, at the
+//! design's ratio |BC|/|BD| (a ratio along a line survives the projection); A off that line and
+//! nearer to C than to B or D; the four discs alike in size and light. Seen from above (every
+//! camera of the building is above the beacon plane) a left turn on the floor is a turn with
+//! negative cross product in (u, v), so B (the robot's left, +y) is the bar end X with
+//! (A − C) × (X − C) < 0.
+//!
+//! With a calibrated camera the four centroids are back-projected onto each design's beacon
+//! plane (world z = the design's height, metres), and the metric T (stem, left and right arms,
+//! squareness) is matched against the registry: the best design within
+//! [`METRIC_ID_TOLERANCE_M`] names the robot. Without a camera the robot is known only when
+//! the registry holds a single design. Overlapping candidates (two robots side by side offer
+//! mixed T's) are resolved greedily by score, each disc used once.
+
+use nalgebra::{Point2, Point3, Vector2};
+use schemas::beacon::{BeaconDesign, BeaconRegistry, SAME_DESIGN_TOLERANCE_M, design_distance_m};
+use schemas::camera::Camera;
+
+use super::blobs::BlobStats;
+
+/// C may be this far from the line B–D, px, plus [`COLLINEAR_TOLERANCE_FRACTION`] of |BD|:
+/// centroids are good to ~0.05 px, lens distortion bends a 20 px bar by < 0.1 px.
+pub const COLLINEAR_TOLERANCE_PX: f64 = 0.6;
+/// Relative part of the collinearity tolerance.
+pub const COLLINEAR_TOLERANCE_FRACTION: f64 = 0.03;
+/// |BC|/|BD| may differ from the design's by this: perspective across a 12 cm bar seen from
+/// 3 m changes the ratio by < 2 %.
+pub const RATIO_TOLERANCE: f64 = 0.06;
+/// Largest ratio of area (or of light) between two discs of one beacon: identical LEDs at the
+/// same range; small discs' thresholded areas vary by up to ×2 with their sub-pixel phase.
+pub const MAX_SIZE_RATIO: f64 = 3.0;
+/// An arm may be at most this many times the longest design arm in disc diameters, times the
+/// blob's equivalent diameter: slack for a dim disc whose thresholded area is smaller than the
+/// disc (blur and threshold make it larger, which only helps).
+pub const ARM_LENGTH_SLACK: f64 = 2.0;
+/// With a camera, a T whose metric arms are within this of a design's (m) is that design:
+/// half of the registry's minimum separation between designs
+/// ([`schemas::beacon::MIN_DESIGN_SEPARATION_M`]).
+pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
+/// With a camera, a T further than this from every design (m) is a look-alike, not a beacon.
+pub const METRIC_REJECT_M: f64 = 0.015;
+/// At most this many neighbours of each C are considered as its A, B, D (nearest first).
+const MAX_NEIGHBOURS: usize = 12;
+
+/// A beacon found: indices into the candidate list for A, B, C, D.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeeMatch {
+    pub members: [usize; 4],
+    pub robot: Option<String>,
+    pub score: f64,
+    /// With a camera: the worst metric deviation from the matched design, m.
+    pub metric_residual_m: Option<f64>,
+}
+
+/// Arms of the registry's designs in disc diameters, and their bar ratios.
+struct DesignShapes {
+    max_arm_diameters: f64,
+    ratios: Vec<f64>,
+}
+
+impl DesignShapes {
+    fn new(registry: &BeaconRegistry) -> Self {
+        let mut max_arm_diameters: f64 = 0.0;
+        let mut ratios = Vec::new();
+        for d in &registry.designs {
+            let [stem, left, right] = d.arms_m();
+            max_arm_diameters =
+                max_arm_diameters.max(stem.max(left).max(right) / d.element_diameter_m);
+            ratios.push(left / (left + right));
+        }
+        DesignShapes {
+            max_arm_diameters,
+            ratios,
+        }
+    }
+}
+
+fn cross(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+/// Group `blobs` (already filtered to disc-like candidates; `points[i]` is blob i's chosen
+/// centroid) into T's. `camera` is used only if it has extrinsics.
+pub fn group_tees(
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    registry: &BeaconRegistry,
+    camera: Option<&Camera>,
+) -> Vec<TeeMatch> {
+    let n = blobs.len().min(points.len());
+    if n < 4 || registry.designs.is_empty() {
+        return Vec::new();
+    }
+    let shapes = DesignShapes::new(registry);
+    let camera = camera.filter(|c| c.camera_from_world.is_some());
+    let diam: Vec<f64> = blobs
+        .iter()
+        .map(BlobStats::equivalent_diameter_px)
+        .collect();
+    let mut candidates = Vec::new();
+    for c in 0..n {
+        let reach = shapes.max_arm_diameters * ARM_LENGTH_SLACK * diam[c];
+        let mut nbrs: Vec<(f64, usize)> = (0..n)
+            .filter(|&j| j != c)
+            .map(|j| ((points[j] - points[c]).norm(), j))
+            .filter(|&(d, j)| d <= reach && alike(&blobs[c], &blobs[j]))
+            .collect();
+        if nbrs.len() < 3 {
+            continue;
+        }
+        nbrs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        nbrs.truncate(MAX_NEIGHBOURS);
+        let pc = points[c];
+        for (ix, &(_, x)) in nbrs.iter().enumerate() {
+            for &(_, y) in &nbrs[ix + 1..] {
+                if !alike(&blobs[x], &blobs[y]) {
+                    continue;
+                }
+                let (px, py) = (points[x], points[y]);
+                let bar = py - px;
+                let bar_len = bar.norm();
+                if bar_len < 1e-9 {
+                    continue;
+                }
+                let dir = bar / bar_len;
+                let along = (pc - px).dot(&dir) / bar_len;
+                let off = cross(dir, pc - px).abs();
+                let col_tol = COLLINEAR_TOLERANCE_PX + COLLINEAR_TOLERANCE_FRACTION * bar_len;
+                if off > col_tol || !(0.0..=1.0).contains(&along) {
+                    continue;
+                }
+                for &(_, a) in &nbrs {
+                    if a == x
+                        || a == y
+                        || !alike(&blobs[a], &blobs[x])
+                        || !alike(&blobs[a], &blobs[y])
+                    {
+                        continue;
+                    }
+                    let pa = points[a];
+                    let stem = pa - pc;
+                    let a_off = cross(dir, pa - px).abs();
+                    if a_off < diam[a].max(diam[c]) {
+                        continue;
+                    }
+                    let dac = stem.norm();
+                    if dac >= (pa - px).norm() || dac >= (pa - py).norm() {
+                        continue;
+                    }
+                    // B is the bar end on the robot's left: negative image cross product.
+                    let (b, d) = if cross(stem, px - pc) < 0.0 {
+                        (x, y)
+                    } else {
+                        (y, x)
+                    };
+                    let t = (points[b] - pc).norm() / bar_len;
+                    let members = [a, b, c, d];
+                    if let Some(m) = score_candidate(
+                        members,
+                        t,
+                        off / col_tol,
+                        blobs,
+                        points,
+                        registry,
+                        &shapes,
+                        camera,
+                    ) {
+                        candidates.push(m);
+                    }
+                }
+            }
+        }
+    }
+    candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let mut used = vec![false; n];
+    let mut out = Vec::new();
+    for m in candidates {
+        if m.members.iter().any(|&i| used[i]) {
+            continue;
+        }
+        for &i in &m.members {
+            used[i] = true;
+        }
+        out.push(m);
+    }
+    out
+}
+
+/// Two discs of one beacon: similar area and similar light.
+fn alike(a: &BlobStats, b: &BlobStats) -> bool {
+    let ratio = |x: f64, y: f64| if x > y { x / y } else { y / x };
+    ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO
+        && a.flux > 0.0
+        && b.flux > 0.0
+        && ratio(a.flux, b.flux) <= MAX_SIZE_RATIO
+}
+
+#[allow(clippy::too_many_arguments)]
+fn score_candidate(
+    mut members: [usize; 4],
+    ratio: f64,
+    collinear_err: f64,
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    registry: &BeaconRegistry,
+    shapes: &DesignShapes,
+    camera: Option<&Camera>,
+) -> Option<TeeMatch> {
+    let ratio_err = shapes
+        .ratios
+        .iter()
+        .map(|r| (ratio - r).abs())
+        .fold(f64::INFINITY, f64::min)
+        / RATIO_TOLERANCE;
+    if ratio_err > 1.0 {
+        return None;
+    }
+    let areas = members.map(|i| blobs[i].area_px as f64);
+    let amax = areas.iter().cloned().fold(0.0, f64::max);
+    let amin = areas.iter().cloned().fold(f64::INFINITY, f64::min);
+    let size_err = (amax / amin).ln() / MAX_SIZE_RATIO.ln();
+    let mut err2 = collinear_err.powi(2) + ratio_err.powi(2) + size_err.powi(2);
+    let (robot, metric_residual_m) = match camera {
+        Some(cam) => {
+            let (design, residual, swapped) = metric_match(members, points, registry, cam)?;
+            if swapped {
+                members = [members[0], members[3], members[2], members[1]];
+            }
+            if residual > METRIC_REJECT_M {
+                return None;
+            }
+            err2 += (residual / METRIC_ID_TOLERANCE_M).powi(2);
+            let robot = (residual <= METRIC_ID_TOLERANCE_M)
+                .then(|| unique_robot(registry, design))
+                .flatten();
+            (robot, Some(residual))
+        }
+        None => {
+            let robot = match registry.designs.as_slice() {
+                [only] => Some(only.robot.clone()),
+                _ => None,
+            };
+            (robot, None)
+        }
+    };
+    Some(TeeMatch {
+        members,
+        robot,
+        score: (-0.5 * err2).exp(),
+        metric_residual_m,
+    })
+}
+
+/// The robot of `design` unless another robot shares its shape (then tracking must tell).
+fn unique_robot(registry: &BeaconRegistry, design: &BeaconDesign) -> Option<String> {
+    let sharing = registry
+        .designs
+        .iter()
+        .filter(|d| design_distance_m(d, design) <= SAME_DESIGN_TOLERANCE_M)
+        .count();
+    (sharing == 1).then(|| design.robot.clone())
+}
+
+/// Back-project the four centroids onto each design's plane and return the best design and its
+/// worst deviation (m): arms, C's distance from the bar line, A's offset from the
+/// perpendicular to the bar through C. `None` if a ray misses the plane.
+fn metric_match<'r>(
+    members: [usize; 4],
+    points: &[Point2<f64>],
+    registry: &'r BeaconRegistry,
+    camera: &Camera,
+) -> Option<(&'r BeaconDesign, f64, bool)> {
+    let mut rays = Vec::with_capacity(4);
+    for &i in &members {
+        rays.push(camera.pixel_to_ray(points[i]).ok()?);
+    }
+    let mut best: Option<(&BeaconDesign, f64, bool)> = None;
+    for design in &registry.designs {
+        let h = design.height_m();
+        let mut p = [Point3::origin(); 4];
+        for (k, ray) in rays.iter().enumerate() {
+            let dz = ray.direction.z;
+            if dz.abs() < 1e-9 {
+                return None;
+            }
+            let s = (h - ray.origin.z) / dz;
+            if s <= 0.0 {
+                return None;
+            }
+            p[k] = ray.origin + ray.direction.into_inner() * s;
+        }
+        let [a, mut b, c, mut d] = p;
+        // Left/right from the metric T itself (z up): B is on the left of C→A.
+        let swapped = (a - c).cross(&(b - c)).z < 0.0;
+        if swapped {
+            std::mem::swap(&mut b, &mut d);
+        }
+        let bar = d - b;
+        let bar_len = bar.norm();
+        if bar_len < 1e-9 {
+            return None;
+        }
+        let dir = bar / bar_len;
+        let c_off = ((c - b) - dir * (c - b).dot(&dir)).norm();
+        let a_skew = (a - c).dot(&dir).abs();
+        let arms = [(a - c).norm(), (b - c).norm(), (d - c).norm()];
+        let want = design.arms_m();
+        let mut residual = c_off.max(a_skew);
+        for k in 0..3 {
+            residual = residual.max((arms[k] - want[k]).abs());
+        }
+        if best.is_none_or(|(_, r, _)| residual < r) {
+            best = Some((design, residual, swapped));
+        }
+    }
+    best
+}
