@@ -1,0 +1,143 @@
+//! Consistency of the pose covariance on synthetic centroids: the normalized estimation error
+//! squared (NEES) of (x, y, yaw), averaged over noisy frames, is its degrees of freedom (3)
+//! when the covariance is honest. Centroids are the exact projections of the discs plus
+//! Gaussian noise of the stated σ, so this tests the fusion alone (no image, no detector).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use fleet::localize::{BeaconView, Centroid, Method, locate, wrap_angle};
+use nalgebra::{Point2, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use schemas::beacon::{BeaconDesign, t_design};
+use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+
+/// Cameras C1–C3 of the paper's §6 (positions), 768×576, ≈ 740 px focal length, aimed at the
+/// middle of the room.
+fn cameras() -> Vec<Camera> {
+    let d = Distortion {
+        k1: -0.25,
+        k2: 0.08,
+        p1: 0.0008,
+        p2: -0.0005,
+        k3: 0.0,
+    };
+    [
+        ("c1", [-1.8, 1.8, 2.6]),
+        ("c2", [1.1, -4.4, 2.6]),
+        ("c3", [4.8, -1.3, 2.5]),
+    ]
+    .iter()
+    .map(|(name, c)| {
+        let pose = look_at(
+            &Point3::new(c[0], c[1], c[2]),
+            &Point3::new(1.4, -0.8, 0.0),
+            &Vector3::z(),
+        )
+        .unwrap();
+        Camera::new(
+            *name,
+            768,
+            576,
+            Intrinsics {
+                fx: 740.0,
+                fy: 740.0,
+                cx: 383.5,
+                cy: 287.5,
+                distortion: d,
+            },
+        )
+        .with_pose(pose)
+    })
+    .collect()
+}
+
+fn world(design: &BeaconDesign, x: f64, y: f64, yaw: f64) -> [Point3<f64>; 4] {
+    let (s, c) = yaw.sin_cos();
+    design
+        .elements
+        .map(|e| Point3::new(x + c * e.x - s * e.y, y + s * e.x + c * e.y, e.z))
+}
+
+/// Mean NEES of (x, y, yaw) over `poses` × `frames`, with anisotropic per-disc noise.
+fn mean_nees(method: Method, n_cameras: usize, seed: u64) -> f64 {
+    let cams = cameras();
+    let design = t_design("r1", 0.10, 0.06, 0.30);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let unit = Normal::new(0.0, 1.0).unwrap();
+    let (poses, frames) = (12, 150);
+    let mut sum = 0.0;
+    let mut count = 0;
+    for _ in 0..poses {
+        let (x, y, yaw) = (
+            rng.random_range(0.0..2.8),
+            rng.random_range(-1.6..0.0),
+            rng.random_range(-3.1..3.1),
+        );
+        let truth = world(&design, x, y, yaw);
+        // Per camera and disc: σ between 0.03 and 0.1 px, a little anisotropic (what a detector
+        // reports for discs of different sizes).
+        let sigmas: Vec<[(f64, f64); 4]> = (0..n_cameras)
+            .map(|_| [(); 4].map(|_| (rng.random_range(0.03..0.1), rng.random_range(0.03..0.1))))
+            .collect();
+        for _ in 0..frames {
+            let views: Vec<BeaconView> = cams[..n_cameras]
+                .iter()
+                .zip(&sigmas)
+                .map(|(cam, s)| {
+                    let mut elements = [Centroid::isotropic(Point2::origin(), 1.0); 4];
+                    for k in 0..4 {
+                        let px = cam.project(&truth[k]).unwrap();
+                        let (su, sv) = s[k];
+                        elements[k] = Centroid {
+                            pixel: Point2::new(
+                                px.x + su * unit.sample(&mut rng),
+                                px.y + sv * unit.sample(&mut rng),
+                            ),
+                            cov_px2: nalgebra::Matrix2::new(su * su, 0.0, 0.0, sv * sv),
+                        };
+                    }
+                    BeaconView {
+                        camera: cam,
+                        elements,
+                    }
+                })
+                .collect();
+            let pose = locate(&design, &views, method).unwrap();
+            let e = Vector3::new(
+                pose.position_m.x - x,
+                pose.position_m.y - y,
+                wrap_angle(pose.yaw_rad - yaw),
+            );
+            sum += e.dot(&(pose.covariance.try_inverse().unwrap() * e));
+            count += 1;
+        }
+    }
+    sum / count as f64
+}
+
+/// NEES of 3 dof over 1800 frames: the mean has a standard error of √(6/1800) ≈ 0.06, so the
+/// [0.8, 1.25] × 3 band is more than 4σ wide on either side.
+fn assert_consistent(name: &str, nees: f64) {
+    println!("{name}: mean NEES {nees:.3} (dof 3)");
+    assert!(
+        (0.8 * 3.0..=1.25 * 3.0).contains(&nees),
+        "{name}: mean NEES {nees:.3}, expected 3 within [2.4, 3.75]"
+    );
+}
+
+#[test]
+fn default_method_covariance_is_consistent_with_two_and_three_cameras() {
+    assert_consistent("default, 2 cameras", mean_nees(Method::Default, 2, 1));
+    assert_consistent("default, 3 cameras", mean_nees(Method::Default, 3, 2));
+}
+
+#[test]
+fn paper_method_covariance_is_consistent() {
+    assert_consistent("paper, 2 cameras", mean_nees(Method::Paper, 2, 3));
+}
+
+#[test]
+fn plane_method_covariance_is_consistent_with_one_camera() {
+    assert_consistent("plane, 1 camera", mean_nees(Method::Plane, 1, 4));
+}
