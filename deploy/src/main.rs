@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod camera_cmd;
+mod status_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
 #[derive(Debug, Parser)]
@@ -23,6 +24,8 @@ enum Command {
     /// Camera files: check one.
     #[command(subcommand)]
     Camera(camera_cmd::CameraCommand),
+    /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
+    Status(status_cmd::StatusArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +33,7 @@ fn main() -> ExitCode {
     init_logging(cli.log.as_deref());
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
+        Command::Status(args) => block_on(status_cmd::run(args)),
     };
     match result {
         Ok(code) => code,
@@ -38,6 +42,15 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Run an async command on a multi-threaded runtime (Zenoh needs one).
+fn block_on<F: std::future::Future<Output = anyhow::Result<ExitCode>>>(f: F) -> anyhow::Result<ExitCode> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(f)
 }
 
 fn init_logging(filter: Option<&str>) {

@@ -104,6 +104,8 @@ impl Track {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GroupOutcome {
     pub stamp_ns: u64,
+    /// The group came after one of the same instant was already processed.
+    pub late: bool,
     /// Robots whose estimate the group updated.
     pub updated: Vec<String>,
     /// Robots whose vision pose was rejected (shape misfit, gating), with the reason.
@@ -302,6 +304,7 @@ impl Tracker {
     fn process(&mut self, group: Group, now_ns: u64) -> GroupOutcome {
         let mut out = GroupOutcome {
             stamp_ns: group.stamp_ns,
+            late: group.late,
             ..Default::default()
         };
         let ids: Vec<String> = self.robots.keys().cloned().collect();
@@ -603,8 +606,11 @@ mod tests {
         for k in 0..10 {
             outcomes.extend(feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.3], &mut rng));
         }
-        assert_eq!(outcomes.len(), 10, "one group per trigger");
-        assert!(outcomes.iter().all(|o| o.updated == ["r1"]), "{outcomes:?}");
+        // The first trigger is released as soon as the first camera reports (no camera was
+        // online before it); from then on, one group per trigger.
+        assert_eq!(outcomes.len(), 11);
+        assert!(outcomes[2..].iter().all(|o| o.updated == ["r1"]), "{outcomes:?}");
+        assert!(outcomes[1].late, "the second camera's first report is late");
         let e = t.estimate("r1").unwrap();
         assert!((e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3, "{e:?}");
         let p = &outcomes.last().unwrap().predictions[0];
@@ -624,6 +630,16 @@ mod tests {
             for k in 0..20 {
                 let stamp = 1_000_000_000 + k * PERIOD_NS;
                 let now = Now { clock_ns: stamp + 1_000_000, wall_ns: stamp + 1_000_000 };
+                // The robot drives straight along +x: both wheels cover the same distance.
+                let travelled = pose_at(k)[0] - pose_at(0)[0];
+                let odo = Odometry {
+                    robot: "r1".into(),
+                    seq: k + 1,
+                    stamp_ns: stamp,
+                    left_m: travelled,
+                    right_m: travelled,
+                };
+                t.on_odometry(&odo, now.clock_ns).unwrap();
                 for c in &cams {
                     let obs = observation(c, stamp, &[(&d, pose_at(k))], 0.05, &mut rng);
                     if Some(k) == delay_k && c.name == "c2" {
