@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod camera_cmd;
+mod locate_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
 #[derive(Debug, Parser)]
@@ -23,6 +24,9 @@ enum Command {
     /// Camera files: check one.
     #[command(subcommand)]
     Camera(camera_cmd::CameraCommand),
+    /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
+    /// views into each robot's pose (paper §4).
+    Locate(locate_cmd::LocateArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +34,7 @@ fn main() -> ExitCode {
     init_logging(cli.log.as_deref());
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
+        Command::Locate(args) => locate_cmd::run(args),
     };
     match result {
         Ok(code) => code,
