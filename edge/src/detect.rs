@@ -96,10 +96,10 @@ pub const PERIMETER_RATIO_RANGE: (f64, f64) = (0.8, 1.2);
 /// Below this area (px) the ellipse fit of a blob's boundary is dominated by pixelisation: the
 /// default method filters such blobs on their moment eccentricity only.
 pub const MIN_ELLIPSE_FILTER_AREA_PX: u32 = 20;
-/// Standard deviation of a bounding-box centre, px, used as the paper method's covariance:
-/// each box edge is quantised to a whole pixel, so the centre errs by up to ½ px, roughly
-/// uniform: σ = 0.5/√3 per axis, rounded up.
-pub const BOX_CENTRE_SIGMA_PX: f64 = 0.3;
+/// Standard deviation of a bounding-box centre per axis, px, used as the paper method's
+/// covariance. Measured by the accuracy benchmark (`edge/tests/detect_accuracy.rs`): the 2-D RMS
+/// error of box centres is 0.21–0.26 px for discs of 3–20 px, ≈ 0.17 px per axis.
+pub const BOX_CENTRE_SIGMA_PX: f64 = 0.17;
 
 /// Everything the detector can be told.
 #[derive(Debug, Clone, PartialEq)]

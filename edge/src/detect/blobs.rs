@@ -361,19 +361,9 @@ pub(crate) fn components(runs: &[Run]) -> Vec<Vec<Run>> {
     out
 }
 
-/// Which points the ellipse is fitted to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum FitPoints {
-    /// The blob's boundary pixels (blob pixels with a 4-neighbour outside it).
-    Boundary,
-    /// Every pixel of the object (the paper's edge points: the object is an edge ring).
-    AllPixels,
-}
-
 pub(crate) struct MeasureContext<'w> {
     pub window: &'w PixelWindow,
     pub background: Background,
-    pub fit: FitPoints,
 }
 
 /// Measure one component. `None` when it has no light above its local background.
@@ -381,6 +371,7 @@ pub(crate) fn measure<T: Sample>(
     frame: &FrameView<'_, T>,
     runs: &[Run],
     ctx: &MeasureContext<'_>,
+    others: &[Point2<f64>],
 ) -> Option<BlobStats> {
     let first = runs.first()?;
     let (mut u0, mut u1, mut v0, mut v1) = (first.u0, first.u1, first.v, first.v + 1);
@@ -484,9 +475,20 @@ pub(crate) fn measure<T: Sample>(
     let (cx1, cy1) = (bx1.min(fw as i64) as u32, by1.min(fh as i64) as u32);
     let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
     let (mut muu, mut muv, mut mvv, mut mw) = (0.0, 0.0, 0.0, 0.0);
+    // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
+    // tails of two close discs overlap; each keeps its side of the bisector).
+    let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
+    let mine = |u: usize, v: u32| {
+        let p = Point2::new(u as f64, v as f64);
+        let d = (p - own).norm_squared();
+        others.iter().all(|o| (p - o).norm_squared() >= d)
+    };
     for v in cy0..cy1 {
         let row = frame.row(v);
         for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
+            if !others.is_empty() && !mine(u, v) {
+                continue;
+            }
             let wgt = s.value() as f64 - background;
             sw += wgt;
             su += wgt * u as f64;
@@ -503,6 +505,9 @@ pub(crate) fn measure<T: Sample>(
         let row = frame.row(v);
         let dv = v as f64 - centroid.y;
         for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
+            if !others.is_empty() && !mine(u, v) {
+                continue;
+            }
             let du = u as f64 - centroid.x;
             cuu += du * du;
             cuv += du * dv;
@@ -531,18 +536,13 @@ pub(crate) fn measure<T: Sample>(
         0.0
     };
 
-    let fit_points: Vec<Point2<f64>> = match ctx.fit {
-        FitPoints::Boundary => contour.clone(),
-        FitPoints::AllPixels => runs
-            .iter()
-            .flat_map(|r| (r.u0..r.u1).map(move |u| Point2::new(u as f64, r.v as f64)))
-            .collect(),
-    };
-    let ellipse = ellipse::fit_ellipse(&fit_points);
+    // The ellipse is fitted to the contour: boundary pixels of the blob, holes filled.
+    let fit_points = &contour;
+    let ellipse = ellipse::fit_ellipse(fit_points);
     let shape = ellipse.map(|e| {
         let pc = ellipse::contour_length_px(&contour, &e.centre);
         ShapeFigures {
-            algebraic_distance_px: e.mean_distance_px(&fit_points),
+            algebraic_distance_px: e.mean_distance_px(fit_points),
             eccentricity: e.eccentricity(),
             perimeter_ratio: if pc > 0.0 { e.perimeter_px() / pc } else { 0.0 },
         }
@@ -566,6 +566,64 @@ pub(crate) fn measure<T: Sample>(
         touches_frame_edge,
         touches_window_edge,
     })
+}
+
+/// Measure the components whose area is within the configured bounds, each knowing the
+/// centres of its neighbours (components of at least the minimum area whose boxes come within
+/// the centroid margin of its own).
+pub(crate) fn measure_components<T: Sample>(
+    frame: &FrameView<'_, T>,
+    comps: &[Vec<Run>],
+    ctx: &MeasureContext<'_>,
+    config: &BlobConfig,
+) -> Vec<BlobStats> {
+    let boxes: Vec<(u32, [u32; 4], Point2<f64>)> = comps
+        .iter()
+        .filter_map(|c| {
+            let first = c.first()?;
+            let mut b = [first.u0, first.v, first.u1, first.v + 1];
+            let mut area = 0;
+            for r in c {
+                b = [
+                    b[0].min(r.u0),
+                    b[1].min(r.v),
+                    b[2].max(r.u1),
+                    b[3].max(r.v + 1),
+                ];
+                area += r.u1 - r.u0;
+            }
+            let centre = Point2::new(
+                (b[0] + b[2]) as f64 / 2.0 - 0.5,
+                (b[1] + b[3]) as f64 / 2.0 - 0.5,
+            );
+            Some((area, b, centre))
+        })
+        .collect();
+    let reach = 2 * CENTROID_MARGIN_PX + 2;
+    let mut out = Vec::new();
+    for (i, c) in comps.iter().enumerate() {
+        let (area, b, _) = boxes[i];
+        if area < config.min_area_px || area > config.max_area_px {
+            continue;
+        }
+        let others: Vec<Point2<f64>> = boxes
+            .iter()
+            .enumerate()
+            .filter(|&(j, (a, o, _))| {
+                j != i
+                    && *a >= config.min_area_px
+                    && o[0] < b[2] + reach
+                    && b[0] < o[2] + reach
+                    && o[1] < b[3] + reach
+                    && b[1] < o[3] + reach
+            })
+            .map(|(_, (_, _, centre))| *centre)
+            .collect();
+        if let Some(stats) = measure(frame, c, ctx, &others) {
+            out.push(stats);
+        }
+    }
+    out
 }
 
 /// Every bright blob of `window` (clipped to the frame; `None` = the whole frame), with its
@@ -601,16 +659,8 @@ pub fn extract_blobs_with<T: Sample>(
     let ctx = MeasureContext {
         window: &w,
         background,
-        fit: FitPoints::Boundary,
     };
-    components(&runs)
-        .iter()
-        .filter(|c| {
-            let area: u32 = c.iter().map(|r| r.u1 - r.u0).sum();
-            area >= config.min_area_px && area <= config.max_area_px
-        })
-        .filter_map(|c| measure(frame, c, &ctx))
-        .collect()
+    measure_components(frame, &components(&runs), &ctx, config)
 }
 
 /// The centroid covariance of an intensity-weighted centroid c = Σ xᵢwᵢ / Σ wᵢ when each wᵢ

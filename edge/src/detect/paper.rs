@@ -8,7 +8,7 @@
 
 use schemas::messages::PixelWindow;
 
-use super::blobs::{self, Background, BlobConfig, BlobStats, FitPoints, MeasureContext, Run};
+use super::blobs::{self, Background, BlobConfig, BlobStats, MeasureContext, Run};
 use super::frame::{FrameView, Sample};
 
 /// Bins of the magnitude histogram Otsu's method runs on.
@@ -87,7 +87,8 @@ pub fn otsu_threshold(values: &[f32]) -> Option<f32> {
 }
 
 /// The paper's segmentation of a window: Prewitt, Otsu, components of edge pixels with the
-/// area filter of `config`, each measured (ellipse fitted to all of its edge pixels).
+/// area filter of `config`, each measured (the ellipse is fitted to the object's contour: the
+/// boundary pixels of the edge ring with its hole filled).
 pub fn paper_blobs<T: Sample>(
     frame: &FrameView<'_, T>,
     window: &PixelWindow,
@@ -131,16 +132,8 @@ pub fn paper_blobs<T: Sample>(
     let ctx = MeasureContext {
         window: &w,
         background,
-        fit: FitPoints::AllPixels,
     };
-    blobs::components(&runs)
-        .iter()
-        .filter(|c| {
-            let area: u32 = c.iter().map(|r| r.u1 - r.u0).sum();
-            area >= config.min_area_px && area <= config.max_area_px
-        })
-        .filter_map(|c| blobs::measure(frame, c, &ctx))
-        .collect()
+    blobs::measure_components(frame, &blobs::components(&runs), &ctx, config)
 }
 
 #[cfg(test)]

@@ -2,8 +2,8 @@
 //! extended to several robots per frame).
 //!
 //! In the image (raw pixels, u right, v down): B–C–D collinear with C between B and D, at the
-//! design's ratio |BC|/|BD| (a ratio along a line survives the projection); A off that line and
-//! nearer to C than to B or D; the four discs alike in size and light. Seen from above (every
+//! design's ratio |BC|/|BD| (a ratio along a line survives the projection); A off that line, its
+//! foot on the line near the bar; the four discs alike in size and light. Seen from above (every
 //! camera of the building is above the beacon plane) a left turn on the floor is a turn with
 //! negative cross product in (u, v), so B (the robot's left, +y) is the bar end X with
 //! (A − C) × (X − C) < 0.
@@ -42,6 +42,9 @@ pub const ARM_LENGTH_SLACK: f64 = 2.0;
 pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
 /// With a camera, a T further than this from every design (m) is a look-alike, not a beacon.
 pub const METRIC_REJECT_M: f64 = 0.015;
+/// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
+/// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
+pub const A_FOOT_SLACK: f64 = 0.25;
 /// At most this many neighbours of each C are considered as its A, B, D (nearest first).
 const MAX_NEIGHBOURS: usize = 12;
 
@@ -146,8 +149,9 @@ pub fn group_tees(
                     if a_off < diam[a].max(diam[c]) {
                         continue;
                     }
-                    let dac = stem.norm();
-                    if dac >= (pa - px).norm() || dac >= (pa - py).norm() {
+                    // A's foot on the bar's line lies along the bar (a T, not an L).
+                    let foot = (pa - px).dot(&dir) / bar_len;
+                    if !(-A_FOOT_SLACK..=1.0 + A_FOOT_SLACK).contains(&foot) {
                         continue;
                     }
                     // B is the bar end on the robot's left: negative image cross product.

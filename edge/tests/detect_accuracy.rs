@@ -1,0 +1,196 @@
+//! The accuracy benchmark (BENCHMARKS.md, "Detection"): RMS centroid error against the true
+//! disc centre, per centroid method and disc size, at noise σ = 2 grey levels, with fixed seeds.
+//! Run `cargo test -p edge --test detect_accuracy -- --nocapture` to print the table.
+//! Also validates the covariance: normalised squared errors eᵀΣ⁻¹e/2 average ≈ 1.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod detect_common;
+
+use detect_common::{PxDisc, Rng, Scene, render};
+use edge::detect::{BlobStats, CentroidMethod, DetectConfig, FrameView, Method, segment};
+use nalgebra::Point2;
+
+const SIZES_PX: [f64; 7] = [3.0, 4.0, 5.0, 6.0, 8.0, 12.0, 20.0];
+const GRID: usize = 8;
+const FRAMES_PER_SIZE: u64 = 4;
+/// Disc level above the background: a bright LED that does not saturate (contrast 180).
+const LEVEL: f64 = 180.0;
+
+struct Row {
+    size: f64,
+    found: usize,
+    total: usize,
+    rms: [f64; 4],
+    nees: f64,
+}
+
+fn nearest<'a>(blobs: &'a [BlobStats], p: &Point2<f64>, reach: f64) -> Option<&'a BlobStats> {
+    blobs
+        .iter()
+        .filter(|b| (b.centroid - p).norm() < reach)
+        .min_by(|a, b| (a.centroid - p).norm().total_cmp(&(b.centroid - p).norm()))
+}
+
+fn run(size: f64, scene: &Scene) -> Row {
+    let spacing = (size * 2.5 + 12.0).ceil();
+    let dim = (spacing * GRID as f64 + spacing) as u32;
+    let default = DetectConfig::default();
+    let paper = DetectConfig::paper();
+    let methods = [
+        (&default, CentroidMethod::Intensity),
+        (&default, CentroidMethod::EllipseCentre),
+        (&default, CentroidMethod::BoxCentre),
+        (&paper, CentroidMethod::BoxCentre),
+    ];
+    let mut sq = [0.0; 4];
+    let mut n = [0usize; 4];
+    let (mut nees, mut nees_n) = (0.0, 0usize);
+    let mut total = 0;
+    for frame_no in 0..FRAMES_PER_SIZE {
+        let mut rng = Rng::new(1000 * size as u64 + frame_no);
+        let discs: Vec<PxDisc> = (0..GRID * GRID)
+            .map(|i| {
+                let (gx, gy) = ((i % GRID) as f64, (i / GRID) as f64);
+                PxDisc::round(
+                    spacing * (gx + 1.0) + rng.range(-0.5, 0.5),
+                    spacing * (gy + 1.0) + rng.range(-0.5, 0.5),
+                    size,
+                    LEVEL,
+                )
+            })
+            .collect();
+        total += discs.len();
+        let data = render(dim, dim, &discs, scene, 7 + frame_no);
+        let frame = FrameView::new(dim, dim, &data).unwrap();
+        let blob_sets: Vec<Vec<BlobStats>> = [&default, &paper]
+            .iter()
+            .map(|c| {
+                segment(&frame, &[], c)
+                    .0
+                    .into_iter()
+                    .filter(|b| c.is_disc(b))
+                    .collect()
+            })
+            .collect();
+        for d in &discs {
+            for (k, (cfg, cm)) in methods.iter().enumerate() {
+                let set = if cfg.method == Method::Paper {
+                    &blob_sets[1]
+                } else {
+                    &blob_sets[0]
+                };
+                let Some(b) = nearest(set, &d.centre, size / 2.0 + 1.5) else {
+                    continue;
+                };
+                let c = DetectConfig {
+                    centroid: Some(*cm),
+                    ..(*cfg).clone()
+                };
+                let e = c.element_of(b);
+                let err = e.centroid - d.centre;
+                sq[k] += err.norm_squared();
+                n[k] += 1;
+                if k == 0 {
+                    let inv = e.cov.try_inverse().unwrap();
+                    nees += (err.transpose() * inv * err)[(0, 0)] / 2.0;
+                    nees_n += 1;
+                }
+            }
+        }
+    }
+    Row {
+        size,
+        found: n[0],
+        total,
+        rms: std::array::from_fn(|k| {
+            if n[k] > 0 {
+                (sq[k] / n[k] as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        }),
+        nees: nees / nees_n.max(1) as f64,
+    }
+}
+
+fn table(scene: &Scene) -> Vec<Row> {
+    SIZES_PX.iter().map(|&s| run(s, scene)).collect()
+}
+
+fn print(title: &str, rows: &[Row]) {
+    println!("\n{title}");
+    println!(
+        "| disc px | found | intensity (default) | ellipse centre | box centre | paper (Prewitt+Otsu, box) | mean eᵀΣ⁻¹e/2 |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for r in rows {
+        println!(
+            "| {} | {}/{} | {:.4} | {:.4} | {:.4} | {:.4} | {:.2} |",
+            r.size, r.found, r.total, r.rms[0], r.rms[1], r.rms[2], r.rms[3], r.nees
+        );
+    }
+}
+
+#[test]
+fn intensity_centroid_is_within_five_hundredths_of_a_pixel_at_noise_two() {
+    let scene = Scene {
+        ambient: 20.0,
+        blur_sigma: 0.8,
+        noise_sigma: 2.0,
+        gradient_per_px: 0.0,
+    };
+    let rows = table(&scene);
+    print(
+        "RMS centroid error, px (noise σ = 2, blur σ = 0.8 px, contrast 180)",
+        &rows,
+    );
+    for r in &rows {
+        assert_eq!(r.found, r.total, "size {}: missed discs", r.size);
+        if r.size >= 4.0 {
+            assert!(
+                r.rms[0] <= 0.05,
+                "size {}: intensity RMS {}",
+                r.size,
+                r.rms[0]
+            );
+            // The default is the best of the methods measured.
+            for k in 1..4 {
+                assert!(
+                    r.rms[0] <= r.rms[k],
+                    "size {}: method {k} beats the default",
+                    r.size
+                );
+            }
+            assert!(
+                (0.6..1.6).contains(&r.nees),
+                "size {}: covariance off, NEES {}",
+                r.size,
+                r.nees
+            );
+        }
+    }
+}
+
+#[test]
+fn covariance_tracks_the_noise_level() {
+    // At σ = 4 the errors double and the covariance follows: NEES stays near 1.
+    let scene = Scene {
+        ambient: 40.0,
+        blur_sigma: 1.2,
+        noise_sigma: 4.0,
+        gradient_per_px: 0.0,
+    };
+    let rows: Vec<Row> = [4.0, 8.0].iter().map(|&s| run(s, &scene)).collect();
+    print(
+        "RMS centroid error, px (noise σ = 4, blur σ = 1.2 px, contrast 180)",
+        &rows,
+    );
+    for r in &rows {
+        assert!(
+            (0.6..1.6).contains(&r.nees),
+            "size {}: NEES {}",
+            r.size,
+            r.nees
+        );
+    }
+}

@@ -1,0 +1,343 @@
+//! A small pixel-space renderer for the detection tests and benchmark: elliptical luminous
+//! discs with exact area coverage (supersampled), Gaussian blur, ambient light, noise and
+//! quantisation to 8 bits. Pixels (u, v), OpenCV convention (pixel centres at integers).
+//! The disc positions are the truth the detector is measured against.
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use nalgebra::{Matrix2, Point2, Point3};
+use schemas::beacon::BeaconDesign;
+use schemas::camera::Camera;
+
+/// Samples per pixel along each axis for the coverage.
+pub const SUPERSAMPLE: usize = 8;
+
+/// An elliptical disc in the image: centre, semi-axes, angle of `semi_a` from +u, level above
+/// the background of a fully covered pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PxDisc {
+    pub centre: Point2<f64>,
+    pub semi_a: f64,
+    pub semi_b: f64,
+    pub angle: f64,
+    pub level: f64,
+}
+
+impl PxDisc {
+    pub fn round(u: f64, v: f64, diameter: f64, level: f64) -> Self {
+        PxDisc {
+            centre: Point2::new(u, v),
+            semi_a: diameter / 2.0,
+            semi_b: diameter / 2.0,
+            angle: 0.0,
+            level,
+        }
+    }
+}
+
+/// Lighting and sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scene {
+    pub ambient: f64,
+    pub blur_sigma: f64,
+    pub noise_sigma: f64,
+    /// Horizontal ambient gradient, grey levels per pixel (sunlight across the room).
+    pub gradient_per_px: f64,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            ambient: 20.0,
+            blur_sigma: 0.8,
+            noise_sigma: 2.0,
+            gradient_per_px: 0.0,
+        }
+    }
+}
+
+/// A reproducible fast generator (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// The noise-free signal (grey levels above ambient) of `discs`, blurred.
+pub fn signal(width: u32, height: u32, discs: &[PxDisc], blur_sigma: f64) -> Vec<f32> {
+    signal_ss(width, height, discs, blur_sigma, SUPERSAMPLE)
+}
+
+/// [`signal`] with `ss × ss` coverage samples per pixel.
+pub fn signal_ss(
+    width: u32,
+    height: u32,
+    discs: &[PxDisc],
+    blur_sigma: f64,
+    ss: usize,
+) -> Vec<f32> {
+    let (w, h) = (width as usize, height as usize);
+    let mut out = vec![0f32; w * h];
+    let kr = (4.0 * blur_sigma).ceil() as i64;
+    let kernel: Vec<f64> = if blur_sigma > 0.0 {
+        // The Gaussian integrated over each pixel (erf differences), normalised.
+        let cdf = |x: f64| 0.5 * (1.0 + erf(x / (blur_sigma * std::f64::consts::SQRT_2)));
+        let k: Vec<f64> = (-kr..=kr)
+            .map(|i| cdf(i as f64 + 0.5) - cdf(i as f64 - 0.5))
+            .collect();
+        let s: f64 = k.iter().sum();
+        k.iter().map(|x| x / s).collect()
+    } else {
+        vec![1.0]
+    };
+    let kr = (kernel.len() as i64 - 1) / 2;
+    for d in discs {
+        let ext = d.semi_a.max(d.semi_b) + 1.0;
+        let (u0, u1) = (
+            (d.centre.x - ext).floor() as i64,
+            (d.centre.x + ext).ceil() as i64,
+        );
+        let (v0, v1) = (
+            (d.centre.y - ext).floor() as i64,
+            (d.centre.y + ext).ceil() as i64,
+        );
+        let (pw, ph) = ((u1 - u0 + 1) as usize, (v1 - v0 + 1) as usize);
+        let mut cov = vec![0f64; pw * ph];
+        let (s, c) = d.angle.sin_cos();
+        let n = ss;
+        for y in 0..ph {
+            for x in 0..pw {
+                let mut inside = 0;
+                for sy in 0..n {
+                    for sx in 0..n {
+                        let pu = (u0 + x as i64) as f64 - 0.5 + (sx as f64 + 0.5) / n as f64;
+                        let pv = (v0 + y as i64) as f64 - 0.5 + (sy as f64 + 0.5) / n as f64;
+                        let (du, dv) = (pu - d.centre.x, pv - d.centre.y);
+                        let a = (c * du + s * dv) / d.semi_a;
+                        let b = (-s * du + c * dv) / d.semi_b;
+                        if a * a + b * b <= 1.0 {
+                            inside += 1;
+                        }
+                    }
+                }
+                cov[y * pw + x] = inside as f64 / (n * n) as f64 * d.level;
+            }
+        }
+        // Separable blur of the patch, padded by the kernel radius.
+        let (bw, bh) = (pw + 2 * kr as usize, ph + 2 * kr as usize);
+        let mut tmp = vec![0f64; bw * ph];
+        for y in 0..ph {
+            for x in 0..pw {
+                let v = cov[y * pw + x];
+                if v == 0.0 {
+                    continue;
+                }
+                for (k, kv) in kernel.iter().enumerate() {
+                    tmp[y * bw + x + k] += v * kv;
+                }
+            }
+        }
+        let mut blurred = vec![0f64; bw * bh];
+        for y in 0..ph {
+            for x in 0..bw {
+                let v = tmp[y * bw + x];
+                if v == 0.0 {
+                    continue;
+                }
+                for (k, kv) in kernel.iter().enumerate() {
+                    blurred[(y + k) * bw + x] += v * kv;
+                }
+            }
+        }
+        for y in 0..bh {
+            let v = v0 - kr + y as i64;
+            if v < 0 || v >= h as i64 {
+                continue;
+            }
+            for x in 0..bw {
+                let u = u0 - kr + x as i64;
+                if u < 0 || u >= w as i64 {
+                    continue;
+                }
+                out[v as usize * w + u as usize] += blurred[y * bw + x] as f32;
+            }
+        }
+    }
+    out
+}
+
+/// A table of standard normal deviates, reused with random offsets so that many frames cost
+/// little to make.
+pub struct NoiseTable(Vec<f32>);
+
+impl NoiseTable {
+    pub fn new(seed: u64) -> Self {
+        let mut rng = Rng::new(seed);
+        NoiseTable((0..1 << 18).map(|_| rng.normal() as f32).collect())
+    }
+}
+
+/// Ambient + gradient + signal + noise, rounded and clipped to 8 bits.
+pub fn quantise(
+    width: u32,
+    signal: &[f32],
+    scene: &Scene,
+    noise: &NoiseTable,
+    seed: u64,
+) -> Vec<u8> {
+    let mut rng = Rng::new(seed);
+    let n = noise.0.len();
+    let mut start = (rng.next_u64() as usize) % n;
+    let stride = 1 + (rng.next_u64() as usize % 7) * 2;
+    signal
+        .iter()
+        .enumerate()
+        .map(|(i, &s)| {
+            start = (start + stride) % n;
+            let u = (i % width as usize) as f64;
+            let v = scene.ambient
+                + scene.gradient_per_px * u
+                + s as f64
+                + scene.noise_sigma * noise.0[start] as f64;
+            v.round().clamp(0.0, 255.0) as u8
+        })
+        .collect()
+}
+
+/// One 8-bit frame of `discs`.
+pub fn render(width: u32, height: u32, discs: &[PxDisc], scene: &Scene, seed: u64) -> Vec<u8> {
+    let noise = NoiseTable::new(seed ^ 0xABCD);
+    let s = signal(width, height, discs, scene.blur_sigma);
+    quantise(width, &s, scene, &noise, seed)
+}
+
+/// The discs of a beacon at pose (x, y, yaw) seen by `camera`: each disc's image is the affine
+/// image (local Jacobian of the projection) of the horizontal disc, centred on its projected
+/// centre, which is the truth.
+pub fn beacon_px_discs(
+    camera: &Camera,
+    design: &BeaconDesign,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    level: f64,
+) -> [PxDisc; 4] {
+    let (s, c) = yaw.sin_cos();
+    design.elements.map(|e| {
+        let p = Point3::new(x + c * e.x - s * e.y, y + s * e.x + c * e.y, e.z);
+        let (px, j) = camera.project_with_jacobian(&p).unwrap();
+        // Image of the unit circle of the horizontal plane: J2·(cos, sin).
+        let j2 = Matrix2::new(j[(0, 0)], j[(0, 1)], j[(1, 0)], j[(1, 1)]);
+        let svd = j2.svd(true, false);
+        let u = svd.u.unwrap();
+        let r = design.element_diameter_m / 2.0;
+        PxDisc {
+            centre: px,
+            semi_a: r * svd.singular_values[0],
+            semi_b: r * svd.singular_values[1],
+            angle: u[(1, 0)].atan2(u[(0, 0)]),
+            level,
+        }
+    })
+}
+
+/// A wall camera of the paper's kind: 768×576, f = 740 px, at `centre` looking at `target`.
+pub fn wall_camera(centre: Point3<f64>, target: Point3<f64>) -> Camera {
+    use schemas::camera::{Distortion, Intrinsics, look_at};
+    let intr = Intrinsics {
+        fx: 740.0,
+        fy: 740.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion: Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0]),
+    };
+    let pose = look_at(&centre, &target, &nalgebra::Vector3::z()).unwrap();
+    Camera::new("c1", 768, 576, intr).with_pose(pose)
+}
+
+/// Spots of the kinds that fool detectors: round lamps of any size and brightness, elongated
+/// reflections, and a sun spot cut into pieces by a window frame (stripes of a large disc).
+pub fn random_spots(rng: &mut Rng, width: u32, height: u32, count: usize) -> Vec<PxDisc> {
+    let mut out = Vec::new();
+    for _ in 0..count {
+        let u = rng.range(0.0, width as f64);
+        let v = rng.range(0.0, height as f64);
+        match (rng.uniform() * 3.0) as u32 {
+            0 => {
+                let d = rng.range(2.0, 30.0);
+                out.push(PxDisc::round(u, v, d, rng.range(40.0, 260.0)));
+            }
+            1 => {
+                let a = rng.range(3.0, 20.0);
+                out.push(PxDisc {
+                    centre: Point2::new(u, v),
+                    semi_a: a,
+                    semi_b: a * rng.range(0.1, 0.4),
+                    angle: rng.range(0.0, std::f64::consts::PI),
+                    level: rng.range(40.0, 260.0),
+                });
+            }
+            _ => {
+                // A sun spot cut by bars: a row of short fat pieces.
+                let pieces = 2 + (rng.uniform() * 4.0) as usize;
+                let step = rng.range(4.0, 9.0);
+                let level = rng.range(100.0, 260.0);
+                let angle = rng.range(0.0, std::f64::consts::PI);
+                for k in 0..pieces {
+                    out.push(PxDisc {
+                        centre: Point2::new(
+                            u + k as f64 * step * angle.cos(),
+                            v + k as f64 * step * angle.sin(),
+                        ),
+                        semi_a: step * 0.3,
+                        semi_b: rng.range(4.0, 12.0),
+                        angle,
+                        level,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+fn erf(x: f64) -> f64 {
+    // Abramowitz & Stegun 7.1.26 is too coarse for exact blur; use a series/continued fraction
+    // via the complementary error function of Numerical Recipes (erfc, rel. error < 1.2e-7).
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 { 1.0 - r } else { r - 1.0 }
+}

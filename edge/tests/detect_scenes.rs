@@ -1,0 +1,229 @@
+//! Detection on rendered frames: several robots, a robot cut by the border, an empty frame,
+//! the lighting of the paper's Fig. 17, 16-bit frames, windows of interest, the paper's method.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
+
+mod detect_common;
+
+use detect_common::{PxDisc, Scene, beacon_px_discs, render, wall_camera};
+use edge::detect::{
+    DetectConfig, DetectionResult, FrameView, PosePrediction, detect_beacons, window_of_interest,
+};
+use nalgebra::{Matrix3, Point2, Point3};
+use schemas::beacon::{BeaconRegistry, t_design};
+use schemas::camera::Camera;
+
+const LEVEL: f64 = 230.0;
+
+/// Each robot's id and the true image centres of its A, B, C, D.
+type Truth = Vec<(String, [Point2<f64>; 4])>;
+
+fn registry() -> BeaconRegistry {
+    BeaconRegistry {
+        designs: vec![
+            t_design("r1", 0.10, 0.06, 0.30),
+            t_design("r2", 0.14, 0.06, 0.30),
+            t_design("r3", 0.10, 0.09, 0.30),
+        ],
+    }
+}
+
+fn camera() -> Camera {
+    wall_camera(Point3::new(0.0, 0.0, 2.5), Point3::new(2.5, 0.0, 0.3))
+}
+
+/// Robots (id, x, y, yaw) rendered into one frame; returns the frame and the true centres.
+fn scene(robots: &[(&str, f64, f64, f64)], sc: &Scene, seed: u64) -> (Vec<u8>, Truth) {
+    let cam = camera();
+    let reg = registry();
+    let mut discs: Vec<PxDisc> = Vec::new();
+    let mut truth = Vec::new();
+    for &(id, x, y, yaw) in robots {
+        let d = beacon_px_discs(&cam, reg.get(id).unwrap(), x, y, yaw, LEVEL);
+        truth.push((id.to_string(), d.map(|p| p.centre)));
+        discs.extend(d);
+    }
+    (render(cam.width, cam.height, &discs, sc, seed), truth)
+}
+
+fn detect(frame: &[u8], cam: Option<&Camera>, config: &DetectConfig) -> DetectionResult {
+    let f = FrameView::new(768, 576, frame).unwrap();
+    detect_beacons(&f, &registry(), cam, &[], config).unwrap()
+}
+
+/// Every true beacon found once, with the right robot, its elements in order within `tol` px.
+fn assert_found(result: &DetectionResult, truth: &[(String, [Point2<f64>; 4])], tol: f64) {
+    assert_eq!(result.beacons.len(), truth.len(), "{:#?}", result.beacons);
+    for (id, centres) in truth {
+        let b = result
+            .beacons
+            .iter()
+            .find(|b| b.robot.as_deref() == Some(id.as_str()))
+            .unwrap_or_else(|| panic!("robot {id} not found in {:#?}", result.beacons));
+        for k in 0..4 {
+            let err = (b.elements[k].centroid - centres[k]).norm();
+            assert!(err < tol, "{id} element {k}: error {err} px");
+        }
+        assert!(b.score > 0.0 && b.score <= 1.0);
+    }
+}
+
+#[test]
+fn finds_and_names_three_robots_with_a_calibrated_camera() {
+    let robots = [
+        ("r1", 2.5, 0.0, 0.3),
+        ("r2", 3.0, 0.8, 2.0),
+        ("r3", 2.0, -0.7, -1.2),
+    ];
+    let (frame, truth) = scene(&robots, &Scene::default(), 1);
+    let cam = camera();
+    let r = detect(&frame, Some(&cam), &DetectConfig::default());
+    assert_found(&r, &truth, 0.15);
+    for b in &r.beacons {
+        assert!(b.metric_residual_m.unwrap() < 0.0075);
+    }
+}
+
+#[test]
+fn two_robots_side_by_side_are_not_mixed_up() {
+    // Bars 12 cm and 18 cm; centres 25 cm apart: discs of both T's are in each other's reach.
+    let robots = [("r1", 2.5, 0.0, 0.0), ("r3", 2.5, 0.25, 0.0)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 2);
+    let cam = camera();
+    let r = detect(&frame, Some(&cam), &DetectConfig::default());
+    assert_found(&r, &truth, 0.15);
+}
+
+#[test]
+fn without_a_camera_the_robot_is_named_only_by_a_single_design_registry() {
+    let robots = [("r1", 2.5, 0.0, 0.7)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 3);
+    let r = detect(&frame, None, &DetectConfig::default());
+    assert_eq!(r.beacons.len(), 1);
+    assert_eq!(
+        r.beacons[0].robot, None,
+        "three designs: no id without a camera"
+    );
+    for k in 0..4 {
+        assert!((r.beacons[0].elements[k].centroid - truth[0].1[k]).norm() < 0.15);
+    }
+    let single = BeaconRegistry {
+        designs: vec![t_design("r1", 0.10, 0.06, 0.30)],
+    };
+    let f = FrameView::new(768, 576, &frame).unwrap();
+    let r = detect_beacons(&f, &single, None, &[], &DetectConfig::default()).unwrap();
+    assert_eq!(r.beacons.len(), 1);
+    assert_eq!(r.beacons[0].robot.as_deref(), Some("r1"));
+}
+
+#[test]
+fn empty_frame_gives_no_beacon_and_no_blob() {
+    let frame = render(768, 576, &[], &Scene::default(), 4);
+    let r = detect(&frame, Some(&camera()), &DetectConfig::default());
+    assert!(r.beacons.is_empty());
+    assert!(r.blobs.is_empty(), "{:?}", r.blobs);
+}
+
+#[test]
+fn robot_cut_by_the_image_border_is_not_reported_as_a_full_beacon() {
+    let cam = camera();
+    let reg = registry();
+    // Find a pose whose element D sits exactly on the left border (u ≈ 0).
+    let mut discs = beacon_px_discs(&cam, reg.get("r1").unwrap(), 2.5, 0.0, 0.0, LEVEL);
+    let shift = -discs[3].centre.x;
+    for d in &mut discs {
+        d.centre.x += shift;
+    }
+    let frame = render(768, 576, &discs, &Scene::default(), 5);
+    let r = detect(&frame, None, &DetectConfig::default());
+    assert!(r.beacons.is_empty(), "{:#?}", r.beacons);
+}
+
+#[test]
+fn a_beacon_found_in_a_window_of_interest_from_its_prediction() {
+    let cam = camera();
+    let reg = registry();
+    let robots = [("r1", 2.5, 0.0, 0.3), ("r2", 3.0, 0.8, 2.0)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 6);
+    let pred = PosePrediction {
+        x_m: 2.52,
+        y_m: -0.01,
+        yaw_rad: 0.32,
+        cov: Matrix3::from_diagonal(&nalgebra::Vector3::new(
+            0.02f64.powi(2),
+            0.02f64.powi(2),
+            0.05f64.powi(2),
+        )),
+    };
+    let w = window_of_interest(&cam, reg.get("r1").unwrap(), &pred, 3.0, 0)
+        .unwrap()
+        .unwrap();
+    let area = (w.u_max_px - w.u_min_px) * (w.v_max_px - w.v_min_px);
+    assert!(area < 768 * 576 / 20, "window {w:?} is not small");
+    let f = FrameView::new(768, 576, &frame).unwrap();
+    let r = detect_beacons(&f, &reg, Some(&cam), &[w], &DetectConfig::default()).unwrap();
+    assert_found(&r, &truth[..1], 0.15);
+    // Grown ×2 per miss, up to the whole frame.
+    let w1 = window_of_interest(&cam, reg.get("r1").unwrap(), &pred, 3.0, 1)
+        .unwrap()
+        .unwrap();
+    let (a0, a1) = (
+        (w.u_max_px - w.u_min_px) as f64,
+        (w1.u_max_px - w1.u_min_px) as f64,
+    );
+    assert!(
+        a1 > 1.8 * a0 || w1.u_min_px == 0 || w1.u_max_px == 768,
+        "{w:?} → {w1:?}"
+    );
+    let wall = window_of_interest(&cam, reg.get("r1").unwrap(), &pred, 3.0, 12)
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        (wall.u_min_px, wall.v_min_px, wall.u_max_px, wall.v_max_px),
+        (0, 0, 768, 576)
+    );
+}
+
+#[test]
+fn window_of_a_robot_behind_the_camera_is_none() {
+    let cam = camera();
+    let pred = PosePrediction {
+        x_m: -3.0,
+        y_m: 0.0,
+        yaw_rad: 0.0,
+        cov: Matrix3::identity() * 1e-4,
+    };
+    assert_eq!(
+        window_of_interest(&cam, &t_design("r1", 0.1, 0.06, 0.3), &pred, 3.0, 0).unwrap(),
+        None
+    );
+    let no_pose = Camera::new("c0", 768, 576, cam.intrinsics);
+    assert!(window_of_interest(&no_pose, &t_design("r1", 0.1, 0.06, 0.3), &pred, 3.0, 0).is_err());
+}
+
+#[test]
+fn the_paper_method_finds_the_robots_too() {
+    let robots = [("r1", 2.0, 0.0, 0.3), ("r2", 2.4, 0.6, 2.0)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 7);
+    let cam = camera();
+    let r = detect(&frame, Some(&cam), &DetectConfig::paper());
+    assert_found(&r, &truth, 0.6);
+}
+
+#[test]
+fn a_camera_of_another_size_is_refused_naming_both_sizes() {
+    let frame = vec![0u8; 640 * 480];
+    let f = FrameView::new(640, 480, &frame).unwrap();
+    let err = detect_beacons(
+        &f,
+        &registry(),
+        Some(&camera()),
+        &[],
+        &DetectConfig::default(),
+    )
+    .unwrap_err();
+    let s = err.to_string();
+    assert!(
+        s.contains("640×480") && s.contains("768×576") && s.contains("c1"),
+        "{s}"
+    );
+}
