@@ -229,6 +229,56 @@ mod tests {
     }
 
     #[test]
+    fn eq_29_as_printed_is_less_accurate_than_the_minimum_of_eq_27() {
+        // Eq. 29 as printed weights each closest point by its own variance; the minimiser of
+        // eq. 27 (what triangulate_paper computes) weights by the other's. With one camera five
+        // times noisier than the other, the printed form errs more.
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let cams = paper_cameras();
+        let p = Point3::new(1.5, -1.2, 0.3);
+        let sigmas = [0.05, 0.25];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(29);
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let (mut ours, mut printed) = (0.0, 0.0);
+        let n = 500;
+        for _ in 0..n {
+            let v: Vec<PointView> = (0..2)
+                .map(|k| {
+                    let px = cams[k].project(&p).unwrap();
+                    let s = sigmas[k];
+                    PointView {
+                        camera: &cams[k],
+                        centroid: Centroid::isotropic(
+                            Point2::new(
+                                px.x + s * unit.sample(&mut rng),
+                                px.y + s * unit.sample(&mut rng),
+                            ),
+                            s,
+                        ),
+                    }
+                })
+                .collect();
+            let r = triangulate_paper(&v[0], &v[1]).unwrap();
+            let [pi, pj] = r.closest;
+            let [ci, cj] = r.closest_cov_m2;
+            let eq29 = Point3::from(Vector3::from_fn(|a, _| {
+                (ci[(a, a)] * pi[a] + cj[(a, a)] * pj[a]) / (ci[(a, a)] + cj[(a, a)])
+            }));
+            ours += (r.estimate.point - p).norm_squared();
+            printed += (eq29 - p).norm_squared();
+        }
+        let (ours, printed) = ((ours / n as f64).sqrt(), (printed / n as f64).sqrt());
+        println!(
+            "RMS error: eq. 27 minimised {:.4} mm, eq. 29 as printed {:.4} mm",
+            ours * 1e3,
+            printed * 1e3
+        );
+        // 500 draws: each RMS is good to about 3 %, so a 10 % margin is over 3σ.
+        assert!(printed > 1.1 * ours, "{printed} vs {ours}");
+    }
+
+    #[test]
     fn weights_the_better_camera_more() {
         // Camera 0 ten times more precise: the fused point lies next to its closest point.
         let cams = paper_cameras();
