@@ -625,10 +625,14 @@ impl RobotEkf {
                 what: "odometry wheel distance",
             });
         }
-        let dup = self.history.iter().any(|e| match e.event {
-            Event::Odometry(o) => o == reading,
-            Event::Vision(_) => false,
-        });
+        let first = self
+            .history
+            .partition_point(|e| e.event.stamp_ns() < reading.stamp_ns);
+        let dup = self
+            .history
+            .range(first..)
+            .take_while(|e| e.event.stamp_ns() == reading.stamp_ns)
+            .any(|e| e.event == Event::Odometry(reading));
         if dup {
             return Ok(OdometryOutcome {
                 status: OdometryStatus::Duplicate,

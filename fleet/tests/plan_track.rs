@@ -243,3 +243,37 @@ fn crossing_paths_give_way_to_the_smaller_id() {
     r1_waiting.waiting = true;
     assert_eq!(must_wait(&r2, &[r1_waiting], 0.4), None);
 }
+
+#[test]
+fn pushed_off_the_path_asks_for_a_new_plan_and_still_arrives() {
+    let g = grid();
+    let goal = p(5.0, 0.8);
+    let start = Vector3::new(1.0, 0.8, 0.0);
+    let plan = plan_path(&g, &start, 0.0, &[], &goal, None, &planner()).unwrap();
+    let cfg = TrackerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
+    let mut tracker = Tracker::new(cfg, plan.path, (0.0, 0.0));
+    let mut pose = start;
+    let mut wheels = (0.0, 0.0);
+    for _ in 0..100 {
+        let cmd = tracker.step(&pose, DT_S);
+        assert!(!cmd.needs_replan);
+        wheels = (cmd.v_left_mps, cmd.v_right_mps);
+        pose = drive(&pose, cmd.v_left_mps, cmd.v_right_mps, DT_S);
+    }
+    // Pushed 40 cm to the side.
+    pose.y += 0.4;
+    let cmd = tracker.step(&pose, DT_S);
+    assert!(cmd.needs_replan, "{} m off", cmd.off_path_m);
+    let v = 0.5 * (wheels.0 + wheels.1);
+    let replanned = plan_path(&g, &pose, v, &[], &goal, None, &planner()).unwrap();
+    let mut tracker = Tracker::new(cfg, replanned.path, wheels);
+    for _ in 0..4000 {
+        let cmd = tracker.step(&pose, DT_S);
+        if cmd.phase == TrackPhase::Arrived {
+            assert!((pose.xy() - goal.coords).norm() < 0.003);
+            return;
+        }
+        pose = drive(&pose, cmd.v_left_mps, cmd.v_right_mps, DT_S);
+    }
+    panic!("did not arrive after the push; at {pose}");
+}
