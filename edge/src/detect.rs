@@ -5,7 +5,8 @@
 //! 1. **Segmentation** (§3.2). [`Method::Default`]: the window's background level and noise
 //!    are estimated from a sparse sample, pixels above level + max(6σ, 5 % of full scale) are
 //!    found by a chunked pre-scan (most of a frame is dark) and grouped into 8-connected
-//!    components on row runs ([`blobs`]). [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
+//!    components on row runs ([`blobs`]); a blob that is not a disc is thresholded again at
+//!    half its height, which splits discs merged by blur and discs standing on a bright patch. [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
 //!    threshold on the window's histogram of edge magnitude, components of edge pixels
 //!    ([`paper`]).
 //! 2. **Identification** (§3.3). Area filter; per blob a direct least-squares ellipse
@@ -298,11 +299,23 @@ pub fn segment<T: Sample>(
     let mut all = Vec::new();
     for w in &regions {
         let background = estimate_background(frame, w);
-        let mut found = match config.method {
-            Method::Default => extract_blobs_with(frame, w, &config.blobs, background),
-            Method::Paper => paper::paper_blobs(frame, w, &config.blobs, background),
-        };
-        all.append(&mut found);
+        match config.method {
+            Method::Default => {
+                for b in extract_blobs_with(frame, w, &config.blobs, background) {
+                    // Discs merged by blur, or a disc standing on a bright patch: split at
+                    // half height.
+                    if !config.is_disc(&b) && !b.touches_frame_edge && !b.touches_window_edge {
+                        let parts = blobs::split_blob(frame, &b, w, background, &config.blobs);
+                        if !parts.is_empty() {
+                            all.extend(parts);
+                            continue;
+                        }
+                    }
+                    all.push(b);
+                }
+            }
+            Method::Paper => all.extend(paper::paper_blobs(frame, w, &config.blobs, background)),
+        }
     }
     (all, scan)
 }

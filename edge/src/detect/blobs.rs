@@ -663,6 +663,31 @@ pub fn extract_blobs_with<T: Sample>(
     measure_components(frame, &components(&runs), &ctx, config)
 }
 
+/// Fraction of the way from a blob's local background to its peak at which a blob that is not
+/// a disc is thresholded again to split it: two blurred discs closer than their blur merge at
+/// the low global threshold but are separate at half their height.
+pub const SPLIT_LEVEL_FRACTION: f64 = 0.5;
+
+/// Threshold `blob`'s box again at [`SPLIT_LEVEL_FRACTION`] of its height and measure the parts
+/// (each knowing its neighbours, edges judged against `window`). Empty if it does not split.
+pub fn split_blob<T: Sample>(
+    frame: &FrameView<'_, T>,
+    blob: &BlobStats,
+    window: &PixelWindow,
+    background: Background,
+    config: &BlobConfig,
+) -> Vec<BlobStats> {
+    let level = blob.background + SPLIT_LEVEL_FRACTION * (blob.peak - blob.background);
+    let level = level.floor().clamp(0.0, T::MAX as f64) as u32;
+    let runs = threshold_runs(frame, &blob.bbox, level);
+    let comps = components(&runs);
+    if comps.len() < 2 {
+        return Vec::new();
+    }
+    let ctx = MeasureContext { window, background };
+    measure_components(frame, &comps, &ctx, config)
+}
+
 /// The centroid covariance of an intensity-weighted centroid c = Σ xᵢwᵢ / Σ wᵢ when each wᵢ
 /// carries independent noise of standard deviation σ: ∂c/∂wᵢ = (xᵢ − c)/W, so
 /// Cov(c) = σ²/W² · Σ (xᵢ − c)(xᵢ − c)ᵀ. Exposed for the calibration dots, which use the same

@@ -38,13 +38,16 @@ pub const MAX_SIZE_RATIO: f64 = 3.0;
 pub const ARM_LENGTH_SLACK: f64 = 2.0;
 /// With a camera, a T whose metric arms are within this of a design's (m) is that design:
 /// half of the registry's minimum separation between designs
-/// ([`schemas::beacon::MIN_DESIGN_SEPARATION_M`]).
+/// ([`schemas::beacon::MIN_DESIGN_SEPARATION_M`]). A T further than this from every design is
+/// a look-alike and is not reported.
 pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
-/// With a camera, a T further than this from every design (m) is a look-alike, not a beacon.
-pub const METRIC_REJECT_M: f64 = 0.015;
 /// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
 /// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
 pub const A_FOOT_SLACK: f64 = 0.25;
+/// With a camera, each disc's equivalent diameter must be within this factor of the design's
+/// disc seen at its back-projected range (f·d/range, px): blur and a low threshold widen a
+/// small disc up to ×2 (3 px disc, blur σ 1.5 px), a split at half height narrows it.
+pub const DISC_SIZE_FACTOR: f64 = 2.5;
 /// At most this many neighbours of each C are considered as its A, B, D (nearest first).
 const MAX_NEIGHBOURS: usize = 12;
 
@@ -230,16 +233,19 @@ fn score_candidate(
     let (robot, metric_residual_m) = match camera {
         Some(cam) => {
             let (design, residual, swapped) = metric_match(members, points, registry, cam)?;
+            if !sizes_fit(members, blobs, points, design, cam) {
+                return None;
+            }
             if swapped {
                 members = [members[0], members[3], members[2], members[1]];
             }
-            if residual > METRIC_REJECT_M {
+            // Further than this from every design: a look-alike (or a beacon whose disc a spot
+            // touches, which would only mislead the fusion).
+            if residual > METRIC_ID_TOLERANCE_M {
                 return None;
             }
             err2 += (residual / METRIC_ID_TOLERANCE_M).powi(2);
-            let robot = (residual <= METRIC_ID_TOLERANCE_M)
-                .then(|| unique_robot(registry, design))
-                .flatten();
+            let robot = unique_robot(registry, design);
             (robot, Some(residual))
         }
         None => {
@@ -255,6 +261,33 @@ fn score_candidate(
         robot,
         score: (-0.5 * err2).exp(),
         metric_residual_m,
+    })
+}
+
+/// Whether each blob's size is that of the design's disc at its range.
+fn sizes_fit(
+    members: [usize; 4],
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    design: &BeaconDesign,
+    camera: &Camera,
+) -> bool {
+    let Ok(centre) = camera.centre_in_world() else {
+        return false;
+    };
+    let f = camera.intrinsics.fx.max(camera.intrinsics.fy);
+    members.iter().all(|&i| {
+        let Ok(ray) = camera.pixel_to_ray(points[i]) else {
+            return false;
+        };
+        let dz = ray.direction.z;
+        let s = (design.height_m() - centre.z) / dz;
+        if !(s.is_finite() && s > 0.0) {
+            return false;
+        }
+        let expected = f * design.element_diameter_m / s;
+        let seen = blobs[i].equivalent_diameter_px();
+        seen <= expected * DISC_SIZE_FACTOR && seen * DISC_SIZE_FACTOR >= expected
     })
 }
 

@@ -208,14 +208,14 @@ pub fn quantise(
     seed: u64,
 ) -> Vec<u8> {
     let mut rng = Rng::new(seed);
-    let n = noise.0.len();
-    let mut start = (rng.next_u64() as usize) % n;
+    let mask = noise.0.len() - 1; // a power of two
+    let mut start = (rng.next_u64() as usize) & mask;
     let stride = 1 + (rng.next_u64() as usize % 7) * 2;
     signal
         .iter()
         .enumerate()
         .map(|(i, &s)| {
-            start = (start + stride) % n;
+            start = (start + stride) & mask;
             let u = (i % width as usize) as f64;
             let v = scene.ambient
                 + scene.gradient_per_px * u
@@ -275,6 +275,21 @@ pub fn wall_camera(centre: Point3<f64>, target: Point3<f64>) -> Camera {
     };
     let pose = look_at(&centre, &target, &nalgebra::Vector3::z()).unwrap();
     Camera::new("c1", 768, 576, intr).with_pose(pose)
+}
+
+/// A camera of any size: focal length `f` px, principal point at the centre, mild barrel
+/// distortion, at `centre` looking at `target`.
+pub fn small_camera(w: u32, h: u32, f: f64, centre: Point3<f64>, target: Point3<f64>) -> Camera {
+    use schemas::camera::{Distortion, Intrinsics, look_at};
+    let intr = Intrinsics {
+        fx: f,
+        fy: f,
+        cx: (w as f64 - 1.0) / 2.0,
+        cy: (h as f64 - 1.0) / 2.0,
+        distortion: Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0]),
+    };
+    let pose = look_at(&centre, &target, &nalgebra::Vector3::z()).unwrap();
+    Camera::new("c1", w, h, intr).with_pose(pose)
 }
 
 /// Spots of the kinds that fool detectors: round lamps of any size and brightness, elongated
