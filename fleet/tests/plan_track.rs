@@ -277,3 +277,44 @@ fn pushed_off_the_path_asks_for_a_new_plan_and_still_arrives() {
     }
     panic!("did not arrive after the push; at {pose}");
 }
+
+#[test]
+fn tracking_on_a_noisy_pose_estimate_still_stops_within_a_few_mm() {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    // The estimate the fleet's EKF gives with two cameras: about 1 mm and 2 mrad.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let pos = Normal::new(0.0, 0.001).unwrap();
+    let yaw = Normal::new(0.0, 0.002).unwrap();
+    let g = grid();
+    let goal = p(5.0, 3.0);
+    let start = Vector3::new(1.0, 1.0, 0.0);
+    let plan = plan_path(&g, &start, 0.0, &[], &goal, None, &planner()).unwrap();
+    let cfg = TrackerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
+    let mut tracker = Tracker::new(cfg, plan.path.clone(), (0.0, 0.0));
+    let mut truth = start;
+    let mut worst_off: f64 = 0.0;
+    for _ in 0..4000 {
+        let est = truth
+            + Vector3::new(
+                pos.sample(&mut rng),
+                pos.sample(&mut rng),
+                yaw.sample(&mut rng),
+            );
+        let cmd = tracker.step(&est, DT_S);
+        if cmd.phase == TrackPhase::Arrived {
+            let err = (truth.xy() - goal.coords).norm();
+            assert!(err < 0.005, "stopped {err} m from the goal");
+            assert!(worst_off < 0.006, "{worst_off} m off the path");
+            return;
+        }
+        truth = drive(&truth, cmd.v_left_mps, cmd.v_right_mps, DT_S);
+        let true_off = plan
+            .path
+            .nearest(&Point2::from(truth.xy()), 0, plan.path.samples.len())
+            .unwrap()
+            .2;
+        worst_off = worst_off.max(true_off);
+    }
+    panic!("did not arrive; at {truth}");
+}

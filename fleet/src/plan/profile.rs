@@ -1,6 +1,7 @@
 //! The path as the controller sees it: the spline sampled by arc length (position, heading,
-//! curvature) with a speed profile: cruise speed, slower on tight curves (lateral acceleration
-//! and the outer wheel's speed limit), acceleration-limited by a forward and a backward pass,
+//! curvature) with a speed profile: cruise speed, slower on tight curves (lateral acceleration,
+//! the outer wheel's speed limit, and the wheels' acceleration when the curvature changes),
+//! acceleration-limited by a forward and a backward pass,
 //! starting at the robot's current speed and stopping at the goal.
 //!
 //! World metres, radians, m/s, m/s², curvature in 1/m (positive turning left).
@@ -11,6 +12,14 @@ use super::spline::Spline;
 
 /// Arc-length sampling step of a path, metres: 5 mm, below the few-mm goal tolerance.
 pub const PATH_STEP_M: f64 = 0.005;
+
+/// Half-width, in samples, of the window over which the curvature's rate of change is taken
+/// (±5 samples = ±25 mm).
+const KAPPA_RATE_WINDOW: usize = 5;
+
+/// Share of the acceleration limit left to the wheels' speed difference changing with the
+/// curvature (the rest is for speeding up and slowing down along the path).
+pub const CURVATURE_RATE_ACCEL_SHARE: f64 = 0.5;
 
 /// Limits that shape the speed profile.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,18 +106,42 @@ impl Path {
         if n == 0 {
             return;
         }
+        // Rate of change of curvature, 1/m², over a centred window of samples.
+        let kappa_rate: Vec<f64> = (0..n)
+            .map(|k| {
+                let lo = k.saturating_sub(KAPPA_RATE_WINDOW);
+                let hi = (k + KAPPA_RATE_WINDOW).min(n - 1);
+                let ds = self.samples[hi].s_m - self.samples[lo].s_m;
+                if ds > 0.0 {
+                    ((self.samples[hi].curvature_per_m - self.samples[lo].curvature_per_m) / ds)
+                        .abs()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let half_base = limits.wheel_base_m / 2.0;
         let cap: Vec<f64> = self
             .samples
             .iter()
-            .map(|p| {
+            .zip(&kappa_rate)
+            .map(|(p, &dk)| {
                 let k = p.curvature_per_m.abs();
                 let lateral = if k > 1e-9 {
                     (limits.max_lateral_accel_mps2 / k).sqrt()
                 } else {
                     f64::INFINITY
                 };
-                let wheel = limits.max_wheel_speed_mps / (1.0 + k * limits.wheel_base_m / 2.0);
-                limits.cruise_mps.min(lateral).min(wheel)
+                let wheel = limits.max_wheel_speed_mps / (1.0 + k * half_base);
+                // Entering or leaving a curve changes the wheels' speed difference at
+                // v²·(dκ/ds)·B/2 even at constant v: keep that within half the acceleration
+                // limit so the wheels can follow.
+                let entry = if dk > 1e-9 {
+                    (CURVATURE_RATE_ACCEL_SHARE * limits.max_accel_mps2 / (dk * half_base)).sqrt()
+                } else {
+                    f64::INFINITY
+                };
+                limits.cruise_mps.min(lateral).min(wheel).min(entry)
             })
             .collect();
         let a = limits.max_accel_mps2;
