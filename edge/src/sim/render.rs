@@ -859,27 +859,37 @@ pub fn quantise(signal: &Signal, settings: &RenderSettings, seed: u64) -> GrayIm
     let gain = settings.shot_noise_gain as f32;
     let table = noise_table();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut bits = 0u64;
-    let mut left = 0u32;
-    let pixels: Vec<u8> = signal
-        .data
-        .iter()
-        .map(|&s| {
-            let mut v = s;
-            if noisy {
-                if left == 0 {
-                    bits = rng.next_u64();
-                    left = 4;
-                }
-                let index = (bits & 0xffff) as usize;
-                bits >>= 16;
-                left -= 1;
-                let z = table.get(index).copied().unwrap_or(0.0);
-                v += (read2 + gain * s.max(0.0)).sqrt() * z;
+    if !noisy {
+        let pixels: Vec<u8> = signal
+            .data
+            .iter()
+            .map(|&s| (s.clamp(0.0, clip) + 0.5) as u8)
+            .collect();
+        return GrayImage::from_raw(signal.width, signal.height, pixels)
+            .unwrap_or_else(|| GrayImage::new(signal.width, signal.height));
+    }
+    // Most pixels are background of one level: the noise σ is recomputed only when the
+    // signal changes from the previous pixel's.
+    let mut last_signal = f32::NAN;
+    let mut sigma = 0.0f32;
+    let mut pixels = Vec::with_capacity(signal.data.len());
+    let mut random = [0u8; 8192];
+    for chunk in signal.data.chunks(random.len() / 2) {
+        rng.fill_bytes(&mut random);
+        for (&s, r) in chunk.iter().zip(random.chunks_exact(2)) {
+            if s != last_signal {
+                last_signal = s;
+                sigma = (read2 + gain * s.max(0.0)).sqrt();
             }
-            v.round().clamp(0.0, clip) as u8
-        })
-        .collect();
+            let index = match r {
+                [a, b] => u16::from_le_bytes([*a, *b]) as usize,
+                _ => 0,
+            };
+            let z = table.get(index).copied().unwrap_or(0.0);
+            // Adding ½ and truncating rounds a non-negative value (cheaper than `round`).
+            pixels.push(((s + sigma * z).clamp(0.0, clip) + 0.5) as u8);
+        }
+    }
     GrayImage::from_raw(signal.width, signal.height, pixels)
         .unwrap_or_else(|| GrayImage::new(signal.width, signal.height))
 }
