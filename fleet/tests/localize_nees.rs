@@ -141,3 +141,60 @@ fn paper_method_covariance_is_consistent() {
 fn plane_method_covariance_is_consistent_with_one_camera() {
     assert_consistent("plane, 1 camera", mean_nees(Method::Plane, 1, 4));
 }
+
+/// The paper takes the heading from C→A alone (§2.1); fitting the whole T uses B and D too.
+#[test]
+fn fitting_all_four_discs_gives_a_better_yaw_than_c_to_a_alone() {
+    use fleet::localize::{PointView, fit_t_3d, triangulate};
+    use schemas::beacon::Element;
+    let cams = cameras();
+    let design = t_design("r1", 0.10, 0.06, 0.30);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let sigma = 0.05;
+    let unit = Normal::new(0.0, sigma).unwrap();
+    let (mut fit_sq, mut ca_sq, mut n) = (0.0, 0.0, 0);
+    for _ in 0..8 {
+        let (x, y, yaw) = (
+            rng.random_range(0.0..2.8),
+            rng.random_range(-1.6..0.0),
+            rng.random_range(-3.1..3.1),
+        );
+        let truth = world(&design, x, y, yaw);
+        for _ in 0..100 {
+            let mut points = Vec::new();
+            for p in &truth {
+                let views: Vec<PointView> = cams[..2]
+                    .iter()
+                    .map(|cam| {
+                        let px = cam.project(p).unwrap();
+                        PointView {
+                            camera: cam,
+                            centroid: Centroid::isotropic(
+                                Point2::new(
+                                    px.x + unit.sample(&mut rng),
+                                    px.y + unit.sample(&mut rng),
+                                ),
+                                sigma,
+                            ),
+                        }
+                    })
+                    .collect();
+                points.push(triangulate(&views).unwrap());
+            }
+            let points = [points[0], points[1], points[2], points[3]];
+            let fit = fit_t_3d(&design, &points).unwrap();
+            let ca = points[Element::A.index()].point - points[Element::C.index()].point;
+            fit_sq += wrap_angle(fit.yaw_rad - yaw).powi(2);
+            ca_sq += wrap_angle(ca.y.atan2(ca.x) - yaw).powi(2);
+            n += 1;
+        }
+    }
+    let (fit_rms, ca_rms) = ((fit_sq / n as f64).sqrt(), (ca_sq / n as f64).sqrt());
+    println!(
+        "RMS yaw error, 2 cameras, σ = {sigma} px: T fit {:.4}°, C→A {:.4}°",
+        fit_rms.to_degrees(),
+        ca_rms.to_degrees()
+    );
+    // 800 draws: each RMS is good to 2.5 %.
+    assert!(fit_rms < 0.9 * ca_rms, "fit {fit_rms} vs C→A {ca_rms}");
+}
