@@ -10,11 +10,13 @@
 //!   acceleration limits, stop at the goal).
 //! - [`track`]: the tracking law giving wheel speeds (eq. 37–40 with pose feedback).
 //! - [`traffic`]: the wait rule between robots.
+//! - [`guide`]: one robot's mission from start to end (plan, follow, wait, re-plan, progress).
 //!
 //! [`plan_path`] and [`plan_mission`] chain the first four; [`validate_mission`] refuses a goal
 //! in a wall or off the map with the reason. World frame, metres, radians from +X (DESIGN.md);
 //! everything is pure: no clock, no transport.
 
+pub mod guide;
 pub mod map;
 pub mod profile;
 pub mod search;
@@ -28,6 +30,7 @@ use std::fmt;
 use nalgebra::{Point2, Vector3};
 use schemas::messages::Mission;
 
+pub use guide::{Guidance, GuidanceConfig, GuidanceOutput};
 pub use map::{GridMap, Layer, Map, MapError, Region, RegionKind};
 pub use profile::{Path, PathSample, SpeedLimits};
 pub use spline::{Knots, Spline, SplineError};

@@ -212,6 +212,27 @@ impl Tracker {
         self.progress
     }
 
+    /// The wheel speeds of the last command (V_L, V_R).
+    pub fn last_wheels(&self) -> (f64, f64) {
+        self.last
+    }
+
+    /// Arc length reached along the path, metres.
+    pub fn progress_m(&self) -> f64 {
+        self.path.samples.get(self.progress).map_or(0.0, |p| p.s_m)
+    }
+
+    /// Brings the wheels to a stop within the acceleration limit (waiting for another robot):
+    /// the speeds for the next `dt_s` seconds. The path and progress are kept.
+    pub fn hold(&mut self, dt_s: f64) -> (f64, f64) {
+        let dv = self.config.max_wheel_accel_mps2 * dt_s.max(0.0);
+        self.last = (
+            self.last.0 - self.last.0.clamp(-dv, dv),
+            self.last.1 - self.last.1.clamp(-dv, dv),
+        );
+        self.last
+    }
+
     fn turn_rate(&self, err: f64) -> f64 {
         let c = &self.config;
         let w = c.turn_gain_per_s * err;

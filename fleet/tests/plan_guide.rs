@@ -1,0 +1,189 @@
+//! A robot's mission end to end (`fleet::plan::Guidance`) on kinematic differential drives
+//! simulated here at 20 Hz: reached, refused, waiting for another robot, re-planned.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::f64::consts::FRAC_PI_2;
+use std::sync::Arc;
+
+use fleet::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_SAFETY_RADIUS_M, DEFAULT_TRAFFIC_HORIZON_M};
+use fleet::plan::{
+    GridMap, Guidance, GuidanceConfig, Knots, Map, PlannerConfig, Region, RegionKind, SpeedLimits,
+    TrackerConfig,
+};
+use nalgebra::{Point2, Vector3};
+use schemas::messages::{Mission, MissionStatus};
+
+const B: f64 = 0.3;
+const DT_S: f64 = 0.05;
+
+fn p(x: f64, y: f64) -> Point2<f64> {
+    Point2::new(x, y)
+}
+
+fn room() -> Arc<GridMap> {
+    let map = Map::new(vec![Region::rectangle(
+        RegionKind::Free,
+        p(0.0, 0.0),
+        p(6.0, 4.0),
+    )])
+    .unwrap();
+    Arc::new(GridMap::new(map, 0.025, 0.2).unwrap())
+}
+
+fn config() -> GuidanceConfig {
+    GuidanceConfig {
+        planner: PlannerConfig {
+            knots: Knots::Uniform,
+            limits: SpeedLimits {
+                cruise_mps: 0.3,
+                max_wheel_speed_mps: 0.5,
+                max_accel_mps2: 0.4,
+                max_lateral_accel_mps2: 0.3,
+                wheel_base_m: B,
+            },
+        },
+        tracker: TrackerConfig::new(B, 0.5, 0.5),
+        safety_radius_m: DEFAULT_SAFETY_RADIUS_M,
+        traffic_horizon_m: DEFAULT_TRAFFIC_HORIZON_M,
+        max_replans: DEFAULT_MAX_REPLANS,
+    }
+}
+
+fn drive(pose: &Vector3<f64>, vl: f64, vr: f64, dt: f64) -> Vector3<f64> {
+    // Exact enough at 1 ms sub-steps.
+    let mut q = *pose;
+    for _ in 0..50 {
+        let h = dt / 50.0;
+        let v = 0.5 * (vl + vr);
+        let w = (vr - vl) / B;
+        let mid = q.z + 0.5 * w * h;
+        q = Vector3::new(
+            q.x + v * h * mid.cos(),
+            q.y + v * h * mid.sin(),
+            q.z + w * h,
+        );
+    }
+    q
+}
+
+#[test]
+fn mission_is_reached_and_progress_counts_down() {
+    let mut g = Guidance::new(room(), config());
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    let mut mission = Mission::to([5.0, 3.0]);
+    mission.id = Some("m1".to_string());
+    mission.via = vec![[3.0, 1.0]];
+    mission.heading_rad = Some(FRAC_PI_2);
+    g.start(mission, &pose, (0.0, 0.0)).unwrap();
+    assert_eq!(g.progress().status, MissionStatus::Active);
+    let mut last_remaining = f64::INFINITY;
+    let mut passed_via = false;
+    for _ in 0..3000 {
+        let out = g.tick("r1", &pose, DT_S, &[]);
+        if (pose.xy() - p(3.0, 1.0).coords).norm() < 0.01 {
+            passed_via = true;
+        }
+        if out.progress.status == MissionStatus::Reached {
+            assert_eq!(out.progress.id.as_deref(), Some("m1"));
+            assert_eq!(out.progress.remaining_m, Some(0.0));
+            assert!((pose.xy() - p(5.0, 3.0).coords).norm() < 0.003);
+            assert!(passed_via, "never came within 1 cm of the via point");
+            assert_eq!((out.v_left_mps, out.v_right_mps), (0.0, 0.0));
+            return;
+        }
+        assert_eq!(out.progress.status, MissionStatus::Active);
+        let remaining = out.progress.remaining_m.unwrap();
+        assert!(remaining <= last_remaining + 1e-9);
+        last_remaining = remaining;
+        pose = drive(&pose, out.v_left_mps, out.v_right_mps, DT_S);
+    }
+    panic!("not reached; at {pose}");
+}
+
+#[test]
+fn refused_mission_reports_the_reason() {
+    let mut g = Guidance::new(room(), config());
+    let err = g
+        .start(
+            Mission::to([7.0, 1.0]),
+            &Vector3::new(1.0, 1.0, 0.0),
+            (0.0, 0.0),
+        )
+        .unwrap_err();
+    let progress = g.progress();
+    assert_eq!(progress.status, MissionStatus::Refused);
+    assert_eq!(progress.reason.as_deref(), Some(err.to_string().as_str()));
+    assert!(err.to_string().contains("off the map"));
+    let out = g.tick("r1", &Vector3::new(1.0, 1.0, 0.0), DT_S, &[]);
+    assert_eq!((out.v_left_mps, out.v_right_mps), (0.0, 0.0));
+}
+
+#[test]
+fn crossing_robots_keep_the_safety_radius_and_both_arrive() {
+    let grid = room();
+    let mut g1 = Guidance::new(grid.clone(), config());
+    let mut g2 = Guidance::new(grid, config());
+    let mut pose1 = Vector3::new(1.0, 2.0, 0.0);
+    let mut pose2 = Vector3::new(3.0, 0.5, FRAC_PI_2);
+    g1.start(Mission::to([5.0, 2.0]), &pose1, (0.0, 0.0))
+        .unwrap();
+    g2.start(Mission::to([3.0, 3.5]), &pose2, (0.0, 0.0))
+        .unwrap();
+    let mut min_gap = f64::INFINITY;
+    let mut r2_waited = false;
+    let (mut done1, mut done2) = (false, false);
+    for _ in 0..4000 {
+        let t1 = g1.traffic("r1", &pose1);
+        let t2 = g2.traffic("r2", &pose2);
+        let o1 = g1.tick("r1", &pose1, DT_S, std::slice::from_ref(&t2));
+        let o2 = g2.tick("r2", &pose2, DT_S, std::slice::from_ref(&t1));
+        r2_waited |= o2.progress.status == MissionStatus::Waiting;
+        assert_ne!(
+            o1.progress.status,
+            MissionStatus::Waiting,
+            "r1 has priority"
+        );
+        done1 |= o1.progress.status == MissionStatus::Reached;
+        done2 |= o2.progress.status == MissionStatus::Reached;
+        if done1 && done2 {
+            break;
+        }
+        pose1 = drive(&pose1, o1.v_left_mps, o1.v_right_mps, DT_S);
+        pose2 = drive(&pose2, o2.v_left_mps, o2.v_right_mps, DT_S);
+        min_gap = min_gap.min((pose1.xy() - pose2.xy()).norm());
+    }
+    assert!(done1 && done2, "r1 {done1}, r2 {done2}");
+    assert!(r2_waited);
+    assert!(
+        min_gap >= 0.9 * DEFAULT_SAFETY_RADIUS_M,
+        "came within {min_gap} m"
+    );
+}
+
+#[test]
+fn pushed_robot_replans_and_still_arrives() {
+    let mut g = Guidance::new(room(), config());
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    g.start(Mission::to([5.0, 1.0]), &pose, (0.0, 0.0)).unwrap();
+    for k in 0..3000 {
+        if k == 100 {
+            pose.y += 0.5;
+            pose.z += 0.5;
+        }
+        let out = g.tick("r1", &pose, DT_S, &[]);
+        if out.progress.status == MissionStatus::Reached {
+            assert!((pose.xy() - p(5.0, 1.0).coords).norm() < 0.003);
+            assert_eq!(g.replans(), 1);
+            return;
+        }
+        assert_eq!(
+            out.progress.status,
+            MissionStatus::Active,
+            "{:?}",
+            out.progress
+        );
+        pose = drive(&pose, out.v_left_mps, out.v_right_mps, DT_S);
+    }
+    panic!("not reached; at {pose}");
+}
