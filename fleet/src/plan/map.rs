@@ -9,11 +9,12 @@
 
 use nalgebra::{Point2, Vector2};
 
-/// Finest grid resolution accepted, metres (a 20 × 20 m floor is then 4 million cells).
+/// Finest grid resolution accepted, metres.
 pub const MIN_RESOLUTION_M: f64 = 0.01;
 
-/// Most cells a grid may have (memory bound: two bytes per cell).
-pub const MAX_CELLS: usize = 16_000_000;
+/// Most cells a grid may have (memory bound: A* keeps 17 bytes per cell, 68 MB at the limit;
+/// the paper's building at 2.5 cm is 0.4 million).
+pub const MAX_CELLS: usize = 4_000_000;
 
 /// Default extra clearance the path search keeps from walls beyond the robot's radius, metres:
 /// room for the spline to bend between waypoints (it overshoots the polyline by centimetres,
@@ -234,7 +235,7 @@ impl GridMap {
             return Err(MapError::BadGrid {
                 field: "resolution_m",
                 value: resolution_m,
-                reason: "too fine for this map (over 16 million cells)",
+                reason: "too fine for this map (over 4 million cells)",
             });
         }
         let (width, height) = (wf as usize, hf as usize);
