@@ -1,1 +1,56 @@
 //! Camera calibration (paper §2.2): target detection, intrinsics, extrinsics, chaining.
+//!
+//! Phase one ([`intrinsics`]): from several views of the target in the lab, Zhang's closed form
+//! from plane homographies, then Levenberg–Marquardt over fx, fy, u0, v0, k1, k2, p1, p2 (k3
+//! optional) and every view's pose, minimising the reprojection error in raw pixels.
+//! Phase two ([`extrinsics`]): with the intrinsics fixed, the camera's pose in the world from one
+//! view of the target at a surveyed pose (eq. 5), and chaining through a target placement that a
+//! camera already placed also sees (eq. 6).
+//! [`grid`] orders the target's dots among bright blob centres; [`target`] finds them in a frame.
+//!
+//! Frames: the target frame is the pattern file's (dot (i, j) at ((2j + i mod 2)·s, i·s, 0),
+//! metres); camera and pixels are OpenCV's (DESIGN.md). Poses are rigid transforms named
+//! `a_from_b`. Rotation increments and rotation uncertainties are rotation vectors (radians) of a
+//! left perturbation: `R ← exp([δ]×)·R`.
+//!
+//! All functions are pure: points in, results out. Images and files are the `lps calibrate`
+//! command's business.
+
+pub mod bundle;
+pub mod extrinsics;
+pub mod geometry;
+pub mod grid;
+pub mod intrinsics;
+pub mod lm;
+pub mod target;
+
+pub use extrinsics::{
+    Placement, PoseEstimate, chain_camera, compose_extrinsics, estimate_target_pose, place_camera,
+    relative_pose,
+};
+pub use grid::{GridError, order_grid};
+pub use intrinsics::{IntrinsicsCalibration, IntrinsicsOptions, calibrate_intrinsics};
+pub use target::detect_target;
+
+use schemas::camera::CameraError;
+
+/// Why a calibration could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibError {
+    #[error("too few views: {got} usable, at least {needed} needed")]
+    TooFewViews { needed: usize, got: usize },
+    #[error("view {view} has {got} points, the pattern has {expected}")]
+    WrongPointCount {
+        view: usize,
+        expected: usize,
+        got: usize,
+    },
+    #[error("view {view}: a pixel is not finite (NaN or infinite)")]
+    NotFinite { view: usize },
+    #[error("degenerate configuration: {what}")]
+    Degenerate { what: String },
+    #[error("the optimisation failed: {what}")]
+    NotConverged { what: String },
+    #[error("camera model: {0}")]
+    Camera(#[from] CameraError),
+}

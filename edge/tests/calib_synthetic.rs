@@ -1,0 +1,329 @@
+//! Calibration on synthetic dot centres: the target's points projected through a known camera
+//! with strong distortion, plus Gaussian noise. Checks the issue's accuracy targets.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use edge::calib::{
+    self, IntrinsicsOptions, calibrate_intrinsics, chain_camera, place_camera, relative_pose,
+};
+use nalgebra::{IsometryMatrix3, Point2, Point3, Rotation3, Translation3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::target::Pattern;
+
+const NOISE_PX: f64 = 0.1;
+
+fn truth() -> Camera {
+    Camera::new(
+        "lab",
+        768,
+        576,
+        Intrinsics {
+            fx: 740.0,
+            fy: 745.0,
+            cx: 383.5,
+            cy: 287.5,
+            distortion: Distortion {
+                k1: -0.35,
+                k2: 0.12,
+                p1: 0.001,
+                p2: -0.0015,
+                k3: 0.0,
+            },
+        },
+    )
+}
+
+fn lab_pattern() -> Pattern {
+    Pattern {
+        rows: 9,
+        cols: 8,
+        spacing_m: 0.025,
+        dot_diameter_m: 0.01,
+    }
+}
+
+fn site_pattern() -> Pattern {
+    Pattern {
+        rows: 7,
+        cols: 6,
+        spacing_m: 0.1,
+        dot_diameter_m: 0.03,
+    }
+}
+
+fn project(
+    cam: &Camera,
+    camera_from_target: &IsometryMatrix3<f64>,
+    pattern: &Pattern,
+    rng: &mut ChaCha8Rng,
+    noise_px: f64,
+) -> Vec<Point2<f64>> {
+    let n = Normal::new(0.0, noise_px.max(1e-300)).unwrap();
+    pattern
+        .points()
+        .iter()
+        .map(|p| {
+            let px = cam.project_camera_point(&(camera_from_target * p)).unwrap();
+            assert!(cam.contains_pixel(&px), "{px} off the image");
+            Point2::new(px.x + n.sample(rng), px.y + n.sample(rng))
+        })
+        .collect()
+}
+
+/// Lab views: the target tilted up to ~40° and moved around the image, 0.28–0.4 m away.
+fn lab_views(
+    cam: &Camera,
+    pattern: &Pattern,
+    rng: &mut ChaCha8Rng,
+    noise_px: f64,
+) -> Vec<Vec<Point2<f64>>> {
+    let middle = Vector3::new(
+        (2 * pattern.cols - 1) as f64 * pattern.spacing_m / 2.0,
+        (pattern.rows - 1) as f64 * pattern.spacing_m / 2.0,
+        0.0,
+    );
+    let tilts = [
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.4),
+        (0.8, 0.0, 0.1, 0.04, 0.0, 0.45),
+        (-0.8, 0.0, -0.1, -0.04, 0.02, 0.45),
+        (0.0, 0.8, 0.2, 0.0, -0.04, 0.45),
+        (0.0, -0.8, -0.2, 0.03, 0.04, 0.45),
+        (0.6, 0.6, 1.2, -0.06, -0.05, 0.5),
+        (-0.6, 0.6, -0.8, 0.07, 0.05, 0.5),
+        (0.6, -0.6, 0.5, -0.07, 0.06, 0.5),
+        (-0.6, -0.6, 2.8, 0.08, -0.06, 0.5),
+        (0.7, 0.3, -2.0, 0.0, 0.07, 0.5),
+        (-0.3, 0.7, 1.6, 0.05, 0.0, 0.5),
+        (0.2, -0.75, -1.0, -0.05, 0.03, 0.5),
+    ];
+    tilts
+        .iter()
+        .map(|&(rx, ry, rz, x, y, z)| {
+            let r = Rotation3::new(Vector3::new(rx, ry, rz));
+            // Back the target off until every dot is on the image, 10 px from the edges.
+            let mut z = z;
+            loop {
+                let t = Vector3::new(x, y, z) - r * middle;
+                let pose = IsometryMatrix3::from_parts(Translation3::from(t), r);
+                let inside = pattern.points().iter().all(|p| {
+                    cam.project_camera_point(&(pose * p))
+                        .is_ok_and(|px| px.x > 10.0 && px.y > 10.0 && px.x < 757.0 && px.y < 565.0)
+                });
+                if inside {
+                    return project(cam, &pose, pattern, rng, noise_px);
+                }
+                z *= 1.05;
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn recovers_strongly_distorted_intrinsics_within_the_issue_tolerances() {
+    let cam = truth();
+    let pattern = lab_pattern();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let views = lab_views(&cam, &pattern, &mut rng, NOISE_PX);
+    let c =
+        calibrate_intrinsics(&pattern, &views, 768, 576, &IntrinsicsOptions::default()).unwrap();
+    let (k, t) = (&c.intrinsics, &cam.intrinsics);
+    eprintln!(
+        "intrinsics: fx {:.3} fy {:.3} u0 {:.3} v0 {:.3} k1 {:.5} rms {:.4} px, {} iterations, sd {:?}",
+        k.fx, k.fy, k.cx, k.cy, k.distortion.k1, c.rms_px, c.iterations, c.std_dev
+    );
+    let rel_fx = (k.fx / t.fx - 1.0).abs();
+    let rel_fy = (k.fy / t.fy - 1.0).abs();
+    assert!(
+        rel_fx < 0.002 && rel_fy < 0.002,
+        "fx {} fy {} vs {} {}",
+        k.fx,
+        k.fy,
+        t.fx,
+        t.fy
+    );
+    assert!(
+        (k.cx - t.cx).abs() < 0.5 && (k.cy - t.cy).abs() < 0.5,
+        "u0 {} v0 {}",
+        k.cx,
+        k.cy
+    );
+    assert!(
+        (k.distortion.k1 - t.distortion.k1).abs() < 0.01,
+        "k1 {}",
+        k.distortion.k1
+    );
+    // Noise floor of the 2-D RMS: √2·σ·√((m − n)/m).
+    let m = 2.0 * (views.len() * pattern.len()) as f64;
+    let n = 8.0 + 6.0 * views.len() as f64;
+    let floor = std::f64::consts::SQRT_2 * NOISE_PX * ((m - n) / m).sqrt();
+    assert!(
+        (c.rms_px / floor - 1.0).abs() < 0.1,
+        "rms {} vs floor {floor}",
+        c.rms_px
+    );
+    assert!(
+        (c.sigma_px / NOISE_PX - 1.0).abs() < 0.1,
+        "sigma {}",
+        c.sigma_px
+    );
+    assert!(c.outlier_views.is_empty(), "{:?}", c.outlier_views);
+    assert_eq!(c.per_view_rms_px.len(), views.len());
+    // The reported standard deviations cover the actual errors (within 4σ).
+    let sd = c.std_dev;
+    assert!(
+        (k.fx - t.fx).abs() < 4.0 * sd[0].unwrap(),
+        "fx err vs sd {:?}",
+        sd[0]
+    );
+    assert!((k.cx - t.cx).abs() < 4.0 * sd[2].unwrap());
+    assert!(sd[8].is_none(), "k3 is not estimated by default");
+}
+
+#[test]
+fn estimates_k3_when_asked() {
+    let mut cam = truth();
+    cam.intrinsics.distortion.k3 = -0.05;
+    let pattern = lab_pattern();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let views = lab_views(&cam, &pattern, &mut rng, 0.0);
+    let options = IntrinsicsOptions {
+        estimate_k3: true,
+        ..Default::default()
+    };
+    let c = calibrate_intrinsics(&pattern, &views, 768, 576, &options).unwrap();
+    assert!(c.rms_px < 1e-6, "noise-free fit leaves {} px", c.rms_px);
+    assert!((c.intrinsics.distortion.k3 + 0.05).abs() < 1e-6);
+    assert!(c.std_dev[8].is_some());
+}
+
+#[test]
+fn flags_a_view_with_a_misdetected_dot() {
+    let cam = truth();
+    let pattern = lab_pattern();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut views = lab_views(&cam, &pattern, &mut rng, NOISE_PX);
+    views[4][10].x += 6.0;
+    let c =
+        calibrate_intrinsics(&pattern, &views, 768, 576, &IntrinsicsOptions::default()).unwrap();
+    assert_eq!(c.outlier_views, vec![4], "per view {:?}", c.per_view_rms_px);
+}
+
+#[test]
+fn refuses_too_few_views_and_wrong_point_counts() {
+    let cam = truth();
+    let pattern = lab_pattern();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut views = lab_views(&cam, &pattern, &mut rng, NOISE_PX);
+    let two = views[..2].to_vec();
+    assert_eq!(
+        calibrate_intrinsics(&pattern, &two, 768, 576, &IntrinsicsOptions::default()),
+        Err(calib::CalibError::TooFewViews { needed: 3, got: 2 })
+    );
+    views[2].pop();
+    assert!(matches!(
+        calibrate_intrinsics(&pattern, &views, 768, 576, &IntrinsicsOptions::default()),
+        Err(calib::CalibError::WrongPointCount { view: 2, .. })
+    ));
+}
+
+/// A wall camera 4 m from the target, in the direction of `from`, looking at it.
+fn placed(from: Point3<f64>, target: Point3<f64>) -> Camera {
+    let centre = target + (from - target).normalize() * 4.0;
+    truth().with_pose(look_at(&centre, &target, &Vector3::z()).unwrap())
+}
+
+/// The target stands upright on the floor: target x along world +Y... its z axis (away from
+/// the camera) horizontal.
+fn standing_target(at: Point3<f64>, yaw_rad: f64) -> IsometryMatrix3<f64> {
+    // Target x → world horizontal, target y → world −Z (rows go down), z = x × y horizontal.
+    let x = Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0);
+    let y = -Vector3::z();
+    let z = x.cross(&y);
+    let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
+    IsometryMatrix3::from_parts(Translation3::from(at.coords), r)
+}
+
+#[test]
+fn places_a_camera_4_m_away_within_5_mm() {
+    let pattern = site_pattern();
+    let world_from_target =
+        standing_target(Point3::new(4.0, 0.3, 1.2), -std::f64::consts::FRAC_PI_2);
+    let middle = world_from_target * Point3::new(0.55, 0.3, 0.0);
+    let cam = placed(Point3::new(0.2, 1.0, 2.5), middle);
+    let distance = (cam.centre_in_world().unwrap() - middle).norm();
+    assert!((distance - 4.0).abs() < 1e-9, "{distance}");
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let camera_from_target = cam.pose().unwrap() * world_from_target;
+    let pixels = project(&cam, &camera_from_target, &pattern, &mut rng, NOISE_PX);
+    let p = place_camera(&cam.intrinsics, &pattern, &pixels, &world_from_target).unwrap();
+    let est = p.camera_from_world.inverse() * Point3::origin();
+    let err = (est - cam.centre_in_world().unwrap()).norm();
+    assert!(err < 0.005, "position error {err} m");
+    let sd = p.centre_std_m();
+    assert!(err < 4.0 * sd.norm(), "error {err} vs sd {sd}");
+    assert!(p.rms_px < 2.0 * NOISE_PX);
+    eprintln!(
+        "placement at {distance:.2} m: error {:.2} mm, centre sd {:.2?} mm",
+        err * 1e3,
+        sd * 1e3
+    );
+}
+
+#[test]
+fn chains_a_camera_through_a_shared_target_placement() {
+    let pattern = site_pattern();
+    let middle = Point3::new(0.55, 0.3, 0.0);
+    let survey = standing_target(Point3::new(4.0, 0.3, 1.2), -std::f64::consts::FRAC_PI_2);
+    // A second placement, seen by both the reference and the new camera.
+    let shared = standing_target(
+        Point3::new(3.5, 1.2, 1.2),
+        -std::f64::consts::FRAC_PI_2 + 0.4,
+    );
+    let (survey_mid, shared_mid) = (survey * middle, shared * middle);
+    let between = Point3::from((survey_mid.coords + shared_mid.coords) / 2.0);
+    let reference =
+        truth().with_pose(look_at(&Point3::new(0.2, 1.0, 2.5), &between, &Vector3::z()).unwrap());
+    let new = placed(shared_mid + Vector3::new(-0.956, 0.292, 0.3), shared_mid);
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let ref_view = project(
+        &reference,
+        &(reference.pose().unwrap() * shared),
+        &pattern,
+        &mut rng,
+        NOISE_PX,
+    );
+    let new_view = project(
+        &new,
+        &(new.pose().unwrap() * shared),
+        &pattern,
+        &mut rng,
+        NOISE_PX,
+    );
+    let p = chain_camera(
+        &new.intrinsics,
+        &reference,
+        &pattern,
+        &[(new_view, ref_view)],
+    )
+    .unwrap();
+    let est = p.camera_from_world.inverse() * Point3::origin();
+    let err = (est - new.centre_in_world().unwrap()).norm();
+    assert!(err < 0.01, "chained position error {err} m");
+    assert!(
+        err < 4.0 * p.centre_std_m().norm(),
+        "error {err} vs sd {}",
+        p.centre_std_m()
+    );
+    assert_eq!(p.per_image_rms_px.len(), 2);
+    // Eq. 6: the relative pose of the two cameras follows.
+    let rel = relative_pose(&p.camera_from_world, reference.pose().unwrap());
+    let rel_true = relative_pose(new.pose().unwrap(), reference.pose().unwrap());
+    assert!((rel.translation.vector - rel_true.translation.vector).norm() < 0.01);
+    eprintln!(
+        "chained: error {:.2} mm, sd {:.2?} mm",
+        err * 1e3,
+        p.centre_std_m() * 1e3
+    );
+}
