@@ -19,7 +19,7 @@ use super::{LocalizeError, PlanePoint, PointEstimate, shape_gate_chi2, wrap_angl
 /// starts; it converges in 2–3 steps.
 const MAX_ITERATIONS: usize = 20;
 /// Stop when a step changes the parameters by less than this (metres, radians).
-const STEP_TOLERANCE: f64 = 1e-14;
+const STEP_TOLERANCE: f64 = 1e-12;
 
 /// The fitted pose of a T.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -109,7 +109,8 @@ pub fn triangulate(views: &[PointView]) -> Result<PointEstimate, LocalizeError> 
                 false
             }
         };
-        if (accepted && step.norm() < STEP_TOLERANCE_M) || lambda > 1e12 {
+        // A step this small is below rounding whether or not it lowered the cost: converged.
+        if step.norm() < STEP_TOLERANCE_M || (!accepted && lambda > 1e12) {
             break;
         }
     }

@@ -1,0 +1,84 @@
+//! Cost of one robot's pose from its four discs (`fleet::localize::locate`): the fleet's CPU
+//! per robot per trigger instant, for each method and camera count.
+//!
+//! Run: `cargo bench -p fleet --bench localize -- --warm-up-time 1 --measurement-time 3`
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fleet::localize::{BeaconView, Centroid, Method, locate};
+use nalgebra::{Point2, Point3, Vector3};
+use schemas::beacon::t_design;
+use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+
+/// Cameras C1–C3 of the paper's §6, 768×576, 988/1024 px, barrel distortion.
+fn cameras() -> Vec<Camera> {
+    let intrinsics = Intrinsics {
+        fx: 988.0,
+        fy: 1024.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion: Distortion {
+            k1: -0.25,
+            k2: 0.12,
+            p1: 0.0008,
+            p2: -0.0005,
+            k3: 0.0,
+        },
+    };
+    [
+        ("c1", [-1.8, 1.8, 2.6]),
+        ("c2", [1.1, -4.4, 2.6]),
+        ("c3", [4.8, -1.3, 2.5]),
+    ]
+    .iter()
+    .map(|(name, c)| {
+        let pose = look_at(
+            &Point3::new(c[0], c[1], c[2]),
+            &Point3::new(1.2, -1.0, 0.3),
+            &Vector3::z(),
+        )
+        .unwrap();
+        Camera::new(*name, 768, 576, intrinsics).with_pose(pose)
+    })
+    .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let cams = cameras();
+    let design = t_design("r1", 0.12, 0.07, 0.30);
+    let (x, y, yaw) = (1.2_f64, -0.7_f64, 0.6_f64);
+    let (s, co) = yaw.sin_cos();
+    // Centroids off their exact projections by a few hundredths of a pixel, as measured.
+    let views: Vec<BeaconView> = cams
+        .iter()
+        .enumerate()
+        .map(|(k, cam)| BeaconView {
+            camera: cam,
+            elements: std::array::from_fn(|i| {
+                let e = design.elements[i];
+                let w = Point3::new(x + co * e.x - s * e.y, y + s * e.x + co * e.y, e.z);
+                let px = cam.project(&w).unwrap();
+                let jitter = 0.03 * (((k * 4 + i) as f64) * 1.7).sin();
+                Centroid::isotropic(Point2::new(px.x + jitter, px.y - jitter), 0.05)
+            }),
+        })
+        .collect();
+    let mut g = c.benchmark_group("locate");
+    for (name, n, method) in [
+        ("default_2_cameras", 2, Method::Default),
+        ("paper_2_cameras", 2, Method::Paper),
+        ("default_3_cameras", 3, Method::Default),
+        ("plane_1_camera", 1, Method::Plane),
+    ] {
+        g.bench_function(name, |b| {
+            b.iter(|| locate(black_box(&design), black_box(&views[..n]), method).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
