@@ -4,6 +4,8 @@
 //!   undistortion) and the camera file (JSON, ROS `camera_info` keys; ROS YAML read too).
 //! - [`beacon`]: the T beacon (paper §2.1) and the beacon registry file.
 //! - [`target`]: the calibration target pattern file and the pose file.
+//! - [`scenario`]: scenario files (the simulated world: map, cameras, robots, lighting,
+//!   missions, sim settings); [`simclock`]: sim time with a time scale.
 //! - [`messages`], [`codec`], [`keys`]: the wire (postcard messages with a wire version,
 //!   one `encode`/`decode` pair, key-expression builders).
 //!
@@ -16,6 +18,8 @@ pub mod codec;
 pub mod files;
 pub mod keys;
 pub mod messages;
+pub mod scenario;
+pub mod simclock;
 pub mod target;
 
 pub use codec::{decode, encode};
