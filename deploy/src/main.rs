@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod camera_cmd;
 mod status_cmd;
+mod locate_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
 #[derive(Debug, Parser)]
@@ -26,6 +27,9 @@ enum Command {
     Camera(camera_cmd::CameraCommand),
     /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
     Status(status_cmd::StatusArgs),
+    /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
+    /// views into each robot's pose (paper §4).
+    Locate(locate_cmd::LocateArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +38,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
+        Command::Locate(args) => locate_cmd::run(args),
     };
     match result {
         Ok(code) => code,

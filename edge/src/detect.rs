@@ -5,7 +5,8 @@
 //! 1. **Segmentation** (§3.2). [`Method::Default`]: the window's background level and noise
 //!    are estimated from a sparse sample, pixels above level + max(6σ, 5 % of full scale) are
 //!    found by a chunked pre-scan (most of a frame is dark) and grouped into 8-connected
-//!    components on row runs ([`blobs`]). [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
+//!    components on row runs ([`blobs`]); a blob that is not a disc is thresholded again at
+//!    half its height, which splits discs merged by blur and discs standing on a bright patch. [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
 //!    threshold on the window's histogram of edge magnitude, components of edge pixels
 //!    ([`paper`]).
 //! 2. **Identification** (§3.3). Area filter; per blob a direct least-squares ellipse
@@ -96,10 +97,10 @@ pub const PERIMETER_RATIO_RANGE: (f64, f64) = (0.8, 1.2);
 /// Below this area (px) the ellipse fit of a blob's boundary is dominated by pixelisation: the
 /// default method filters such blobs on their moment eccentricity only.
 pub const MIN_ELLIPSE_FILTER_AREA_PX: u32 = 20;
-/// Standard deviation of a bounding-box centre, px, used as the paper method's covariance:
-/// each box edge is quantised to a whole pixel, so the centre errs by up to ½ px, roughly
-/// uniform: σ = 0.5/√3 per axis, rounded up.
-pub const BOX_CENTRE_SIGMA_PX: f64 = 0.3;
+/// Standard deviation of a bounding-box centre per axis, px, used as the paper method's
+/// covariance. Measured by the accuracy benchmark (`edge/tests/detect_accuracy.rs`): the 2-D RMS
+/// error of box centres is 0.21–0.26 px for discs of 3–20 px, ≈ 0.17 px per axis.
+pub const BOX_CENTRE_SIGMA_PX: f64 = 0.17;
 
 /// Everything the detector can be told.
 #[derive(Debug, Clone, PartialEq)]
@@ -298,11 +299,23 @@ pub fn segment<T: Sample>(
     let mut all = Vec::new();
     for w in &regions {
         let background = estimate_background(frame, w);
-        let mut found = match config.method {
-            Method::Default => extract_blobs_with(frame, w, &config.blobs, background),
-            Method::Paper => paper::paper_blobs(frame, w, &config.blobs, background),
-        };
-        all.append(&mut found);
+        match config.method {
+            Method::Default => {
+                for b in extract_blobs_with(frame, w, &config.blobs, background) {
+                    // Discs merged by blur, or a disc standing on a bright patch: split at
+                    // half height.
+                    if !config.is_disc(&b) && !b.touches_frame_edge && !b.touches_window_edge {
+                        let parts = blobs::split_blob(frame, &b, w, background, &config.blobs);
+                        if !parts.is_empty() {
+                            all.extend(parts);
+                            continue;
+                        }
+                    }
+                    all.push(b);
+                }
+            }
+            Method::Paper => all.extend(paper::paper_blobs(frame, w, &config.blobs, background)),
+        }
     }
     (all, scan)
 }
