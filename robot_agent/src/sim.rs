@@ -203,7 +203,7 @@ impl SimRobot {
     pub fn read_encoders(&mut self) -> (f64, f64) {
         let ticks = self.model.encoder_ticks_per_rev as f64;
         let per_tick = std::f64::consts::TAU * self.nominal_radius_m / ticks;
-        let mut read = |angle: f64, rng: &mut ChaCha8Rng| {
+        let read = |angle: f64, rng: &mut ChaCha8Rng| {
             let noise: f64 = StandardNormal.sample(rng);
             let counted = (angle / std::f64::consts::TAU * ticks
                 + noise * self.model.encoder_noise_ticks)
