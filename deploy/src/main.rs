@@ -6,7 +6,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod camera_cmd;
+mod roles_cmd;
 mod status_cmd;
+
 mod locate_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
@@ -27,6 +29,15 @@ enum Command {
     Camera(camera_cmd::CameraCommand),
     /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
     Status(status_cmd::StatusArgs),
+    /// Run every role of a scenario in one process (simulated world, embedded Zenoh) until
+    /// Ctrl-C.
+    Up(roles_cmd::UpArgs),
+    /// Run the fleet service (fusion, one EKF per robot, state queries).
+    Fleet(roles_cmd::FleetArgs),
+    /// Run an edge agent for one camera (detect beacons, publish observations).
+    Edge(roles_cmd::EdgeArgs),
+    /// Run a robot agent (setpoints in, odometry out; simulated drive).
+    Robot(roles_cmd::RobotArgs),
     /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
     /// views into each robot's pose (paper §4).
     Locate(locate_cmd::LocateArgs),
@@ -38,6 +49,10 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
+        Command::Up(args) => block_on(roles_cmd::up(args)),
+        Command::Fleet(args) => block_on(roles_cmd::fleet(args)),
+        Command::Edge(args) => block_on(roles_cmd::edge(args)),
+        Command::Robot(args) => block_on(roles_cmd::robot(args)),
         Command::Locate(args) => locate_cmd::run(args),
     };
     match result {

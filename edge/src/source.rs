@@ -236,3 +236,46 @@ mod tests {
         assert!(matches!(DirSource::open(&dir, 768, 576), Err(SourceError::Empty { .. })));
     }
 }
+
+/// One camera of a scenario's simulated world, rendering what it captures on each trigger.
+#[derive(Debug, Clone)]
+pub struct ScenarioCamera {
+    world: std::sync::Arc<crate::sim::world::SimWorld>,
+    index: usize,
+}
+
+impl ScenarioCamera {
+    pub fn new(
+        world: std::sync::Arc<crate::sim::world::SimWorld>,
+        camera: &str,
+    ) -> Result<ScenarioCamera, SourceError> {
+        let index = world
+            .camera_index(camera)
+            .map_err(|e| SourceError::Render(e.to_string()))?;
+        Ok(ScenarioCamera { world, index })
+    }
+}
+
+impl SimFrameRenderer for ScenarioCamera {
+    fn render(&mut self, stamp_ns: u64, truth: &[TruthSample]) -> Result<GrayImage, SourceError> {
+        let mut robots = Vec::with_capacity(truth.len());
+        for t in truth {
+            let msg = schemas::messages::SimTruth {
+                robot: t.robot.clone(),
+                stamp_ns: t.stamp_ns,
+                pose: t.pose,
+                v_left_mps: t.v_left_mps,
+                v_right_mps: t.v_right_mps,
+            };
+            match self.world.view_from_truth(&msg) {
+                Ok(v) => robots.push((t.robot.clone(), v)),
+                // A robot the scenario does not know cannot be drawn: it has no beacon here.
+                Err(e) => tracing::debug!("not rendered: {e}"),
+            }
+        }
+        let seq = self.world.frame_at(stamp_ns);
+        self.world
+            .render(self.index, seq, &robots)
+            .map_err(|e| SourceError::Render(e.to_string()))
+    }
+}

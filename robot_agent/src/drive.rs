@@ -22,10 +22,37 @@ pub trait Drive: Send + std::fmt::Debug {
     fn command(&mut self, v_left_mps: f64, v_right_mps: f64);
     /// Run the wheels up to `now_ns` (a simulated drive integrates; a real one reads encoders).
     fn advance_to(&mut self, now_ns: u64) -> Result<(), DriveError>;
-    /// Cumulative wheel distances as the encoders measure them, metres.
-    fn wheel_distances_m(&self) -> (f64, f64);
+    /// Cumulative wheel distances as the encoders measure them now, metres (a read: noisy
+    /// encoders give a fresh reading each time).
+    fn wheel_distances_m(&mut self) -> (f64, f64);
     /// Ground truth pose and wheel speeds, for simulated drives only.
     fn truth(&self) -> Option<(Pose2, f64, f64)> {
         None
+    }
+}
+
+/// The simulated differential drive (paper eq. 37–39 with wheel-size error, slip, encoder
+/// quantisation and noise) as a drive backend.
+impl Drive for crate::sim::SimRobot {
+    fn command(&mut self, v_left_mps: f64, v_right_mps: f64) {
+        crate::sim::SimRobot::command(self, v_left_mps, v_right_mps);
+    }
+
+    fn advance_to(&mut self, now_ns: u64) -> Result<(), DriveError> {
+        let last_ns = self.time_ns();
+        if now_ns < last_ns {
+            return Err(DriveError::TimeBackwards { now_ns, last_ns });
+        }
+        crate::sim::SimRobot::advance_to(self, now_ns);
+        Ok(())
+    }
+
+    fn wheel_distances_m(&mut self) -> (f64, f64) {
+        self.read_encoders()
+    }
+
+    fn truth(&self) -> Option<(Pose2, f64, f64)> {
+        let t = crate::sim::SimRobot::truth(self);
+        Some((t.pose, t.v_left_mps, t.v_right_mps))
     }
 }

@@ -19,7 +19,7 @@ use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
 
 use crate::drive::Drive;
-use crate::intake::{IntakeLimits, SetpointIntake};
+use crate::intake::{SetpointIntake, WheelLimits};
 
 /// The drive's integration step: 200 Hz (issue: the simulated robot integrates at ≥ 200 Hz).
 pub const DEFAULT_STEP_NS: u64 = 5_000_000;
@@ -32,7 +32,7 @@ pub struct RobotOptions {
     pub id: String,
     pub beacon: BeaconDesign,
     pub wheel_base_m: f64,
-    pub limits: IntakeLimits,
+    pub limits: WheelLimits,
     pub drive: Box<dyn Drive>,
     pub net: NetOptions,
     pub clock: Arc<dyn Clock>,
@@ -112,7 +112,11 @@ async fn serve(
         ..
     } = opts;
     let intake_counters = Arc::new(Intake::new());
-    let setpoints = Arc::new(Mutex::new(SetpointIntake::new(limits)));
+    let setpoints = SetpointIntake::new(id.clone(), limits).map_err(|e| RobotError::Setup {
+        id: id.clone(),
+        reason: e.to_string(),
+    })?;
+    let setpoints = Arc::new(Mutex::new(setpoints));
 
     let _setpoint_sub = {
         let (setpoints, counters, clock, id) = (
@@ -211,7 +215,10 @@ async fn serve(
             next_ns += step_ns;
         }
         let (vl, vr) = match setpoints.lock() {
-            Ok(mut s) => s.wheel_speeds(next_ns),
+            Ok(mut s) => {
+                let c = s.command(next_ns);
+                (c.v_left_mps, c.v_right_mps)
+            }
             Err(_) => (0.0, 0.0),
         };
         drive.command(vl, vr);

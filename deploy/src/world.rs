@@ -1,0 +1,262 @@
+//! Every role of a scenario in one process (`lps up`, `lps demo`, the end-to-end tests): a hub
+//! session listening where outside clients join and publishing `lps/sim/clock`, the fleet, one
+//! robot agent per robot (simulated drive) and one edge agent per camera (simulated camera),
+//! each with its own Zenoh session in peer mode on loopback (multicast off, explicit
+//! endpoints). The roles meet only on the wire; they share the simulation's clock the way
+//! processes on one host share the host clock.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow};
+use schemas::clock::{Clock, SimClockSource};
+use schemas::codec::POSTCARD_ENCODING;
+use schemas::keys::{self, Role};
+use schemas::messages::SimClock;
+use schemas::net::NetOptions;
+use schemas::scenario::{RobotSpec, Scenario};
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+use zenoh::bytes::Encoding;
+
+/// `lps/sim/clock` is announced this often (host time).
+const CLOCK_PERIOD: Duration = Duration::from_millis(10);
+/// Sim time starts here, so that stamps are never near zero (1 s).
+pub const SIM_START_NS: u64 = 1_000_000_000;
+
+/// The simulated camera of `camera` in `scenario`.
+pub fn sim_source(
+    scenario: &Scenario,
+    camera: &schemas::camera::Camera,
+) -> Result<edge::transport::SourceSpec> {
+    let world = Arc::new(edge::sim::world::SimWorld::new(scenario)?);
+    let renderer = edge::source::ScenarioCamera::new(world, &camera.name)?;
+    let wheel_base_m = scenario
+        .robots
+        .first()
+        .map(|r| r.wheel_base_m)
+        .unwrap_or(fleet::transport::DEFAULT_WHEEL_BASE_M);
+    Ok(edge::transport::SourceSpec::Sim {
+        renderer: Box::new(renderer),
+        frame_period_ns: scenario.frame_period_ns(),
+        wheel_base_m,
+    })
+}
+
+/// The robot agent of `spec` with the simulated drive.
+pub fn robot_options(
+    scenario: &Scenario,
+    spec: &RobotSpec,
+    net: NetOptions,
+    clock: Arc<dyn Clock>,
+) -> Result<robot_agent::transport::RobotOptions> {
+    let seed = scenario.sim.seed ^ fnv(&spec.id);
+    let drive = robot_agent::sim::SimRobot::new(spec, scenario.sim.physics_rate_hz, clock.now_ns(), seed)?;
+    let step_ns = (1e9 / scenario.sim.physics_rate_hz).round().max(1.0) as u64;
+    let odometry_every = (scenario.sim.physics_rate_hz / scenario.sim.odometry_rate_hz)
+        .round()
+        .max(1.0) as u64;
+    Ok(robot_agent::transport::RobotOptions {
+        id: spec.id.clone(),
+        beacon: spec.beacon.clone(),
+        wheel_base_m: spec.wheel_base_m,
+        limits: robot_agent::intake::WheelLimits {
+            max_speed_mps: spec.max_speed_mps,
+            max_accel_mps2: spec.max_accel_mps2,
+        },
+        drive: Box::new(drive),
+        net,
+        clock,
+        step_ns,
+        odometry_every,
+        publish_truth: true,
+    })
+}
+
+fn fnv(s: &str) -> u64 {
+    s.bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x1000_0000_01b3))
+}
+
+/// A running embedded system.
+#[derive(Debug)]
+pub struct World {
+    clock: Arc<SimClockSource>,
+    stop: watch::Sender<bool>,
+    roles: Vec<(String, JoinHandle<Result<()>>)>,
+    /// Roles that can be stopped and restarted one by one (cameras, for failure tests).
+    edge_stops: BTreeMap<String, watch::Sender<bool>>,
+    listen: String,
+}
+
+fn stopper(rx: &watch::Receiver<bool>) -> impl std::future::Future<Output = ()> + Send + 'static {
+    let mut rx = rx.clone();
+    async move {
+        let _ = rx.wait_for(|stop| *stop).await;
+    }
+}
+
+impl World {
+    /// Start every role of `scenario`, the hub listening on `listen`.
+    pub async fn start(scenario: &Scenario, listen: &str) -> Result<World> {
+        let clock = Arc::new(SimClockSource::new(SIM_START_NS, scenario.sim.time_scale));
+        let (stop, stop_rx) = watch::channel(false);
+        let mut roles: Vec<(String, JoinHandle<Result<()>>)> = Vec::new();
+
+        // The hub: the network's meeting point and the simulator's clock.
+        let hub = NetOptions::hub(listen)
+            .open()
+            .await
+            .with_context(|| format!("listening on {listen}"))?;
+        {
+            let clock = clock.clone();
+            let stopped = stopper(&stop_rx);
+            roles.push((
+                "sim-clock".into(),
+                tokio::spawn(async move {
+                    let _token = hub
+                        .liveliness()
+                        .declare_token(keys::alive(Role::Sim, "clock"))
+                        .await
+                        .map_err(|e| anyhow!("{e}"))?;
+                    let publisher = hub
+                        .declare_publisher(keys::SIM_CLOCK)
+                        .encoding(Encoding::from(POSTCARD_ENCODING))
+                        .await
+                        .map_err(|e| anyhow!("{e}"))?;
+                    tokio::pin!(stopped);
+                    loop {
+                        let msg = SimClock {
+                            stamp_ns: clock.now_ns(),
+                            time_scale: clock.time_scale(),
+                        };
+                        if let Ok(b) = schemas::encode(&msg) {
+                            let _ = publisher.put(b).await;
+                        }
+                        tokio::select! {
+                            _ = &mut stopped => break,
+                            _ = tokio::time::sleep(CLOCK_PERIOD) => {}
+                        }
+                    }
+                    drop(publisher);
+                    hub.close().await.map_err(|e| anyhow!("{e}"))?;
+                    Ok(())
+                }),
+            ));
+        }
+        let peer = || NetOptions::peer_of(listen);
+
+        let fleet_opts = fleet::transport::FleetOptions {
+            net: peer(),
+            tracker: fleet::tracker::TrackerConfig {
+                frame_period_ns: scenario.frame_period_ns(),
+                ..Default::default()
+            },
+            cameras: scenario.cameras.clone(),
+            robots: scenario
+                .robots
+                .iter()
+                .map(|r| (r.beacon.clone(), r.wheel_base_m))
+                .collect(),
+            clock: clock.clone(),
+        };
+        let stopped = stopper(&stop_rx);
+        roles.push((
+            "fleet".into(),
+            tokio::spawn(async move { Ok(fleet::transport::run(fleet_opts, stopped).await?) }),
+        ));
+
+        for spec in &scenario.robots {
+            let opts = robot_options(scenario, spec, peer(), clock.clone())?;
+            let stopped = stopper(&stop_rx);
+            roles.push((
+                format!("robot {}", spec.id),
+                tokio::spawn(async move { Ok(robot_agent::transport::run(opts, stopped).await?) }),
+            ));
+        }
+
+        let mut world = World {
+            clock,
+            stop,
+            roles,
+            edge_stops: BTreeMap::new(),
+            listen: listen.to_string(),
+        };
+        for cam in &scenario.cameras {
+            world.start_edge(scenario, &cam.name)?;
+        }
+        Ok(world)
+    }
+
+    /// Start (or restart) the edge agent of one camera.
+    pub fn start_edge(&mut self, scenario: &Scenario, camera: &str) -> Result<()> {
+        let cam = scenario
+            .camera(camera)
+            .ok_or_else(|| anyhow!("no camera {camera} in scenario {}", scenario.name))?
+            .clone();
+        let opts = edge::transport::EdgeOptions {
+            registry: scenario.beacon_registry(),
+            detect: edge::detect::DetectConfig::default(),
+            full_scan_every: edge::agent::DEFAULT_FULL_SCAN_EVERY,
+            source: sim_source(scenario, &cam)?,
+            net: NetOptions::peer_of(&self.listen),
+            clock: self.clock.clone(),
+            camera: cam,
+        };
+        let (tx, rx) = watch::channel(false);
+        let mut all = self.stop.subscribe();
+        let stopped = async move {
+            let mut rx = rx;
+            tokio::select! {
+                _ = rx.wait_for(|s| *s) => {}
+                _ = all.wait_for(|s| *s) => {}
+            }
+        };
+        self.edge_stops.insert(camera.to_string(), tx);
+        self.roles.push((
+            format!("edge {camera}"),
+            tokio::spawn(async move { Ok(edge::transport::run(opts, stopped).await?) }),
+        ));
+        Ok(())
+    }
+
+    /// Stop the edge agent of one camera (the camera "goes off").
+    pub fn stop_edge(&mut self, camera: &str) {
+        if let Some(tx) = self.edge_stops.remove(camera) {
+            let _ = tx.send(true);
+        }
+    }
+
+    pub fn clock(&self) -> Arc<dyn Clock> {
+        self.clock.clone()
+    }
+
+    pub fn listen(&self) -> &str {
+        &self.listen
+    }
+
+    /// Stop every role and wait for them; the first role error is returned.
+    pub async fn stop(self) -> Result<()> {
+        let _ = self.stop.send(true);
+        let mut first_err = None;
+        for (name, handle) in self.roles {
+            match tokio::time::timeout(Duration::from_secs(10), handle).await {
+                Ok(Ok(Ok(()))) => {}
+                Ok(Ok(Err(e))) => {
+                    first_err.get_or_insert(e.context(name));
+                }
+                Ok(Err(join)) => {
+                    first_err.get_or_insert(anyhow!("{name} panicked: {join}"));
+                }
+                Err(_) => {
+                    first_err.get_or_insert(anyhow!("{name} did not stop within 10 s"));
+                }
+            }
+        }
+        match first_err {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
