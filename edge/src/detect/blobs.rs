@@ -28,7 +28,7 @@ const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
 /// Roughly this many pixels are sampled for the background estimate of a window: enough for a
 /// median good to a fraction of σ, few enough to cost ~10 µs on a full frame.
-const BACKGROUND_SAMPLES: usize = 4096;
+const BACKGROUND_SAMPLES: usize = 1024;
 
 /// Background level and noise of a window.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -76,9 +76,19 @@ pub fn estimate_background<T: Sample>(
         }
         v += step as u32;
     }
-    let level = median(&mut values).unwrap_or(0) as f64;
+    let (level, diff_median) = if T::MAX <= 255 {
+        (
+            histogram_median(&values).unwrap_or(0) as f64,
+            histogram_median_f(&diffs),
+        )
+    } else {
+        (
+            median(&mut values).unwrap_or(0) as f64,
+            median_f(&mut diffs),
+        )
+    };
     // MAD of the differences (whose median is 0): σ_diff = √2·σ.
-    let noise = match median_f(&mut diffs) {
+    let noise = match diff_median {
         Some(m) => m * MAD_TO_SIGMA / std::f64::consts::SQRT_2,
         None => 0.0,
     };
@@ -86,6 +96,52 @@ pub fn estimate_background<T: Sample>(
         level,
         noise_sigma: noise.max(NOISE_FLOOR),
     }
+}
+
+/// Counts of 8-bit values (anything above 255 counts as 255).
+fn histogram(values: &[i64]) -> [u32; 256] {
+    let mut h = [0u32; 256];
+    for &v in values {
+        h[v.clamp(0, 255) as usize] += 1;
+    }
+    h
+}
+
+/// Median of 8-bit values by counting (no sort): the value of rank n/2.
+fn histogram_median(values: &[i64]) -> Option<i64> {
+    if values.is_empty() {
+        return None;
+    }
+    let h = histogram(values);
+    let rank = (values.len() / 2) as u32;
+    let mut seen = 0;
+    for (v, &c) in h.iter().enumerate() {
+        seen += c;
+        if seen > rank {
+            return Some(v as i64);
+        }
+    }
+    Some(255)
+}
+
+/// [`median_f`] by counting, for 8-bit values.
+fn histogram_median_f(values: &[i64]) -> Option<f64> {
+    let m = histogram_median(values)?;
+    let h = histogram(values);
+    let below: u32 = h[..m as usize].iter().sum();
+    Some(grouped_median(
+        values.len(),
+        m,
+        below as usize,
+        h[m as usize] as usize,
+    ))
+}
+
+/// The median inside the integer bin [m − ½, m + ½] (clipped at 0) of grouped data.
+fn grouped_median(n: usize, m: i64, below: usize, at: usize) -> f64 {
+    let lower = (m as f64 - 0.5).max(0.0);
+    let width = m as f64 + 0.5 - lower;
+    lower + width * ((n as f64 / 2.0 - below as f64) / at.max(1) as f64).clamp(0.0, 1.0)
 }
 
 fn median(values: &mut [i64]) -> Option<i64> {
@@ -106,11 +162,8 @@ fn median_f(values: &mut [i64]) -> Option<f64> {
     let n = values.len();
     let m = median(values)?;
     let below = values.iter().filter(|&&x| x < m).count();
-    let at = values.iter().filter(|&&x| x == m).count().max(1);
-    // Grouped-data median: bin [m − ½, m + ½] (clipped at 0 for the zero bin).
-    let lower = (m as f64 - 0.5).max(0.0);
-    let width = m as f64 + 0.5 - lower;
-    Some(lower + width * ((n as f64 / 2.0 - below as f64) / at as f64).clamp(0.0, 1.0))
+    let at = values.iter().filter(|&&x| x == m).count();
+    Some(grouped_median(n, m, below, at))
 }
 
 /// How the threshold separating blobs from background is chosen.
@@ -468,7 +521,12 @@ pub(crate) fn measure<T: Sample>(
             }
         }
     }
-    let background = median(&mut ring).map_or(ctx.background.level, |b| b as f64);
+    let ring_median = if T::MAX <= 255 {
+        histogram_median(&ring)
+    } else {
+        median(&mut ring)
+    };
+    let background = ring_median.map_or(ctx.background.level, |b| b as f64);
 
     // Intensity-weighted centroid on background-subtracted samples over the grown box.
     let (cx0, cy0) = (bx0.max(0) as u32, by0.max(0) as u32);

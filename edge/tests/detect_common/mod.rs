@@ -356,3 +356,85 @@ fn erf(x: f64) -> f64 {
             .exp();
     if x >= 0.0 { 1.0 - r } else { r - 1.0 }
 }
+
+/// Each robot's id and the true image centres of its A, B, C, D.
+pub type Truth = Vec<(String, [Point2<f64>; 4])>;
+
+/// The benchmark scene (BENCHMARKS.md, "Detection"): the paper's 768×576 camera 2.5 m up,
+/// three robots 2–3.6 m away, artificial light with five bright spots, rendered by `edge::sim`
+/// with seed 42. Returns the camera, the frame and each robot's true projected centres.
+pub fn bench_scene() -> (Camera, image::GrayImage, Truth) {
+    use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
+    use schemas::camera::{Distortion, Intrinsics, look_at};
+    use schemas::messages::Pose2;
+    let intr = Intrinsics {
+        fx: 740.0,
+        fy: 740.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion: Distortion::from_array([-0.2, 0.08, 0.0005, -0.0003, 0.0]),
+    };
+    let pose = look_at(
+        &Point3::new(0.0, 0.0, 2.5),
+        &Point3::new(2.5, 0.0, 0.3),
+        &nalgebra::Vector3::z(),
+    )
+    .unwrap();
+    let cam = Camera::new("c1", 768, 576, intr).with_pose(pose);
+    let spot = |x: f64, y: f64, r: f64, level: f64| Spot {
+        centre_world: Point3::new(x, y, 0.0),
+        normal_world: nalgebra::Vector3::z_axis(),
+        radius_m: r,
+        level,
+    };
+    let settings = RenderSettings {
+        ambient: 20.0,
+        read_noise_sigma: 2.0,
+        spots: vec![
+            spot(2.8, 0.4, 0.03, 230.0),
+            spot(2.2, 0.5, 0.015, 200.0),
+            spot(3.6, -0.5, 0.2, 180.0),
+            spot(1.8, 0.2, 0.01, 240.0),
+            spot(2.9, -0.3, 0.012, 220.0),
+        ],
+        ..RenderSettings::default()
+    };
+    let reg = bench_registry();
+    let robots = [
+        ("r1", 2.5, 0.0, 0.3),
+        ("r2", 3.2, 0.9, 2.0),
+        ("r3", 2.0, -0.6, -1.2),
+    ];
+    let mut discs = Vec::new();
+    let mut truth = Vec::new();
+    for (id, x, y, yaw) in robots {
+        let p = Pose2 {
+            x_m: x,
+            y_m: y,
+            yaw_rad: yaw,
+        };
+        let d = beacon_discs(reg.get(id).unwrap(), &p, 0.0, 0.0, 400.0);
+        truth.push((
+            id.to_string(),
+            d.map(|disc| cam.project(&disc.centre_world).unwrap()),
+        ));
+        discs.extend(d);
+    }
+    let img = SimCamera::new(&cam, &settings)
+        .unwrap()
+        .render(&discs, 42)
+        .unwrap();
+    (cam, img, truth)
+}
+
+/// The three designs of the benchmark and scene tests.
+pub fn bench_registry() -> schemas::beacon::BeaconRegistry {
+    use schemas::beacon::t_design;
+    schemas::beacon::BeaconRegistry {
+        designs: vec![
+            t_design("r1", 0.10, 0.06, 0.30),
+            t_design("r2", 0.14, 0.06, 0.30),
+            t_design("r3", 0.10, 0.09, 0.30),
+        ],
+    }
+}
