@@ -13,8 +13,10 @@
 //! the top-left pixel); intensities are grey levels (0–255) of the 8-bit output.
 
 pub mod render;
+pub mod world;
 
 pub use render::{
     Disc, RenderSettings, Signal, SimCamera, SimError, Spot, beacon_discs, render_frame,
     render_signal, target_discs,
 };
+pub use world::{RobotView, SimWorld, WorldError, render_settings};

@@ -494,3 +494,48 @@ fn non_finite_disc_and_bad_setting_are_refused_naming_them() {
         "{err}"
     );
 }
+
+#[test]
+fn beacon_disc_at_the_papers_8_m_limit_stands_out_of_the_background() {
+    // Camera 2.3 m above the beacon plane, beacon 8 m away (paper §2.1's limit), default
+    // sensor and BEACON_RADIANCE: the disc's brightest pixel is far above the noise.
+    let centre = Point3::new(0.0, 0.0, 2.6);
+    let horizontal = (8.0f64 * 8.0 - 2.3 * 2.3).sqrt();
+    let p = Point3::new(horizontal, 0.0, 0.3);
+    let camera = Camera::new(
+        "far",
+        768,
+        576,
+        Intrinsics {
+            fx: 748.0,
+            fy: 759.0,
+            cx: 383.5,
+            cy: 287.5,
+            distortion: Distortion::default(),
+        },
+    )
+    .with_pose(look_at(&centre, &p, &Vector3::z()).unwrap());
+    let design = t_design("r1", 0.10, 0.06, 0.30);
+    let discs = beacon_discs(
+        &design,
+        &Pose2 {
+            x_m: p.x,
+            y_m: p.y,
+            yaw_rad: 0.0,
+        },
+        0.0,
+        0.0,
+        edge::sim::render::BEACON_RADIANCE,
+    );
+    let settings = RenderSettings {
+        read_noise_sigma: 0.0,
+        shot_noise_gain: 0.0,
+        ..RenderSettings::default()
+    };
+    let s = render_signal(&camera, &discs[2..3], &settings).unwrap();
+    let peak = s.data.iter().copied().fold(0.0f32, f32::max) - settings.ambient as f32;
+    println!("2 cm beacon disc at 8 m: peak {peak:.1} grey levels above ambient");
+    // Ten standard deviations of the default noise at that level (read 1.5, gain 0.25).
+    let sigma = (1.5f32 * 1.5 + 0.25 * (peak + 12.0)).sqrt();
+    assert!(peak > 10.0 * sigma, "peak {peak} vs σ {sigma}");
+}

@@ -611,7 +611,7 @@ impl Default for RawSensor {
             blur_sigma_px: 0.6,
             supersample: 8,
             saturation: 255.0,
-            beacon_radiance: 400.0,
+            beacon_radiance: 1200.0,
             beacon_beam_exponent: 1.0,
         }
     }

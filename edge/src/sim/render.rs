@@ -914,10 +914,12 @@ pub fn render_frame(
     SimCamera::new(camera, settings)?.render(discs, seed)
 }
 
-/// Radiance of a beacon LED seen face-on, grey levels: the paper's beacons are bright enough
-/// to saturate the XC-ST70CE behind its IR filter at the exposure used (§3: segmentation by
-/// a global threshold works), so the default is above the 255 clip.
-pub const BEACON_RADIANCE: f64 = 400.0;
+/// Radiance of a beacon LED seen face-on, grey levels (our choice; the paper gives no
+/// figure): bright enough that a 2 cm disc seen from a camera 2.3 m above it at 5 m (one
+/// foreshortened pixel or two across, its light dimmed to cos θ ≈ 0.45 by the beam) still
+/// saturates its brightest pixel, and at the paper's 8 m limit still peaks 50 grey levels
+/// over the ambient, 13σ of the default noise (measured: `edge/tests/sim_render.rs`).
+pub const BEACON_RADIANCE: f64 = 1200.0;
 /// Beam exponent of a beacon LED (radiance ∝ cos^1 θ: intensity ∝ cos² θ, half power at 45°,
 /// a typical wide-angle IR LED; our choice, the paper does not say).
 pub const BEACON_BEAM_EXPONENT: f64 = 1.0;
