@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod calibrate_cmd;
 mod camera_cmd;
+mod detect_cmd;
 mod locate_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
@@ -25,6 +26,8 @@ enum Command {
     /// Camera files: check one.
     #[command(subcommand)]
     Camera(camera_cmd::CameraCommand),
+    /// Detect and tag beacons in grey images (paper §3).
+    Detect(detect_cmd::DetectArgs),
     /// Calibrate cameras from images of the target (paper §2.2): intrinsics in the lab,
     /// extrinsics in place, chaining through shared target placements.
     #[command(subcommand)]
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
     init_logging(cli.log.as_deref());
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
+        Command::Detect(args) => detect_cmd::run(args),
         Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Locate(args) => locate_cmd::run(args),
     };
