@@ -227,3 +227,61 @@ fn a_camera_of_another_size_is_refused_naming_both_sizes() {
         "{s}"
     );
 }
+
+/// The benchmark frame is committed as a fixture (`edge/tests/data/detect/bench_frame.png`,
+/// with `bench_frame.truth.json` beside it) so that `tools/opencv_detect_bench.py` times OpenCV
+/// on the very same pixels. `LPS_WRITE_FIXTURES=1 cargo test -p edge --test detect_scenes`
+/// rewrites both from `detect_common::bench_scene`.
+#[test]
+fn bench_frame_fixture_gives_its_recorded_beacons() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/detect");
+    let png = dir.join("bench_frame.png");
+    let truth_path = dir.join("bench_frame.truth.json");
+    let (cam, _, _) = detect_common::bench_scene();
+    if std::env::var("LPS_WRITE_FIXTURES").is_ok() {
+        let (_, img, truth) = detect_common::bench_scene();
+        std::fs::create_dir_all(&dir).unwrap();
+        img.save(&png).unwrap();
+        let t: Vec<serde_json::Value> = truth
+            .iter()
+            .map(|(id, c)| {
+                serde_json::json!({"robot": id, "elements": c.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>()})
+            })
+            .collect();
+        let text = serde_json::json!({"camera": cam.to_value(), "beacons": t});
+        std::fs::write(
+            &truth_path,
+            serde_json::to_string_pretty(&text).unwrap() + "\n",
+        )
+        .unwrap();
+    }
+    let img = image::open(&png).unwrap().to_luma8();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&truth_path).unwrap()).unwrap();
+    let frame = FrameView::from(&img);
+    let r = detect_beacons(
+        &frame,
+        &detect_common::bench_registry(),
+        Some(&cam),
+        &[],
+        &DetectConfig::default(),
+    )
+    .unwrap();
+    let beacons = truth["beacons"].as_array().unwrap();
+    assert_eq!(r.beacons.len(), beacons.len());
+    for t in beacons {
+        let b = r
+            .beacons
+            .iter()
+            .find(|b| b.robot.as_deref() == t["robot"].as_str())
+            .unwrap();
+        for (k, p) in t["elements"].as_array().unwrap().iter().enumerate() {
+            let want = Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            assert!(
+                (b.elements[k].centroid - want).norm() < 0.15,
+                "{}: element {k}",
+                t["robot"]
+            );
+        }
+    }
+}
