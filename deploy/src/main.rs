@@ -9,6 +9,7 @@ mod calibrate_cmd;
 mod camera_cmd;
 mod detect_cmd;
 mod locate_cmd;
+mod sim_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
 #[derive(Debug, Parser)]
@@ -35,6 +36,9 @@ enum Command {
     /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
     /// views into each robot's pose (paper §4).
     Locate(locate_cmd::LocateArgs),
+    /// The simulated world: render a camera's frame, draw a scenario's camera coverage.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +49,7 @@ fn main() -> ExitCode {
         Command::Detect(args) => detect_cmd::run(args),
         Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Locate(args) => locate_cmd::run(args),
+        Command::Sim(cmd) => sim_cmd::run(cmd),
     };
     match result {
         Ok(code) => code,
