@@ -27,8 +27,8 @@ pub const CENTROID_MARGIN_PX: u32 = 2;
 const MAD_TO_SIGMA: f64 = 1.482_602_218_505_602;
 
 /// Roughly this many pixels are sampled for the background estimate of a window: enough for a
-/// median good to a fraction of σ, few enough to cost ~10 µs on a full frame.
-const BACKGROUND_SAMPLES: usize = 1024;
+/// median good to 0.1 σ (1.25 σ/√256), few enough that a 64×64 window spends ~1 µs on it.
+const BACKGROUND_SAMPLES: usize = 256;
 
 /// Background level and noise of a window.
 #[derive(Debug, Clone, Copy, PartialEq)]
