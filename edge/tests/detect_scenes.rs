@@ -285,3 +285,31 @@ fn bench_frame_fixture_gives_its_recorded_beacons() {
         }
     }
 }
+
+#[test]
+fn detections_become_a_valid_wire_observation() {
+    let robots = [("r1", 2.5, 0.0, 0.3), ("r2", 3.0, 0.8, 2.0)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 8);
+    let cam = camera();
+    let r = detect(&frame, Some(&cam), &DetectConfig::default());
+    let obs = r.to_observation("c1", 17, 1_000_000_123, 768, 576);
+    obs.validate().unwrap();
+    assert_eq!((obs.seq, obs.stamp_ns), (17, 1_000_000_123));
+    assert_eq!(obs.scan, schemas::messages::Scan::FullFrame);
+    assert_eq!(obs.beacons.len(), 2);
+    for (id, centres) in &truth {
+        let b = obs
+            .beacons
+            .iter()
+            .find(|b| b.robot.as_deref() == Some(id.as_str()))
+            .unwrap();
+        for k in 0..4 {
+            let e = &b.elements[k];
+            assert!((e.u_px - centres[k].x).abs() < 0.15 && (e.v_px - centres[k].y).abs() < 0.15);
+            assert!(e.cov.uu > 0.0 && e.cov.vv > 0.0);
+        }
+    }
+    let bytes = schemas::encode(&obs).unwrap();
+    let back: schemas::messages::Observation = schemas::decode(&bytes).unwrap();
+    assert_eq!(back, obs);
+}
