@@ -310,3 +310,35 @@ fn chain_refuses_a_reference_without_extrinsics_and_a_malformed_pair() {
     assert!(!ok);
     assert!(err.contains("NEW_IMAGE=PLACED_IMAGE"), "{err}");
 }
+
+#[test]
+fn intrinsics_refuses_images_of_different_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let lab_file = d.join("lab.json");
+    std::fs::write(&lab_file, LAB).unwrap();
+    let images = lab_images(d, &pattern(LAB));
+    // The same view at half the resolution.
+    let small = d.join("small.png");
+    let img = image::open(&images[1]).unwrap().to_luma8();
+    image::imageops::resize(&img, 384, 288, image::imageops::FilterType::Triangle)
+        .save(&small)
+        .unwrap();
+    let (ok, _, err) = lps(&[
+        "calibrate",
+        "intrinsics",
+        "--pattern",
+        s(&lab_file),
+        "--out",
+        s(&d.join("c.json")),
+        s(&images[0]),
+        s(&small),
+        s(&images[2]),
+        s(&images[3]),
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("small.png: the image is 384×288 px but") && err.contains("768×576"),
+        "{err}"
+    );
+}

@@ -56,8 +56,8 @@ impl Placement {
         self.centre_covariance.diagonal().map(|v| v.max(0.0).sqrt())
     }
 
-    /// Standard deviation of the rotation about the camera's axes... of the left perturbation,
-    /// radians.
+    /// Standard deviation of the rotation, radians, about each of the camera's axes (the left
+    /// perturbation `exp([δω]×)·R` of `camera_from_world` turns the camera frame).
     pub fn rotation_std_rad(&self) -> Vector3<f64> {
         Vector3::new(
             self.covariance[(0, 0)],

@@ -17,8 +17,9 @@ use super::geometry::{
 };
 use super::lm;
 
-/// Zhang's closed form needs three views with zero skew imposed... two would do, but three is
-/// what the issue asks for and what makes the principal point observable without assumptions.
+/// Views needed. Each homography gives two constraints on the five unknowns of Zhang's B (up to
+/// scale): three views in general, two with zero skew imposed (Zhang 2000, §3.1). Three leave
+/// one redundant constraint, and are the issue's minimum.
 pub const MIN_VIEWS: usize = 3;
 /// A view is flagged as an outlier when its RMS exceeds this multiple of the median view's. Under
 /// Gaussian noise the per-view RMS of n ≥ 15 points stays within ~±30 % of σ (χ² with 2n
