@@ -1,92 +1,121 @@
-//! Render speed of the simulated camera: one 768×576 frame of the paper's camera with four
-//! robots' beacons in view (16 discs), at the default sensor settings. Budget: 4 cameras at
-//! 30 Hz on one core = 120 frames/s = 8.3 ms per frame.
+//! Render speed of the simulated camera. Budget (issue 4): four cameras at 30 Hz on one core,
+//! i.e. one trigger of four 768×576 frames in under 33.3 ms (8.3 ms per frame).
+//!
+//! - `trigger_4_cameras_demo`: `SimWorld::render_all` on `deploy/scenarios/demo.toml` (the
+//!   paper's building, four cameras, four robots moving at 0.3 m/s, window, floor reflection
+//!   and lamp, default sensor noise): the figure the budget is about.
+//! - `frame_c1_16_discs`: one frame of C1 with four robots in its view, then its parts: the
+//!   noise-free signal and the noise + quantisation pass.
+//!
+//! The machine is shared, so wall-clock times swing with its load. To get CPU time per
+//! iteration, run one benchmark in profile mode under `perf stat` and divide its task-clock by
+//! the iteration count printed at the end:
+//! `perf stat -e task-clock target/release/deps/render-* --bench trigger --profile-time 10`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use criterion::{Criterion, criterion_group, criterion_main};
-use edge::sim::{Disc, RenderSettings, SimCamera, Spot, beacon_discs};
-use nalgebra::{Point3, Vector3};
-use schemas::beacon::t_design;
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-use schemas::messages::Pose2;
+use std::sync::atomic::{AtomicU64, Ordering};
 
-fn paper_camera() -> Camera {
-    let intrinsics = Intrinsics {
-        fx: 988.0,
-        fy: 1024.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion {
-            k1: -0.25,
-            k2: 0.12,
-            p1: 0.0008,
-            p2: -0.0005,
-            k3: 0.0,
-        },
-    };
-    let pose = look_at(
-        &Point3::new(-1.8, 1.8, 2.6),
-        &Point3::new(1.0, -1.0, 0.3),
-        &Vector3::z(),
-    )
-    .unwrap();
-    Camera::new("c1", 768, 576, intrinsics).with_pose(pose)
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group};
+use edge::sim::render::quantise;
+use edge::sim::{RobotView, SimWorld};
+use schemas::messages::Pose2;
+use schemas::scenario::Scenario;
+
+fn demo() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/demo.toml");
+    Scenario::load(&path).unwrap()
 }
 
-fn four_robots() -> Vec<Disc> {
+/// Four robots in the room, all in C1's view, moving (motion blur on).
+fn four_in_c1(s: &Scenario) -> Vec<(String, RobotView)> {
     let poses = [
         (0.5, -0.5, 0.0),
         (1.5, -1.5, 1.0),
         (2.5, -0.5, 2.0),
         (1.0, -2.5, -1.0),
     ];
-    poses
+    s.robots
         .iter()
-        .enumerate()
-        .flat_map(|(i, &(x, y, yaw))| {
-            let design = t_design(&format!("r{i}"), 0.10 + 0.02 * i as f64, 0.06, 0.30);
-            beacon_discs(
-                &design,
-                &Pose2 {
-                    x_m: x,
-                    y_m: y,
-                    yaw_rad: yaw,
+        .zip(poses)
+        .map(|(r, (x, y, yaw))| {
+            (
+                r.id.clone(),
+                RobotView {
+                    pose: Pose2 {
+                        x_m: x,
+                        y_m: y,
+                        yaw_rad: yaw,
+                    },
+                    v_mps: 0.3,
+                    omega_rad_s: 0.2,
                 },
-                0.3,
-                0.2,
-                400.0,
             )
         })
         .collect()
 }
 
+/// Iterations run by each benchmark, printed at exit (for CPU time per iteration).
+static ITERATIONS: [AtomicU64; 4] = [const { AtomicU64::new(0) }; 4];
+
+fn count(i: usize) {
+    ITERATIONS[i].fetch_add(1, Ordering::Relaxed);
+}
+
 fn bench(c: &mut Criterion) {
-    let camera = paper_camera();
-    let settings = RenderSettings {
-        spots: vec![Spot {
-            centre_world: Point3::new(1.0, -2.0, 0.0),
-            normal_world: Vector3::z_axis(),
-            radius_m: 0.4,
-            level: 60.0,
-        }],
-        ..RenderSettings::default()
-    };
-    let sim = SimCamera::new(&camera, &settings).unwrap();
-    let discs = four_robots();
-    let mut seed = 0u64;
-    c.bench_function("render_768x576_16_discs_noise", |b| {
+    let scenario = demo();
+    let world = SimWorld::new(&scenario).unwrap();
+    let robots = four_in_c1(&scenario);
+    assert_eq!(world.visible_discs(0, &robots).unwrap().len(), 16);
+    let mut seq = 0u64;
+    c.bench_function("trigger_4_cameras_demo", |b| {
         b.iter(|| {
-            seed += 1;
-            sim.render(&discs, seed).unwrap()
+            seq += 1;
+            count(0);
+            world.render_all(seq, &robots).unwrap()
         })
     });
-    c.bench_function("signal_768x576_16_discs_no_noise", |b| {
-        b.iter(|| sim.signal(&discs).unwrap())
+    c.bench_function("frame_c1_16_discs", |b| {
+        b.iter(|| {
+            seq += 1;
+            count(1);
+            world.render(0, seq, &robots).unwrap()
+        })
     });
-    c.bench_function("sim_camera_new_with_spot", |b| {
-        b.iter(|| SimCamera::new(&camera, &settings).unwrap())
+    let discs = world.visible_discs(0, &robots).unwrap();
+    let camera = &world.cameras()[0];
+    c.bench_function("frame_c1_16_discs_signal_only", |b| {
+        b.iter(|| {
+            count(2);
+            camera.signal(&discs).unwrap()
+        })
+    });
+    let signal = camera.signal(&discs).unwrap();
+    c.bench_function("frame_c1_noise_and_quantise", |b| {
+        b.iter(|| {
+            seq += 1;
+            count(3);
+            quantise(&signal, camera.settings(), seq)
+        })
+    });
+    c.bench_function("sim_world_new_demo", |b| {
+        b.iter(|| SimWorld::new(&scenario).unwrap())
     });
 }
 
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    let names = [
+        "trigger_4_cameras_demo",
+        "frame_c1_16_discs",
+        "signal_only",
+        "noise_and_quantise",
+    ];
+    for (name, n) in names.iter().zip(&ITERATIONS) {
+        eprintln!("iterations {name}: {}", n.load(Ordering::Relaxed));
+    }
+}

@@ -44,17 +44,21 @@ use schemas::camera::{Camera, CameraError};
 use schemas::messages::Pose2;
 use schemas::target::Pattern;
 
-/// A disc moves at most this far (pixels) between two motion-blur instants: a quarter pixel
-/// keeps the smear's sampling error below the supersampling's.
-pub const MOTION_STEP_PX: f64 = 0.25;
+/// A disc moves at most this far (pixels) between two motion-blur instants: the optical blur
+/// (σ ≈ 0.6 px) smooths half-pixel steps into a continuous smear.
+pub const MOTION_STEP_PX: f64 = 0.5;
 /// At most this many motion-blur instants per disc (a disc smeared over 16 px is far beyond the
 /// paper's 0.3 m/s robots; beyond it the smear is sampled more coarsely).
 pub const MAX_TIME_SAMPLES: usize = 64;
 /// Points on a disc's rim projected to bound its footprint. The rim's image between two of
-/// them bulges by at most r·(1 − cos(π/16)) ≈ 2% of the radius: covered by [`FOOTPRINT_PAD_PX`].
+/// them bulges by at most r·(1 − cos(π/16)) ≈ 2% of the radius: covered by
+/// [`FOOTPRINT_PAD_FRACTION`].
 const RIM_POINTS: usize = 16;
-/// Padding (pixels) of a disc's footprint box beyond its projected rim points.
-const FOOTPRINT_PAD_PX: f64 = 1.0;
+/// Padding of a disc's footprint box beyond its projected rim points, as a fraction of the
+/// box's half-size (the rim's bulge between rim points, 2%, with a margin), plus
+/// [`FOOTPRINT_PAD_PX`]. The box holds every pixel whose area the padded rim box touches.
+const FOOTPRINT_PAD_FRACTION: f64 = 0.03;
+const FOOTPRINT_PAD_PX: f64 = 0.05;
 /// The Gaussian point-spread function is cut at this many sigmas (weight beyond: 3e-5).
 const PSF_SIGMAS: f64 = 4.0;
 /// A disc or spot is rendered only when its centre's normalized radius is within this factor of
@@ -470,19 +474,15 @@ impl SimCamera {
             return;
         };
         let psf_radius = self.response.radius;
-        let pad = FOOTPRINT_PAD_PX.ceil() as usize;
+        let half_size = ((bbox.2 - bbox.0).max(bbox.3 - bbox.1)) / 2.0;
+        let pad = FOOTPRINT_PAD_PX + FOOTPRINT_PAD_FRACTION * half_size;
         // The sampled area is clipped to the image grown by the blur's reach, so that light
         // of a disc just outside the frame still blurs in.
-        let (x0, y0, x1, y1) = match clip_signed(
-            bbox,
-            pad as f64,
-            self.camera.width,
-            self.camera.height,
-            psf_radius,
-        ) {
-            Some(b) => b,
-            None => return,
-        };
+        let (x0, y0, x1, y1) =
+            match clip_signed(bbox, pad, self.camera.width, self.camera.height, psf_radius) {
+                Some(b) => b,
+                None => return,
+            };
         let (bw, bh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
         let ss = self.settings.supersample as usize;
         let grid = NormalizedGrid::new(&self.camera, x0 as f64, y0 as f64, bw + 1, bh + 1, 1.0);
@@ -840,14 +840,19 @@ fn inverse_normal_cdf(p: f64) -> f64 {
     }
 }
 
-/// Standard normal quantiles at the centres of 2^16 equiprobable bins.
-fn noise_table() -> &'static [f32] {
-    static TABLE: OnceLock<Vec<f32>> = OnceLock::new();
+/// Entries of the noise table.
+const NOISE_TABLE_LEN: usize = 1 << NOISE_TABLE_BITS;
+
+/// Standard normal quantiles at the centres of 2^16 equiprobable bins (a fixed-size array, so
+/// that indexing by a `u16` needs no bounds check).
+fn noise_table() -> &'static [f32; NOISE_TABLE_LEN] {
+    static TABLE: OnceLock<Box<[f32; NOISE_TABLE_LEN]>> = OnceLock::new();
     TABLE.get_or_init(|| {
-        let n = 1usize << NOISE_TABLE_BITS;
-        (0..n)
-            .map(|i| inverse_normal_cdf((i as f64 + 0.5) / n as f64) as f32)
-            .collect()
+        let mut t = Box::new([0.0f32; NOISE_TABLE_LEN]);
+        for (i, z) in t.iter_mut().enumerate() {
+            *z = inverse_normal_cdf((i as f64 + 0.5) / NOISE_TABLE_LEN as f64) as f32;
+        }
+        t
     })
 }
 
@@ -872,22 +877,25 @@ pub fn quantise(signal: &Signal, settings: &RenderSettings, seed: u64) -> GrayIm
     // signal changes from the previous pixel's.
     let mut last_signal = f32::NAN;
     let mut sigma = 0.0f32;
-    let mut pixels = Vec::with_capacity(signal.data.len());
+    let mut pixels = vec![0u8; signal.data.len()];
     let mut random = [0u8; 8192];
-    for chunk in signal.data.chunks(random.len() / 2) {
+    for (out, chunk) in pixels
+        .chunks_mut(random.len() / 2)
+        .zip(signal.data.chunks(random.len() / 2))
+    {
         rng.fill_bytes(&mut random);
-        for (&s, r) in chunk.iter().zip(random.chunks_exact(2)) {
+        for ((o, &s), r) in out.iter_mut().zip(chunk).zip(random.chunks_exact(2)) {
             if s != last_signal {
                 last_signal = s;
                 sigma = (read2 + gain * s.max(0.0)).sqrt();
             }
             let index = match r {
-                [a, b] => u16::from_le_bytes([*a, *b]) as usize,
+                [a, b] => u16::from_le_bytes([*a, *b]),
                 _ => 0,
             };
-            let z = table.get(index).copied().unwrap_or(0.0);
+            let z = table[index as usize];
             // Adding ½ and truncating rounds a non-negative value (cheaper than `round`).
-            pixels.push(((s + sigma * z).clamp(0.0, clip) + 0.5) as u8);
+            *o = ((s + sigma * z).clamp(0.0, clip) + 0.5) as u8;
         }
     }
     GrayImage::from_raw(signal.width, signal.height, pixels)
