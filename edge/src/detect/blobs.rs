@@ -531,8 +531,6 @@ pub(crate) fn measure<T: Sample>(
     // Intensity-weighted centroid on background-subtracted samples over the grown box.
     let (cx0, cy0) = (bx0.max(0) as u32, by0.max(0) as u32);
     let (cx1, cy1) = (bx1.min(fw as i64) as u32, by1.min(fh as i64) as u32);
-    let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
-    let (mut muu, mut muv, mut mvv, mut mw) = (0.0, 0.0, 0.0, 0.0);
     // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
     // tails of two close discs overlap; each keeps its side of the bisector).
     let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
@@ -541,42 +539,55 @@ pub(crate) fn measure<T: Sample>(
         let d = (p - own).norm_squared();
         others.iter().all(|o| (p - o).norm_squared() >= d)
     };
+    // One pass of sums in coordinates about `own` (x, y), from which the centroid, its
+    // covariance and the second moments follow exactly: S = [n, Σx, Σy, Σx², Σxy, Σy²]
+    // unweighted, W = the same weighted by w, P = weighted by max(w, 0).
+    let mut s_n = [0.0f64; 6];
+    let mut s_w = [0.0f64; 3];
+    let mut s_p = [0.0f64; 6];
     for v in cy0..cy1 {
         let row = frame.row(v);
-        for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
+        let y = v as f64 - own.y;
+        for (u, sample) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
             if !others.is_empty() && !mine(u, v) {
                 continue;
             }
-            let wgt = s.value() as f64 - background;
-            sw += wgt;
-            su += wgt * u as f64;
-            sv += wgt * v as f64;
+            let x = u as f64 - own.x;
+            let wgt = sample.value() as f64 - background;
+            let (xx, xy, yy) = (x * x, x * y, y * y);
+            s_n[0] += 1.0;
+            s_n[1] += x;
+            s_n[2] += y;
+            s_n[3] += xx;
+            s_n[4] += xy;
+            s_n[5] += yy;
+            s_w[0] += wgt;
+            s_w[1] += wgt * x;
+            s_w[2] += wgt * y;
+            let wp = wgt.max(0.0);
+            s_p[0] += wp;
+            s_p[1] += wp * x;
+            s_p[2] += wp * y;
+            s_p[3] += wp * xx;
+            s_p[4] += wp * xy;
+            s_p[5] += wp * yy;
         }
     }
+    let sw = s_w[0];
     if sw <= 0.0 {
         return None;
     }
-    let centroid = Point2::new(su / sw, sv / sw);
-    // Second pass: covariance of the centroid and the intensity second moments.
-    let (mut cuu, mut cuv, mut cvv) = (0.0, 0.0, 0.0);
-    for v in cy0..cy1 {
-        let row = frame.row(v);
-        let dv = v as f64 - centroid.y;
-        for (u, s) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
-            if !others.is_empty() && !mine(u, v) {
-                continue;
-            }
-            let du = u as f64 - centroid.x;
-            cuu += du * du;
-            cuv += du * dv;
-            cvv += dv * dv;
-            let wgt = (s.value() as f64 - background).max(0.0);
-            muu += wgt * du * du;
-            muv += wgt * du * dv;
-            mvv += wgt * dv * dv;
-            mw += wgt;
-        }
-    }
+    let (cx, cy) = (s_w[1] / sw, s_w[2] / sw);
+    let centroid = Point2::new(own.x + cx, own.y + cy);
+    // Σ(x − c)², Σ(x − c)(y − c), Σ(y − c)² over the pixels.
+    let cuu = s_n[3] - 2.0 * cx * s_n[1] + s_n[0] * cx * cx;
+    let cuv = s_n[4] - cx * s_n[2] - cy * s_n[1] + s_n[0] * cx * cy;
+    let cvv = s_n[5] - 2.0 * cy * s_n[2] + s_n[0] * cy * cy;
+    // Positive-weight second moments about the centroid.
+    let mw = s_p[0];
+    let muu = s_p[3] - 2.0 * cx * s_p[1] + cx * cx * mw;
+    let muv = s_p[4] - cx * s_p[2] - cy * s_p[1] + cx * cy * mw;
+    let mvv = s_p[5] - 2.0 * cy * s_p[2] + cy * cy * mw;
     let noise_sigma = ctx.background.noise_sigma;
     let k = noise_sigma * noise_sigma / (sw * sw);
     let cov = Matrix2::new(cuu * k, cuv * k, cuv * k, cvv * k);
