@@ -146,3 +146,15 @@ fn bright_spots_and_reflections() {
     };
     check(s, 400.0, 4);
 }
+
+#[test]
+fn direct_sun_ambient_two_hundred_leaves_the_leds_fifty_five_levels() {
+    // The LEDs clip at 255 over a background of 200: the contrast left is 55 grey levels.
+    let s = RenderSettings {
+        ambient: 200.0,
+        read_noise_sigma: 3.0,
+        blur_sigma_px: 0.8,
+        ..RenderSettings::default()
+    };
+    check(s, 400.0, 5);
+}
