@@ -539,3 +539,37 @@ fn beacon_disc_at_the_papers_8_m_limit_stands_out_of_the_background() {
     let sigma = (1.5f32 * 1.5 + 0.25 * (peak + 12.0)).sqrt();
     assert!(peak > 10.0 * sigma, "peak {peak} vs σ {sigma}");
 }
+
+#[test]
+fn sharp_disc_centroid_shows_pixel_locking_that_the_optical_blur_removes() {
+    // The intensity centroid of a disc only 1.5–4 px across is biased towards pixel centres
+    // ("pixel locking") when nothing blurs it; a physical blur of 0.6 px applied before the
+    // pixels integrate removes it. Same discs as the 0.02 px test, blur off and on.
+    let camera = paper_camera(barrel());
+    let worst = |blur: f64| {
+        let settings = RenderSettings {
+            blur_sigma_px: blur,
+            ..RenderSettings::noiseless()
+        };
+        let sim = SimCamera::new(&camera, &settings).unwrap();
+        let mut worst: f64 = 0.0;
+        for p in room_points() {
+            let projected = camera.project(&p).unwrap();
+            if projected.x < 10.0
+                || projected.y < 10.0
+                || projected.x > 757.0
+                || projected.y > 565.0
+            {
+                continue;
+            }
+            let signal = sim.signal(&[flat_disc(p, 0.02, 200.0)]).unwrap();
+            let (c, _) = centroid_signal(&signal, projected, 8, 0.0);
+            worst = worst.max((c - projected).norm());
+        }
+        worst
+    };
+    let (sharp, blurred) = (worst(0.0), worst(0.6));
+    println!("worst centroid offset: {sharp:.4} px without blur, {blurred:.4} px with σ = 0.6 px");
+    assert!(sharp > 0.03, "sharp {sharp}");
+    assert!(blurred < sharp / 5.0, "blurred {blurred}");
+}
