@@ -320,6 +320,53 @@ pub fn segment<T: Sample>(
     (all, scan)
 }
 
+/// The paper's choice of the beacon's four objects in a window of interest (§3.3): the four
+/// of lowest eccentricity (Π) must be the four of highest perimeter ratio (η); otherwise the
+/// window holds no beacon (the caller enlarges it). Applied per window, where the paper uses
+/// it (one predicted robot per window); a full-frame scan keeps every disc for the T grouping,
+/// which handles several robots.
+pub fn paper_select(discs: Vec<BlobStats>, windows: &[PixelWindow]) -> Vec<BlobStats> {
+    let mut keep = vec![false; discs.len()];
+    for w in windows {
+        let inside: Vec<usize> = (0..discs.len())
+            .filter(|&i| {
+                let b = &discs[i].bbox;
+                b.u_min_px >= w.u_min_px
+                    && b.v_min_px >= w.v_min_px
+                    && b.u_max_px <= w.u_max_px
+                    && b.v_max_px <= w.v_max_px
+            })
+            .collect();
+        if inside.len() < 4 {
+            continue;
+        }
+        let figure =
+            |i: usize, f: fn(&ShapeFigures) -> f64| discs[i].shape.as_ref().map_or(f64::NAN, f);
+        let mut by_e = inside.clone();
+        by_e.sort_by(|&a, &b| {
+            figure(a, |s| s.eccentricity).total_cmp(&figure(b, |s| s.eccentricity))
+        });
+        let mut by_rp = inside;
+        by_rp.sort_by(|&a, &b| {
+            figure(b, |s| s.perimeter_ratio).total_cmp(&figure(a, |s| s.perimeter_ratio))
+        });
+        let mut pi = by_e[..4].to_vec();
+        let mut eta = by_rp[..4].to_vec();
+        pi.sort_unstable();
+        eta.sort_unstable();
+        if pi == eta {
+            for i in pi {
+                keep[i] = true;
+            }
+        }
+    }
+    discs
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(d, k)| k.then_some(d))
+        .collect()
+}
+
 /// Find and tag the beacons of `registry` in `frame` (see the module docs). `camera`, if
 /// given, must have the frame's size; with extrinsics it names robots by their metric T.
 /// `windows`: the windows of interest ([`window_of_interest`]); empty = the whole frame.
@@ -342,7 +389,12 @@ pub fn detect_beacons<T: Sample>(
         });
     }
     let (blobs, scan) = segment(frame, windows, config);
-    let discs: Vec<BlobStats> = blobs.into_iter().filter(|b| config.is_disc(b)).collect();
+    let mut discs: Vec<BlobStats> = blobs.into_iter().filter(|b| config.is_disc(b)).collect();
+    if config.method == Method::Paper
+        && let Scan::Windows(regions) = &scan
+    {
+        discs = paper_select(discs, regions);
+    }
     let elements: Vec<ElementEstimate> = discs.iter().map(|b| config.element_of(b)).collect();
     let points: Vec<Point2<f64>> = elements.iter().map(|e| e.centroid).collect();
     let matches = tee::group_tees(&discs, &points, registry, camera);

@@ -313,3 +313,33 @@ fn detections_become_a_valid_wire_observation() {
     let back: schemas::messages::Observation = schemas::decode(&bytes).unwrap();
     assert_eq!(back, obs);
 }
+
+#[test]
+fn paper_method_in_a_window_needs_the_four_roundest_to_be_the_four_best_perimeters() {
+    let cam = camera();
+    let reg = registry();
+    let beacon = beacon_px_discs(&cam, reg.get("r1").unwrap(), 2.5, 0.0, 0.3, LEVEL);
+    let c = beacon[2].centre;
+    let window = schemas::messages::PixelWindow {
+        u_min_px: c.x as u32 - 30,
+        v_min_px: c.y as u32 - 30,
+        u_max_px: c.x as u32 + 30,
+        v_max_px: c.y as u32 + 30,
+    };
+    let find = |discs: &[PxDisc], config: &DetectConfig| {
+        let data = render(768, 576, discs, &Scene::default(), 9);
+        let f = FrameView::new(768, 576, &data).unwrap();
+        detect_beacons(&f, &reg, Some(&cam), &[window], config)
+            .unwrap()
+            .beacons
+            .len()
+    };
+    assert_eq!(find(&beacon, &DetectConfig::paper()), 1);
+    // A round lamp in the window, rounder than the foreshortened discs: the paper's four lowest
+    // eccentricities are no longer a beacon, so it finds none there (it would enlarge the
+    // window); the default groups every disc and still finds the robot.
+    let mut with_lamp = beacon.to_vec();
+    with_lamp.push(PxDisc::round(c.x + 18.0, c.y - 20.0, 5.0, LEVEL));
+    assert_eq!(find(&with_lamp, &DetectConfig::paper()), 0);
+    assert_eq!(find(&with_lamp, &DetectConfig::default()), 1);
+}
