@@ -5,11 +5,14 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod calibrate_cmd;
 mod camera_cmd;
 mod roles_cmd;
 mod status_cmd;
 
+mod detect_cmd;
 mod locate_cmd;
+mod sim_cmd;
 
 /// LPS: localize and guide fleets of mobile robots from static cameras and IR beacons.
 #[derive(Debug, Parser)]
@@ -38,9 +41,18 @@ enum Command {
     Edge(roles_cmd::EdgeArgs),
     /// Run a robot agent (setpoints in, odometry out; simulated drive).
     Robot(roles_cmd::RobotArgs),
+    /// Detect and tag beacons in grey images (paper §3).
+    Detect(detect_cmd::DetectArgs),
+    /// Calibrate cameras from images of the target (paper §2.2): intrinsics in the lab,
+    /// extrinsics in place, chaining through shared target placements.
+    #[command(subcommand)]
+    Calibrate(calibrate_cmd::CalibrateCommand),
     /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
     /// views into each robot's pose (paper §4).
     Locate(locate_cmd::LocateArgs),
+    /// The simulated world: render a camera's frame, draw a scenario's camera coverage.
+    #[command(subcommand)]
+    Sim(sim_cmd::SimCommand),
 }
 
 fn main() -> ExitCode {
@@ -53,7 +65,10 @@ fn main() -> ExitCode {
         Command::Fleet(args) => block_on(roles_cmd::fleet(args)),
         Command::Edge(args) => block_on(roles_cmd::edge(args)),
         Command::Robot(args) => block_on(roles_cmd::robot(args)),
+        Command::Detect(args) => detect_cmd::run(args),
+        Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Locate(args) => locate_cmd::run(args),
+        Command::Sim(cmd) => sim_cmd::run(cmd),
     };
     match result {
         Ok(code) => code,

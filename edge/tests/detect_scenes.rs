@@ -227,3 +227,119 @@ fn a_camera_of_another_size_is_refused_naming_both_sizes() {
         "{s}"
     );
 }
+
+/// The benchmark frame is committed as a fixture (`edge/tests/data/detect/bench_frame.png`,
+/// with `bench_frame.truth.json` beside it) so that `tools/opencv_detect_bench.py` times OpenCV
+/// on the very same pixels. `LPS_WRITE_FIXTURES=1 cargo test -p edge --test detect_scenes`
+/// rewrites both from `detect_common::bench_scene`.
+#[test]
+fn bench_frame_fixture_gives_its_recorded_beacons() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/detect");
+    let png = dir.join("bench_frame.png");
+    let truth_path = dir.join("bench_frame.truth.json");
+    let (cam, _, _) = detect_common::bench_scene();
+    if std::env::var("LPS_WRITE_FIXTURES").is_ok() {
+        let (_, img, truth) = detect_common::bench_scene();
+        std::fs::create_dir_all(&dir).unwrap();
+        img.save(&png).unwrap();
+        let t: Vec<serde_json::Value> = truth
+            .iter()
+            .map(|(id, c)| {
+                serde_json::json!({"robot": id, "elements": c.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>()})
+            })
+            .collect();
+        let text = serde_json::json!({"camera": cam.to_value(), "beacons": t});
+        std::fs::write(
+            &truth_path,
+            serde_json::to_string_pretty(&text).unwrap() + "\n",
+        )
+        .unwrap();
+    }
+    let img = image::open(&png).unwrap().to_luma8();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&truth_path).unwrap()).unwrap();
+    let frame = FrameView::from(&img);
+    let r = detect_beacons(
+        &frame,
+        &detect_common::bench_registry(),
+        Some(&cam),
+        &[],
+        &DetectConfig::default(),
+    )
+    .unwrap();
+    let beacons = truth["beacons"].as_array().unwrap();
+    assert_eq!(r.beacons.len(), beacons.len());
+    for t in beacons {
+        let b = r
+            .beacons
+            .iter()
+            .find(|b| b.robot.as_deref() == t["robot"].as_str())
+            .unwrap();
+        for (k, p) in t["elements"].as_array().unwrap().iter().enumerate() {
+            let want = Point2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+            assert!(
+                (b.elements[k].centroid - want).norm() < 0.15,
+                "{}: element {k}",
+                t["robot"]
+            );
+        }
+    }
+}
+
+#[test]
+fn detections_become_a_valid_wire_observation() {
+    let robots = [("r1", 2.5, 0.0, 0.3), ("r2", 3.0, 0.8, 2.0)];
+    let (frame, truth) = scene(&robots, &Scene::default(), 8);
+    let cam = camera();
+    let r = detect(&frame, Some(&cam), &DetectConfig::default());
+    let obs = r.to_observation("c1", 17, 1_000_000_123, 768, 576);
+    obs.validate().unwrap();
+    assert_eq!((obs.seq, obs.stamp_ns), (17, 1_000_000_123));
+    assert_eq!(obs.scan, schemas::messages::Scan::FullFrame);
+    assert_eq!(obs.beacons.len(), 2);
+    for (id, centres) in &truth {
+        let b = obs
+            .beacons
+            .iter()
+            .find(|b| b.robot.as_deref() == Some(id.as_str()))
+            .unwrap();
+        for k in 0..4 {
+            let e = &b.elements[k];
+            assert!((e.u_px - centres[k].x).abs() < 0.15 && (e.v_px - centres[k].y).abs() < 0.15);
+            assert!(e.cov.uu > 0.0 && e.cov.vv > 0.0);
+        }
+    }
+    let bytes = schemas::encode(&obs).unwrap();
+    let back: schemas::messages::Observation = schemas::decode(&bytes).unwrap();
+    assert_eq!(back, obs);
+}
+
+#[test]
+fn paper_method_in_a_window_needs_the_four_roundest_to_be_the_four_best_perimeters() {
+    let cam = camera();
+    let reg = registry();
+    let beacon = beacon_px_discs(&cam, reg.get("r1").unwrap(), 2.5, 0.0, 0.3, LEVEL);
+    let c = beacon[2].centre;
+    let window = schemas::messages::PixelWindow {
+        u_min_px: c.x as u32 - 30,
+        v_min_px: c.y as u32 - 30,
+        u_max_px: c.x as u32 + 30,
+        v_max_px: c.y as u32 + 30,
+    };
+    let find = |discs: &[PxDisc], config: &DetectConfig| {
+        let data = render(768, 576, discs, &Scene::default(), 9);
+        let f = FrameView::new(768, 576, &data).unwrap();
+        detect_beacons(&f, &reg, Some(&cam), &[window], config)
+            .unwrap()
+            .beacons
+            .len()
+    };
+    assert_eq!(find(&beacon, &DetectConfig::paper()), 1);
+    // A round lamp in the window, rounder than the foreshortened discs: the paper's four lowest
+    // eccentricities are no longer a beacon, so it finds none there (it would enlarge the
+    // window); the default groups every disc and still finds the robot.
+    let mut with_lamp = beacon.to_vec();
+    with_lamp.push(PxDisc::round(c.x + 18.0, c.y - 20.0, 5.0, LEVEL));
+    assert_eq!(find(&with_lamp, &DetectConfig::paper()), 0);
+    assert_eq!(find(&with_lamp, &DetectConfig::default()), 1);
+}

@@ -494,3 +494,82 @@ fn non_finite_disc_and_bad_setting_are_refused_naming_them() {
         "{err}"
     );
 }
+
+#[test]
+fn beacon_disc_at_the_papers_8_m_limit_stands_out_of_the_background() {
+    // Camera 2.3 m above the beacon plane, beacon 8 m away (paper §2.1's limit), default
+    // sensor and BEACON_RADIANCE: the disc's brightest pixel is far above the noise.
+    let centre = Point3::new(0.0, 0.0, 2.6);
+    let horizontal = (8.0f64 * 8.0 - 2.3 * 2.3).sqrt();
+    let p = Point3::new(horizontal, 0.0, 0.3);
+    let camera = Camera::new(
+        "far",
+        768,
+        576,
+        Intrinsics {
+            fx: 748.0,
+            fy: 759.0,
+            cx: 383.5,
+            cy: 287.5,
+            distortion: Distortion::default(),
+        },
+    )
+    .with_pose(look_at(&centre, &p, &Vector3::z()).unwrap());
+    let design = t_design("r1", 0.10, 0.06, 0.30);
+    let discs = beacon_discs(
+        &design,
+        &Pose2 {
+            x_m: p.x,
+            y_m: p.y,
+            yaw_rad: 0.0,
+        },
+        0.0,
+        0.0,
+        edge::sim::render::BEACON_RADIANCE,
+    );
+    let settings = RenderSettings {
+        read_noise_sigma: 0.0,
+        shot_noise_gain: 0.0,
+        ..RenderSettings::default()
+    };
+    let s = render_signal(&camera, &discs[2..3], &settings).unwrap();
+    let peak = s.data.iter().copied().fold(0.0f32, f32::max) - settings.ambient as f32;
+    println!("2 cm beacon disc at 8 m: peak {peak:.1} grey levels above ambient");
+    // Ten standard deviations of the default noise at that level (read 1.5, gain 0.25).
+    let sigma = (1.5f32 * 1.5 + 0.25 * (peak + 12.0)).sqrt();
+    assert!(peak > 10.0 * sigma, "peak {peak} vs σ {sigma}");
+}
+
+#[test]
+fn sharp_disc_centroid_shows_pixel_locking_that_the_optical_blur_removes() {
+    // The intensity centroid of a disc only 1.5–4 px across is biased towards pixel centres
+    // ("pixel locking") when nothing blurs it; a physical blur of 0.6 px applied before the
+    // pixels integrate removes it. Same discs as the 0.02 px test, blur off and on.
+    let camera = paper_camera(barrel());
+    let worst = |blur: f64| {
+        let settings = RenderSettings {
+            blur_sigma_px: blur,
+            ..RenderSettings::noiseless()
+        };
+        let sim = SimCamera::new(&camera, &settings).unwrap();
+        let mut worst: f64 = 0.0;
+        for p in room_points() {
+            let projected = camera.project(&p).unwrap();
+            if projected.x < 10.0
+                || projected.y < 10.0
+                || projected.x > 757.0
+                || projected.y > 565.0
+            {
+                continue;
+            }
+            let signal = sim.signal(&[flat_disc(p, 0.02, 200.0)]).unwrap();
+            let (c, _) = centroid_signal(&signal, projected, 8, 0.0);
+            worst = worst.max((c - projected).norm());
+        }
+        worst
+    };
+    let (sharp, blurred) = (worst(0.0), worst(0.6));
+    println!("worst centroid offset: {sharp:.4} px without blur, {blurred:.4} px with σ = 0.6 px");
+    assert!(sharp > 0.03, "sharp {sharp}");
+    assert!(blurred < sharp / 5.0, "blurred {blurred}");
+}
