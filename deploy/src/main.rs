@@ -88,11 +88,15 @@ fn block_on<F: std::future::Future<Output = anyhow::Result<ExitCode>>>(f: F) -> 
     rt.block_on(f)
 }
 
+/// Warnings, but not Zenoh's start-up notice that scouting found nothing (scouting is off by
+/// design: endpoints are explicit).
+const DEFAULT_LOG: &str = "warn,zenoh::net::runtime::orchestrator=error";
+
 fn init_logging(filter: Option<&str>) {
     use tracing_subscriber::EnvFilter;
     let filter = match filter {
         Some(f) => EnvFilter::new(f),
-        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn")),
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_LOG)),
     };
     tracing_subscriber::fmt()
         .with_env_filter(filter)

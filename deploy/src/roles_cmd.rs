@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use schemas::beacon::{BeaconDesign, BeaconRegistry};
 use schemas::camera::Camera;
-use schemas::clock::{Clock, HostClock};
+use schemas::clock::HostClock;
 use schemas::net::{DEFAULT_LISTEN, NetMode, NetOptions};
 use schemas::scenario::Scenario;
 

@@ -23,6 +23,8 @@ pub const LOG_INTERVAL: Duration = Duration::from_secs(5);
 
 /// Zenoh's usual port: the embedded system listens there so any Zenoh client can join.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+/// A free port on loopback.
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 /// How a role joins the Zenoh network.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -67,11 +69,13 @@ impl NetOptions {
         }
     }
 
-    /// A peer that connects to the hub at `endpoint` (another role of an embedded system).
+    /// A peer that connects to the hub at `endpoint` (another role of an embedded system). It
+    /// listens on a free loopback port only, so that the hub's gossip can link the peers to
+    /// each other without opening anything beyond this host.
     pub fn peer_of(endpoint: impl Into<String>) -> Self {
         NetOptions {
             mode: NetMode::Peer,
-            listen: vec![],
+            listen: vec![LOOPBACK_ANY_PORT.to_string()],
             connect: vec![endpoint.into()],
             config_file: None,
         }
