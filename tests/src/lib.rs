@@ -1,1 +1,118 @@
-//! Support code shared by the cross-crate tests in `tests/tests/`.
+//! Support code shared by the cross-crate tests in `tests/tests/`: free loopback endpoints, a
+//! Zenoh client of the system under test, recorders of the truth and the fleet's state.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use schemas::codec::decode_json;
+use schemas::keys;
+use schemas::messages::{Pose2, RobotState, SimTruth};
+use schemas::net::NetOptions;
+
+/// A free TCP endpoint on loopback (bind port 0, read it, let it go).
+pub fn free_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = l.local_addr().unwrap().port();
+    drop(l);
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// One test at a time drives a whole simulated building: they would only slow each other down
+/// on a 2-core machine and blur the timing each of them measures.
+pub static WORLD_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+
+/// A Zenoh client of the system listening at `endpoint`.
+pub async fn client(endpoint: &str) -> zenoh::Session {
+    NetOptions::client_of(vec![endpoint.to_string()])
+        .open()
+        .await
+        .unwrap()
+}
+
+/// The fleet's state of one robot, if it answers within a second.
+pub async fn robot_state(session: &zenoh::Session, robot: &str) -> Option<RobotState> {
+    let replies = session
+        .get(keys::robot_state(robot))
+        .timeout(Duration::from_secs(1))
+        .await
+        .ok()?;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result()
+            && let Ok(state) = decode_json::<RobotState>(&sample.payload().to_bytes())
+        {
+            return Some(state);
+        }
+    }
+    None
+}
+
+/// Every robot's ground truth as the simulated robots publish it.
+#[derive(Debug, Clone, Default)]
+pub struct TruthLog {
+    inner: Arc<Mutex<BTreeMap<String, Vec<SimTruth>>>>,
+}
+
+impl TruthLog {
+    /// Subscribe to `lps/sim/truth/*` on `session`; the subscriber lives as long as the session.
+    pub async fn record(session: &zenoh::Session) -> TruthLog {
+        let log = TruthLog::default();
+        let inner = log.inner.clone();
+        session
+            .declare_subscriber(keys::all_sim_truth())
+            .callback(move |s| {
+                if let Ok(t) = schemas::decode::<SimTruth>(&s.payload().to_bytes()) {
+                    inner
+                        .lock()
+                        .unwrap()
+                        .entry(t.robot.clone())
+                        .or_default()
+                        .push(t);
+                }
+            })
+            .background()
+            .await
+            .unwrap();
+        log
+    }
+
+    pub fn latest(&self, robot: &str) -> Option<SimTruth> {
+        self.inner
+            .lock()
+            .unwrap()
+            .get(robot)
+            .and_then(|v| v.last().cloned())
+    }
+
+    /// The truth at `stamp_ns`, interpolated between the samples around it.
+    pub fn at(&self, robot: &str, stamp_ns: u64) -> Option<Pose2> {
+        let m = self.inner.lock().unwrap();
+        let v = m.get(robot)?;
+        let i = v.iter().position(|t| t.stamp_ns >= stamp_ns)?;
+        if v[i].stamp_ns == stamp_ns || i == 0 {
+            return (v[i].stamp_ns == stamp_ns).then_some(v[i].pose);
+        }
+        let (a, b) = (&v[i - 1], &v[i]);
+        let f = (stamp_ns - a.stamp_ns) as f64 / (b.stamp_ns - a.stamp_ns) as f64;
+        let mut dyaw = b.pose.yaw_rad - a.pose.yaw_rad;
+        if dyaw > std::f64::consts::PI {
+            dyaw -= 2.0 * std::f64::consts::PI;
+        } else if dyaw < -std::f64::consts::PI {
+            dyaw += 2.0 * std::f64::consts::PI;
+        }
+        Some(Pose2 {
+            x_m: a.pose.x_m + f * (b.pose.x_m - a.pose.x_m),
+            y_m: a.pose.y_m + f * (b.pose.y_m - a.pose.y_m),
+            yaw_rad: a.pose.yaw_rad + f * dyaw,
+        })
+    }
+}
+
+/// Load a scenario of `deploy/scenarios/`.
+pub fn scenario(name: &str) -> schemas::scenario::Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/scenarios")
+        .join(name);
+    schemas::scenario::Scenario::load(&path).unwrap()
+}
