@@ -162,6 +162,11 @@ impl SimRobot {
         self.target_mps = [clamp(v_left_mps), clamp(v_right_mps)];
     }
 
+    /// Apply the setpoint intake's wheel command (`crate::intake`): the drive backend's input.
+    pub fn apply(&mut self, cmd: &crate::intake::WheelCommand) {
+        self.command(cmd.v_left_mps, cmd.v_right_mps);
+    }
+
     /// Stop both wheels (within the acceleration limit).
     pub fn stop(&mut self) {
         self.target_mps = [0.0; 2];
@@ -237,6 +242,26 @@ impl SimRobot {
             v_right_mps: self.ground_mps[1],
         }
     }
+}
+
+/// One simulated robot per robot of a scenario, at its start pose at sim time 0, integrating
+/// at the scenario's physics rate, each seeded from the scenario seed and its index.
+pub fn robots_from_scenario(
+    scenario: &schemas::scenario::Scenario,
+) -> Result<Vec<SimRobot>, SimRobotError> {
+    scenario
+        .robots
+        .iter()
+        .enumerate()
+        .map(|(i, spec)| {
+            let seed = scenario
+                .sim
+                .seed
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(i as u64 + 1);
+            SimRobot::new(spec, scenario.sim.physics_rate_hz, 0, seed)
+        })
+        .collect()
 }
 
 /// Move a differential-drive pose by wheel travels `dl`, `dr` (metres) with wheel base `b`,

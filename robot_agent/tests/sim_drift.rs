@@ -219,3 +219,69 @@ fn physics_rate_below_200_hz_is_refused() {
     let e = SimRobot::new(&spec(OdometryErrorModel::perfect()), 100.0, 0, 1).unwrap_err();
     assert!(matches!(e, SimRobotError::PhysicsRate { .. }), "{e}");
 }
+
+#[test]
+fn robot_behind_the_intake_stops_when_the_setpoint_deadline_passes() {
+    use robot_agent::intake::{SetpointIntake, WheelLimits};
+    use schemas::messages::Setpoint;
+    let spec = spec(OdometryErrorModel::perfect());
+    let mut robot = SimRobot::new(&spec, RATE_HZ, 0, 1).unwrap();
+    let mut intake = SetpointIntake::new(
+        "r1",
+        WheelLimits {
+            max_speed_mps: spec.max_speed_mps,
+            max_accel_mps2: spec.max_accel_mps2,
+        },
+    )
+    .unwrap();
+    intake
+        .offer(
+            &Setpoint {
+                robot: "r1".into(),
+                seq: 1,
+                stamp_ns: 0,
+                v_left_mps: 0.3,
+                v_right_mps: 0.3,
+                valid_until_ns: 2 * S,
+            },
+            0,
+        )
+        .unwrap();
+    // 20 Hz control loop for 4 s.
+    for k in 1..=80u64 {
+        let t = k * S / 20;
+        robot.apply(&intake.command(t));
+        robot.advance_to(t);
+        if t == 2 * S {
+            assert!(robot.twist().0 > 0.25, "moving before the deadline");
+        }
+    }
+    assert!(robot.twist().0.abs() < 1e-9, "stopped after the deadline");
+    let x = robot.pose().x_m;
+    assert!(x > 0.4 && x < 0.7, "travelled {x} m");
+}
+
+#[test]
+fn scenario_robots_start_at_their_poses_and_run_reproducibly() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/demo.toml");
+    let scenario = schemas::scenario::Scenario::load(&path).unwrap();
+    let robots = robot_agent::sim::robots_from_scenario(&scenario).unwrap();
+    assert_eq!(robots.len(), scenario.robots.len());
+    for (r, spec) in robots.iter().zip(&scenario.robots) {
+        assert_eq!(r.id(), spec.id);
+        assert_eq!(r.pose(), spec.start);
+    }
+    // The same scenario gives the same slip draws.
+    let mut a = robots[1].clone();
+    let mut b = robots_from_scenario_again(&scenario)[1].clone();
+    a.command(0.3, 0.3);
+    b.command(0.3, 0.3);
+    a.advance_to(5 * S);
+    b.advance_to(5 * S);
+    assert_eq!(a.pose(), b.pose(), "reproducible from the scenario seed");
+}
+
+fn robots_from_scenario_again(s: &schemas::scenario::Scenario) -> Vec<SimRobot> {
+    robot_agent::sim::robots_from_scenario(s).unwrap()
+}
