@@ -286,6 +286,11 @@ impl BlobStats {
     }
 }
 
+/// A blob whose bounding box is more than this many times the largest blob area is a streak
+/// or a frame edge (a disc fills π/4 of its box): it is not measured, which also bounds the
+/// measurement's work and memory by the box.
+pub const MAX_BOX_FILL_RATIO: u64 = 8;
+
 /// A horizontal run of pixels of one row: columns `u0..u1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Run {
@@ -672,7 +677,11 @@ pub(crate) fn measure_components<T: Sample>(
     let mut out = Vec::new();
     for (i, c) in comps.iter().enumerate() {
         let (area, b, _) = boxes[i];
-        if area < config.min_area_px || area > config.max_area_px {
+        let box_area = (b[2] - b[0]) as u64 * (b[3] - b[1]) as u64;
+        if area < config.min_area_px
+            || area > config.max_area_px
+            || box_area > MAX_BOX_FILL_RATIO * config.max_area_px as u64
+        {
             continue;
         }
         let others: Vec<Point2<f64>> = boxes
@@ -806,6 +815,15 @@ mod tests {
             .map(|c| c.iter().map(|r| r.u1 - r.u0).sum())
             .collect();
         assert!(sizes.contains(&5) && sizes.contains(&1), "{sizes:?}");
+    }
+
+    #[test]
+    fn a_long_thin_streak_is_not_measured() {
+        // A 1 px diagonal of 900 px: within the area bound, but its box is 900×900.
+        let px: Vec<_> = (0..900).map(|i| (i, i, 250)).collect();
+        let d = frame_with(900, 900, &px);
+        let f = FrameView::new(900, 900, &d).unwrap();
+        assert!(extract_blobs(&f, None, &BlobConfig::default()).is_empty());
     }
 
     #[test]
