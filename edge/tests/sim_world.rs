@@ -167,3 +167,53 @@ fn truth_message_becomes_a_moving_view() {
     };
     assert!(world.view_from_truth(&unknown).is_err());
 }
+
+#[test]
+fn a_window_behind_a_wall_does_not_light_the_frame() {
+    // A room split by a wall; a window on the far side's wall, facing the camera's side.
+    let text = |wall: &str| {
+        format!(
+            r#"
+name = "window"
+[lighting]
+ambient = 10.0
+[[lighting.spots]]
+kind = "window"
+centre = [5.0, 2.0, 1.5]
+normal = [-1.0, 0.0, 0.0]
+radius_m = 0.4
+level = 80.0
+[map]
+[[map.free_space]]
+name = "room"
+polygon = [[0, 0], [5, 0], [5, 4], [0, 4]]
+{wall}
+[[cameras]]
+name = "c1"
+width = 768
+height = 576
+fx = 748.0
+fy = 759.0
+position = [0.2, 2.0, 2.0]
+look_at = [5.0, 2.0, 1.5]
+"#
+        )
+    };
+    let open = Scenario::from_toml_str(Path::new("o.toml"), &text("")).unwrap();
+    let walled = Scenario::from_toml_str(
+        Path::new("w.toml"),
+        &text("[[map.walls]]\nfrom = [2.5, 0.0]\nto = [2.5, 4.0]"),
+    )
+    .unwrap();
+    let max = |s: &Scenario| {
+        let world = SimWorld::new(s).unwrap();
+        let signal = world.cameras()[0].signal(&[]).unwrap();
+        signal.data.iter().copied().fold(0.0f32, f32::max)
+    };
+    assert!(max(&open) > 60.0, "the window lights the open room");
+    assert_eq!(
+        max(&walled),
+        10.0,
+        "behind the wall only the ambient is left"
+    );
+}

@@ -58,6 +58,19 @@ pub fn render_settings(scenario: &Scenario) -> RenderSettings {
     }
 }
 
+/// A spot lies on a wall or the floor: it is in sight when a point just off it, on either
+/// side, is ([`SPOT_OFFSET_M`]).
+fn spot_in_sight(scenario: &Scenario, camera: &nalgebra::Point3<f64>, spot: &Spot) -> bool {
+    let off = spot.normal_world.into_inner() * SPOT_OFFSET_M;
+    [spot.centre_world + off, spot.centre_world - off]
+        .iter()
+        .any(|p| scenario.map.line_of_sight(camera, p))
+}
+
+/// How far off its surface a spot's line of sight is tested (metres): clear of the wall it is
+/// on, well within the room it shines into.
+const SPOT_OFFSET_M: f64 = 0.05;
+
 /// Every camera of a scenario, ready to render.
 #[derive(Debug, Clone)]
 pub struct SimWorld {
@@ -66,13 +79,23 @@ pub struct SimWorld {
 }
 
 impl SimWorld {
+    /// Every camera of the scenario with its lighting: each camera gets the spots it has a
+    /// line of sight to (walls hide a window in another room).
     pub fn new(scenario: &Scenario) -> Result<SimWorld, WorldError> {
         let settings = render_settings(scenario);
-        let cameras = scenario
-            .cameras
-            .iter()
-            .map(|c| SimCamera::new(c, &settings))
-            .collect::<Result<Vec<_>, _>>()?;
+        let mut cameras = Vec::with_capacity(scenario.cameras.len());
+        for camera in &scenario.cameras {
+            let centre = camera
+                .centre_in_world()
+                .map_err(|source| SimError::Camera {
+                    camera: camera.name.clone(),
+                    source,
+                })?;
+            let mut own = settings.clone();
+            own.spots
+                .retain(|spot| spot_in_sight(scenario, &centre, spot));
+            cameras.push(SimCamera::new(camera, &own)?);
+        }
         Ok(SimWorld {
             scenario: scenario.clone(),
             cameras,
