@@ -254,7 +254,7 @@ fn coverage(args: CoverageArgs) -> Result<ExitCode> {
             img.put_pixel(px, py, COUNT[k]);
         }
     }
-    // Footprint outlines: pixels seen by a camera with a neighbour it does not see.
+    // Footprint outlines, 2 px wide: pixels seen by a camera within 2 px of one it does not see.
     let is_seen = |px: i64, py: i64, i: usize| {
         px >= 0
             && py >= 0
@@ -266,9 +266,18 @@ fn coverage(args: CoverageArgs) -> Result<ExitCode> {
         for py in 0..map_h as i64 {
             for px in 0..width as i64 {
                 if is_seen(px, py, i)
-                    && [(1, 0), (-1, 0), (0, 1), (0, -1)]
-                        .iter()
-                        .any(|(dx, dy)| !is_seen(px + dx, py + dy, i))
+                    && [
+                        (1, 0),
+                        (-1, 0),
+                        (0, 1),
+                        (0, -1),
+                        (2, 0),
+                        (-2, 0),
+                        (0, 2),
+                        (0, -2),
+                    ]
+                    .iter()
+                    .any(|(dx, dy)| !is_seen(px + dx, py + dy, i))
                 {
                     img.put_pixel(px as u32, py as u32, CAMERA[i % CAMERA.len()]);
                 }
