@@ -226,3 +226,58 @@ fn refuses_a_view_that_is_not_camera_equals_image() {
     assert!(!ok);
     assert!(err.contains("CAM.json=IMAGE"), "{err}");
 }
+
+#[test]
+fn locates_the_robot_in_frames_from_lps_sim_render() {
+    use schemas::scenario::Scenario;
+    let scenario_path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
+    let scenario = Scenario::load(Path::new(scenario_path)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let beacons = dir.path().join("beacons.json");
+    std::fs::write(&beacons, scenario.beacon_registry().to_json_string()).unwrap();
+    let (x, y, yaw_deg): (f64, f64, f64) = (0.4, -1.1, -60.0);
+    let mut views = Vec::new();
+    for name in ["C1", "C2"] {
+        let cam_path = dir.path().join(format!("{name}.json"));
+        scenario.camera(name).unwrap().save(&cam_path).unwrap();
+        let img_path = dir.path().join(format!("{name}.png"));
+        let (ok, _, err) = lps(&[
+            "sim",
+            "render",
+            "--scenario",
+            scenario_path,
+            "--camera",
+            name,
+            "--pose",
+            &format!("r1={x},{y},{yaw_deg}"),
+            "--out",
+            img_path.to_str().unwrap(),
+        ]);
+        assert!(ok, "lps sim render {name}: {err}");
+        views.push(view_arg(&cam_path, &img_path));
+    }
+    let (ok, out, err) = lps(&[
+        "locate",
+        "--beacons",
+        beacons.to_str().unwrap(),
+        "--view",
+        &views[0],
+        "--view",
+        &views[1],
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let doc: Value = serde_json::from_str(&out).unwrap();
+    let r1 = robot(&doc, "r1");
+    let p = &r1["position_m"];
+    let (px, py) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+    let err_m = ((px - x).powi(2) + (py - y).powi(2)).sqrt();
+    assert!(err_m < 1e-3, "r1 at ({px}, {py}), {err_m} m off");
+    let yaw = r1["yaw_rad"].as_f64().unwrap();
+    assert!(
+        (yaw - yaw_deg.to_radians()).abs() < 0.5f64.to_radians(),
+        "yaw {yaw}"
+    );
+    assert_eq!(r1["cameras"], serde_json::json!(["C1", "C2"]));
+    assert_eq!(r1["method"], "triangulation");
+}
