@@ -19,4 +19,4 @@ pub use render::{
     Disc, RenderSettings, Signal, SimCamera, SimError, Spot, beacon_discs, render_frame,
     render_signal, target_discs,
 };
-pub use world::{RobotView, SimWorld, WorldError, render_settings};
+pub use world::{RobotView, SimWorld, TruthBoard, WorldError, render_settings};

@@ -217,3 +217,35 @@ look_at = [5.0, 2.0, 1.5]
         "behind the wall only the ambient is left"
     );
 }
+
+#[test]
+fn truth_board_carries_each_robot_to_the_capture_time_and_drops_stale_ones() {
+    use edge::sim::TruthBoard;
+    let s = paper("demo.toml");
+    let world = SimWorld::new(&s).unwrap();
+    let mut board = TruthBoard::new();
+    let truth = |robot: &str, stamp_ns: u64, x: f64| SimTruth {
+        robot: robot.into(),
+        stamp_ns,
+        pose: Pose2 {
+            x_m: x,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        },
+        v_left_mps: 0.3,
+        v_right_mps: 0.3,
+    };
+    board.update(truth("r1", 1_000_000_000, 1.0));
+    board.update(truth("r1", 900_000_000, 0.5)); // older: ignored
+    board.update(truth("r2", 100_000_000, 0.0)); // 0.94 s before the capture: stale
+    let views = board.views_at(&world, 1_040_000_000).unwrap();
+    assert_eq!(views.len(), 1);
+    assert_eq!(views[0].0, "r1");
+    assert!(
+        (views[0].1.pose.x_m - 1.012).abs() < 1e-9,
+        "{}",
+        views[0].1.pose.x_m
+    );
+    board.update(truth("ghost", 1_000_000_000, 0.0));
+    assert!(board.views_at(&world, 1_000_000_000).is_err());
+}

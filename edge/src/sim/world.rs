@@ -8,6 +8,8 @@
 //!
 //! Frames and units: world metres; poses as DESIGN.md; time `u64` ns of sim time.
 
+use std::collections::BTreeMap;
+
 use image::GrayImage;
 use schemas::messages::{Pose2, SimTruth};
 use schemas::scenario::Scenario;
@@ -245,5 +247,68 @@ impl SimWorld {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^ (z >> 31)
+    }
+}
+
+/// Longest a ground-truth pose is carried forward to a capture time (seconds): the simulated
+/// robot publishes its truth far more often; an older pose means the robot is gone.
+pub const MAX_TRUTH_AGE_S: f64 = 0.5;
+
+/// The latest ground truth of every robot (`lps/sim/truth/{id}`), turned into the robots'
+/// views at a capture time: each pose carried along its arc (its speed and turn rate) from its
+/// stamp to the capture time, so a camera triggered between two truth messages sees the robot
+/// where it is.
+#[derive(Debug, Clone, Default)]
+pub struct TruthBoard {
+    latest: BTreeMap<String, SimTruth>,
+}
+
+impl TruthBoard {
+    pub fn new() -> Self {
+        TruthBoard::default()
+    }
+
+    /// Keep a truth message unless a newer one of the same robot is already held.
+    pub fn update(&mut self, truth: SimTruth) {
+        match self.latest.get(&truth.robot) {
+            Some(held) if held.stamp_ns > truth.stamp_ns => {}
+            _ => {
+                self.latest.insert(truth.robot.clone(), truth);
+            }
+        }
+    }
+
+    /// The robots' views at capture time `t_ns`. Robots the scenario does not know are an
+    /// error; robots whose latest truth is more than [`MAX_TRUTH_AGE_S`] from `t_ns` are left
+    /// out.
+    pub fn views_at(
+        &self,
+        world: &SimWorld,
+        t_ns: u64,
+    ) -> Result<Vec<(String, RobotView)>, WorldError> {
+        let mut out = Vec::with_capacity(self.latest.len());
+        for (id, truth) in &self.latest {
+            let view = world.view_from_truth(truth)?;
+            let dt = (t_ns as f64 - truth.stamp_ns as f64) / 1e9;
+            if dt.abs() > MAX_TRUTH_AGE_S {
+                continue;
+            }
+            let yaw = view.pose.yaw_rad;
+            let dtheta = view.omega_rad_s * dt;
+            let ds = view.v_mps * dt;
+            let half = dtheta / 2.0;
+            let chord = if half.abs() < 1e-9 {
+                ds
+            } else {
+                ds * half.sin() / half
+            };
+            let pose = Pose2 {
+                x_m: view.pose.x_m + chord * (yaw + half).cos(),
+                y_m: view.pose.y_m + chord * (yaw + half).sin(),
+                yaw_rad: schemas::scenario::wrap_angle(yaw + dtheta),
+            };
+            out.push((id.clone(), RobotView { pose, ..view }));
+        }
+        Ok(out)
     }
 }
