@@ -128,8 +128,9 @@ pub struct RenderSettings {
 }
 
 impl Default for RenderSettings {
-    /// An XC-ST70CE-like camera behind an IR filter: dark background, bright LEDs (DESIGN.md's
-    /// simulation defaults; a scenario's `[sim]` table overrides them).
+    /// An XC-ST70CE-like camera behind an IR filter: dark background, bright LEDs. The same
+    /// values are the scenario file's defaults (`[sensor]`, `[lighting]`, `sim.exposure_s`:
+    /// `deploy/scenarios/README.md`).
     fn default() -> Self {
         RenderSettings {
             ambient: 12.0,
