@@ -467,27 +467,27 @@ pub(crate) fn measure<T: Sample>(
         }
     }
     // Fill holes (the paper's edge rings): flood the outside from the padding, mark it 2.
-    let mut stack = vec![0usize];
+    let mut stack: Vec<(usize, usize)> = vec![(0, 0)];
     mask[0] = 2;
-    while let Some(i) = stack.pop() {
-        let (x, y) = (i % bw, i / bw);
-        let mut visit = |j: usize| {
+    while let Some((x, y)) = stack.pop() {
+        let mut visit = |x: usize, y: usize| {
+            let j = y * bw + x;
             if mask[j] == 0 {
                 mask[j] = 2;
-                stack.push(j);
+                stack.push((x, y));
             }
         };
         if x > 0 {
-            visit(i - 1);
+            visit(x - 1, y);
         }
         if x + 1 < bw {
-            visit(i + 1);
+            visit(x + 1, y);
         }
         if y > 0 {
-            visit(i - bw);
+            visit(x, y - 1);
         }
         if y + 1 < bh {
-            visit(i + bw);
+            visit(x, y + 1);
         }
     }
     let inside = |x: usize, y: usize| mask[y * bw + x] != 2;

@@ -138,21 +138,49 @@ pub fn fit_ellipse(points: &[Point2<f64>]) -> Option<Ellipse> {
 /// The eigenvector of the reduced 3×3 problem whose conic is an ellipse (4ac − b² > 0); of
 /// several such (numerically), the one of smallest non-negative eigenvalue.
 fn ellipse_eigenvector(m: &Matrix3<f64>) -> Option<Vector3<f64>> {
-    let eigenvalues = m.complex_eigenvalues();
     let mut best: Option<(f64, Vector3<f64>)> = None;
-    for lambda in eigenvalues.iter() {
-        if lambda.im.abs() > 1e-9 * (1.0 + lambda.re.abs()) {
-            continue;
-        }
-        let Some(v) = null_vector(&(m - Matrix3::identity() * lambda.re)) else {
+    for lambda in real_eigenvalues(m) {
+        let Some(v) = null_vector(&(m - Matrix3::identity() * lambda)) else {
             continue;
         };
         let c = 4.0 * v[0] * v[2] - v[1] * v[1];
-        if c > 0.0 && best.as_ref().is_none_or(|(l, _)| lambda.re.abs() < l.abs()) {
-            best = Some((lambda.re, v));
+        if c > 0.0 && best.as_ref().is_none_or(|(l, _)| lambda.abs() < l.abs()) {
+            best = Some((lambda, v));
         }
     }
     best.map(|(_, v)| v)
+}
+
+/// The real eigenvalues of a 3×3 matrix: the real roots of its characteristic polynomial
+/// λ³ − tλ² + mλ − d (t the trace, m the sum of principal 2×2 minors, d the determinant), by
+/// the trigonometric method when all three are real, Cardano's otherwise. Closed form: no
+/// iterative decomposition for a matrix this small.
+fn real_eigenvalues(a: &Matrix3<f64>) -> Vec<f64> {
+    let t = a.trace();
+    let m = a[(0, 0)] * a[(1, 1)] - a[(0, 1)] * a[(1, 0)] + a[(0, 0)] * a[(2, 2)]
+        - a[(0, 2)] * a[(2, 0)]
+        + a[(1, 1)] * a[(2, 2)]
+        - a[(1, 2)] * a[(2, 1)];
+    let d = a.determinant();
+    // λ = x + t/3: x³ + px + q = 0.
+    let p = m - t * t / 3.0;
+    let q = -2.0 * t * t * t / 27.0 + t * m / 3.0 - d;
+    let shift = t / 3.0;
+    if !(p.is_finite() && q.is_finite()) {
+        return Vec::new();
+    }
+    let disc = q * q / 4.0 + p * p * p / 27.0;
+    if disc < 0.0 && p < 0.0 {
+        let r = 2.0 * (-p / 3.0).sqrt();
+        let arg = (3.0 * q / (p * r)).clamp(-1.0, 1.0);
+        let phi = arg.acos() / 3.0;
+        (0..3)
+            .map(|k| shift + r * (phi - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos())
+            .collect()
+    } else {
+        let sq = disc.max(0.0).sqrt();
+        vec![shift + (-q / 2.0 + sq).cbrt() + (-q / 2.0 - sq).cbrt()]
+    }
 }
 
 /// A unit vector spanning the (numerical) null space of a rank-2 3×3 matrix: the longest cross
@@ -301,6 +329,25 @@ mod tests {
         let e = fit_ellipse(&ellipse_points(Point2::new(0.0, 0.0), 8.0, 8.0, 0.0, 30)).unwrap();
         let d = e.distance_px(&Point2::new(8.3, 0.0));
         assert!((d - 0.3).abs() < 0.02, "{d}");
+    }
+
+    #[test]
+    fn closed_form_eigenvalues_match_a_known_spectrum() {
+        // S·diag(2, −1, 5)·S⁻¹ has eigenvalues 2, −1, 5 whatever the (invertible) S.
+        let s = Matrix3::new(1.0, 2.0, 0.5, 0.0, 1.0, -1.0, 3.0, 0.2, 1.0);
+        let m =
+            s * Matrix3::from_diagonal(&Vector3::new(2.0, -1.0, 5.0)) * s.try_inverse().unwrap();
+        let mut ev = real_eigenvalues(&m);
+        ev.sort_by(f64::total_cmp);
+        assert_eq!(ev.len(), 3);
+        for (got, want) in ev.iter().zip([-1.0, 2.0, 5.0]) {
+            assert!((got - want).abs() < 1e-9, "{ev:?}");
+        }
+        // A rotation block: one real eigenvalue (3), two complex.
+        let r = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 3.0);
+        let ev = real_eigenvalues(&r);
+        assert_eq!(ev.len(), 1);
+        assert!((ev[0] - 3.0).abs() < 1e-12);
     }
 
     #[test]
