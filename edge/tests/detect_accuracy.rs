@@ -194,3 +194,49 @@ fn covariance_tracks_the_noise_level() {
         );
     }
 }
+
+#[test]
+fn sixteen_bit_frames_keep_the_precision_that_eight_bits_round_away() {
+    // One analog frame of dim 4 px discs (40 grey levels above 10, analog noise 0.15), quantised
+    // once to 8 bits and once to 16 bits: the 16-bit centroids are the better ones.
+    let (size, spacing) = (4.0, 20.0);
+    let dim = (spacing * (GRID as f64 + 1.0)) as u32;
+    let mut rng = Rng::new(77);
+    let discs: Vec<PxDisc> = (0..GRID * GRID)
+        .map(|i| {
+            let (gx, gy) = ((i % GRID) as f64 + 1.0, (i / GRID) as f64 + 1.0);
+            PxDisc::round(
+                spacing * gx + rng.range(-0.5, 0.5),
+                spacing * gy + rng.range(-0.5, 0.5),
+                size,
+                40.0,
+            )
+        })
+        .collect();
+    let signal = detect_common::signal(dim, dim, &discs, 0.8);
+    let analog: Vec<f64> = signal
+        .iter()
+        .map(|&s| 10.0 + s as f64 + 0.15 * rng.normal())
+        .collect();
+    let eight: Vec<u8> = analog
+        .iter()
+        .map(|v| v.round().clamp(0.0, 255.0) as u8)
+        .collect();
+    let sixteen: Vec<u16> = analog
+        .iter()
+        .map(|v| (v * 257.0).round().clamp(0.0, 65535.0) as u16)
+        .collect();
+    let config = DetectConfig::default();
+    let rms = |blobs: Vec<BlobStats>| {
+        let mut sq = 0.0;
+        for d in &discs {
+            let b = nearest(&blobs, &d.centre, 3.0).expect("disc found");
+            sq += (b.centroid - d.centre).norm_squared();
+        }
+        (sq / discs.len() as f64).sqrt()
+    };
+    let r8 = rms(segment(&FrameView::new(dim, dim, &eight).unwrap(), &[], &config).0);
+    let r16 = rms(segment(&FrameView::new(dim, dim, &sixteen).unwrap(), &[], &config).0);
+    println!("dim 4 px discs: RMS {r8:.4} px from 8 bits, {r16:.4} px from 16 bits");
+    assert!(r16 < 0.7 * r8, "8-bit {r8}, 16-bit {r16}");
+}
