@@ -240,3 +240,106 @@ fn sixteen_bit_frames_keep_the_precision_that_eight_bits_round_away() {
     println!("dim 4 px discs: RMS {r8:.4} px from 8 bits, {r16:.4} px from 16 bits");
     assert!(r16 < 0.7 * r8, "8-bit {r8}, 16-bit {r16}");
 }
+
+#[test]
+fn through_the_simulated_camera_against_the_projected_centres() {
+    // Discs of the registry's 2 cm facing the camera at the range that makes them `size` px
+    // across (f = 740 px, distortion on), rendered by `edge::sim` (noise σ = 2, blur 0.8 px);
+    // the truth is each disc centre projected through the camera model.
+    use edge::sim::{Disc, RenderSettings, SimCamera};
+    use nalgebra::{Point3, Vector3};
+    use schemas::camera::{Camera, Distortion, Intrinsics};
+    let intr = Intrinsics {
+        fx: 740.0,
+        fy: 740.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion: Distortion::from_array([-0.2, 0.08, 0.0005, -0.0003, 0.0]),
+    };
+    // Camera at the origin looking along +Z (world = camera frame).
+    let cam = Camera::new("c1", 768, 576, intr).with_pose(nalgebra::IsometryMatrix3::identity());
+    let settings = RenderSettings {
+        ambient: 20.0,
+        read_noise_sigma: 2.0,
+        shot_noise_gain: 0.0,
+        blur_sigma_px: 0.8,
+        ..RenderSettings::default()
+    };
+    let sim = SimCamera::new(&cam, &settings).unwrap();
+    let config = DetectConfig::default();
+    println!("\nThrough edge::sim: RMS error against the projected disc centre, px (σ = 2)");
+    println!("| disc px | range m | found | intensity (default) | ellipse centre | box centre |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for size in [3.0f64, 4.0, 6.0, 10.0, 20.0] {
+        let range = 740.0 * 0.02 / size;
+        let mut rng = Rng::new(500 + size as u64);
+        let step = (size * 2.5 + 14.0).max(24.0);
+        let mut discs = Vec::new();
+        let mut v = 40.0;
+        while v < 536.0 {
+            let mut u = 40.0;
+            while u < 728.0 {
+                let (pu, pv) = (u + rng.range(-0.5, 0.5), v + rng.range(-0.5, 0.5));
+                let n = cam
+                    .pixel_to_camera_ray(nalgebra::Point2::new(pu, pv))
+                    .unwrap();
+                let centre = Point3::from(n.into_inner() * (range / n.z));
+                discs.push(Disc {
+                    centre_world: centre,
+                    normal_world: -n,
+                    diameter_m: 0.02,
+                    radiance: 180.0,
+                    beam_exponent: 0.0,
+                    velocity_world: Vector3::zeros(),
+                });
+                u += step;
+            }
+            v += step;
+        }
+        let img = sim.render(&discs, 11).unwrap();
+        let blobs: Vec<BlobStats> = segment(&FrameView::from(&img), &[], &config)
+            .0
+            .into_iter()
+            .filter(|b| config.is_disc(b))
+            .collect();
+        let mut sq = [0.0; 3];
+        let mut found = 0;
+        for d in &discs {
+            let truth = cam.project(&d.centre_world).unwrap();
+            let Some(b) = nearest(&blobs, &truth, size / 2.0 + 1.5) else {
+                continue;
+            };
+            found += 1;
+            for (k, cm) in [
+                CentroidMethod::Intensity,
+                CentroidMethod::EllipseCentre,
+                CentroidMethod::BoxCentre,
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let c = DetectConfig {
+                    centroid: Some(cm),
+                    ..config.clone()
+                };
+                sq[k] += (c.element_of(b).centroid - truth).norm_squared();
+            }
+        }
+        let rms = sq.map(|s| (s / found.max(1) as f64).sqrt());
+        println!(
+            "| {size} | {range:.2} | {found}/{} | {:.4} | {:.4} | {:.4} |",
+            discs.len(),
+            rms[0],
+            rms[1],
+            rms[2]
+        );
+        assert!(
+            found as f64 >= 0.98 * discs.len() as f64,
+            "size {size}: {found}/{}",
+            discs.len()
+        );
+        if size >= 4.0 {
+            assert!(rms[0] <= 0.05, "size {size}: intensity RMS {}", rms[0]);
+        }
+    }
+}
