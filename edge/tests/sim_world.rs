@@ -167,3 +167,85 @@ fn truth_message_becomes_a_moving_view() {
     };
     assert!(world.view_from_truth(&unknown).is_err());
 }
+
+#[test]
+fn a_window_behind_a_wall_does_not_light_the_frame() {
+    // A room split by a wall; a window on the far side's wall, facing the camera's side.
+    let text = |wall: &str| {
+        format!(
+            r#"
+name = "window"
+[lighting]
+ambient = 10.0
+[[lighting.spots]]
+kind = "window"
+centre = [5.0, 2.0, 1.5]
+normal = [-1.0, 0.0, 0.0]
+radius_m = 0.4
+level = 80.0
+[map]
+[[map.free_space]]
+name = "room"
+polygon = [[0, 0], [5, 0], [5, 4], [0, 4]]
+{wall}
+[[cameras]]
+name = "c1"
+width = 768
+height = 576
+fx = 748.0
+fy = 759.0
+position = [0.2, 2.0, 2.0]
+look_at = [5.0, 2.0, 1.5]
+"#
+        )
+    };
+    let open = Scenario::from_toml_str(Path::new("o.toml"), &text("")).unwrap();
+    let walled = Scenario::from_toml_str(
+        Path::new("w.toml"),
+        &text("[[map.walls]]\nfrom = [2.5, 0.0]\nto = [2.5, 4.0]"),
+    )
+    .unwrap();
+    let max = |s: &Scenario| {
+        let world = SimWorld::new(s).unwrap();
+        let signal = world.cameras()[0].signal(&[]).unwrap();
+        signal.data.iter().copied().fold(0.0f32, f32::max)
+    };
+    assert!(max(&open) > 60.0, "the window lights the open room");
+    assert_eq!(
+        max(&walled),
+        10.0,
+        "behind the wall only the ambient is left"
+    );
+}
+
+#[test]
+fn truth_board_carries_each_robot_to_the_capture_time_and_drops_stale_ones() {
+    use edge::sim::TruthBoard;
+    let s = paper("demo.toml");
+    let world = SimWorld::new(&s).unwrap();
+    let mut board = TruthBoard::new();
+    let truth = |robot: &str, stamp_ns: u64, x: f64| SimTruth {
+        robot: robot.into(),
+        stamp_ns,
+        pose: Pose2 {
+            x_m: x,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        },
+        v_left_mps: 0.3,
+        v_right_mps: 0.3,
+    };
+    board.update(truth("r1", 1_000_000_000, 1.0));
+    board.update(truth("r1", 900_000_000, 0.5)); // older: ignored
+    board.update(truth("r2", 100_000_000, 0.0)); // 0.94 s before the capture: stale
+    let views = board.views_at(&world, 1_040_000_000).unwrap();
+    assert_eq!(views.len(), 1);
+    assert_eq!(views[0].0, "r1");
+    assert!(
+        (views[0].1.pose.x_m - 1.012).abs() < 1e-9,
+        "{}",
+        views[0].1.pose.x_m
+    );
+    board.update(truth("ghost", 1_000_000_000, 0.0));
+    assert!(board.views_at(&world, 1_000_000_000).is_err());
+}
