@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod calibrate_cmd;
 mod camera_cmd;
+mod goto_cmd;
 mod roles_cmd;
 mod status_cmd;
 
@@ -32,6 +33,8 @@ enum Command {
     Camera(camera_cmd::CameraCommand),
     /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
     Status(status_cmd::StatusArgs),
+    /// Send a robot to a point (a mission on `lps/robots/{id}/mission`) and follow it.
+    Goto(goto_cmd::GotoArgs),
     /// Run every role of a scenario in one process (simulated world, embedded Zenoh) until
     /// Ctrl-C.
     Up(roles_cmd::UpArgs),
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
+        Command::Goto(args) => block_on(goto_cmd::run(args)),
         Command::Up(args) => block_on(roles_cmd::up(args)),
         Command::Fleet(args) => block_on(roles_cmd::fleet(args)),
         Command::Edge(args) => block_on(roles_cmd::edge(args)),
@@ -80,7 +84,9 @@ fn main() -> ExitCode {
 }
 
 /// Run an async command on a multi-threaded runtime (Zenoh needs one).
-fn block_on<F: std::future::Future<Output = anyhow::Result<ExitCode>>>(f: F) -> anyhow::Result<ExitCode> {
+fn block_on<F: std::future::Future<Output = anyhow::Result<ExitCode>>>(
+    f: F,
+) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -41,8 +41,7 @@ impl NetArgs {
         } else {
             NetMode::Client
         };
-        let listen = if self.listen.is_empty() && self.connect.is_empty() && self.config.is_none()
-        {
+        let listen = if self.listen.is_empty() && self.connect.is_empty() && self.config.is_none() {
             vec![DEFAULT_LISTEN.to_string()]
         } else {
             self.listen.clone()
@@ -173,8 +172,11 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let mut cameras: Vec<Camera> = Vec::new();
     let mut robots: Vec<(BeaconDesign, f64)> = Vec::new();
     let mut frame_period_ns = (1e9 / args.frame_rate.max(0.1)) as u64;
+    let mut guidance = fleet::guide::GuideOptions::default();
     if let Some(path) = &args.scenario {
         let sc = load_scenario(path)?;
+        guidance = fleet::guide::GuideOptions::from_scenario(&sc)
+            .with_context(|| format!("{}: the map", path.display()))?;
         cameras.extend(sc.cameras.iter().cloned());
         robots.extend(sc.robots.iter().map(|r| (r.beacon.clone(), r.wheel_base_m)));
         frame_period_ns = sc.frame_period_ns();
@@ -197,6 +199,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         cameras,
         robots,
         clock: Arc::new(HostClock),
+        guidance,
     };
     fleet::transport::run(opts, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
@@ -220,7 +223,10 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
     } else {
         let dir = PathBuf::from(&args.source);
         if !dir.is_dir() {
-            bail!("--source {}: neither `sim` nor a directory of images", args.source);
+            bail!(
+                "--source {}: neither `sim` nor a directory of images",
+                args.source
+            );
         }
         edge::transport::SourceSpec::Dir {
             dir,
@@ -243,7 +249,10 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
 
 pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
     if args.drive != "sim" {
-        bail!("--drive {}: only `sim` (the simulated differential drive) exists here", args.drive);
+        bail!(
+            "--drive {}: only `sim` (the simulated differential drive) exists here",
+            args.drive
+        );
     }
     let Some(path) = &args.scenario else {
         bail!("--drive sim needs --scenario FILE (the robot's start pose and error model)");
@@ -256,7 +265,12 @@ pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
     if let Some(b) = &args.beacon {
         spec.beacon = BeaconDesign::load(b)?;
         if spec.beacon.robot != args.id {
-            bail!("{}: the design is robot {}'s, not {}'s", b.display(), spec.beacon.robot, args.id);
+            bail!(
+                "{}: the design is robot {}'s, not {}'s",
+                b.display(),
+                spec.beacon.robot,
+                args.id
+            );
         }
     }
     let opts = world::robot_options(&sc, &spec, args.net.options(), Arc::new(HostClock))?;

@@ -52,7 +52,8 @@ pub fn robot_options(
     clock: Arc<dyn Clock>,
 ) -> Result<robot_agent::transport::RobotOptions> {
     let seed = scenario.sim.seed ^ fnv(&spec.id);
-    let drive = robot_agent::sim::SimRobot::new(spec, scenario.sim.physics_rate_hz, clock.now_ns(), seed)?;
+    let drive =
+        robot_agent::sim::SimRobot::new(spec, scenario.sim.physics_rate_hz, clock.now_ns(), seed)?;
     let step_ns = (1e9 / scenario.sim.physics_rate_hz).round().max(1.0) as u64;
     let odometry_every = (scenario.sim.physics_rate_hz / scenario.sim.odometry_rate_hz)
         .round()
@@ -75,8 +76,9 @@ pub fn robot_options(
 }
 
 fn fnv(s: &str) -> u64 {
-    s.bytes()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x1000_0000_01b3))
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x1000_0000_01b3)
+    })
 }
 
 /// A running embedded system.
@@ -160,6 +162,8 @@ impl World {
                 .map(|r| (r.beacon.clone(), r.wheel_base_m))
                 .collect(),
             clock: clock.clone(),
+            guidance: fleet::guide::GuideOptions::from_scenario(scenario)
+                .with_context(|| format!("scenario {}: the map", scenario.name))?,
         };
         let stopped = stopper(&stop_rx);
         roles.push((

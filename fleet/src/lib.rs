@@ -4,6 +4,7 @@
 
 pub mod ekf;
 pub mod grouping;
+pub mod guide;
 pub mod localize;
 pub mod plan;
 pub mod stats;

@@ -170,7 +170,11 @@ impl Tracker {
 
     /// Add a robot with its beacon design and wheel base. Re-adding the same design keeps the
     /// robot's filter; a changed design starts it anew.
-    pub fn add_robot(&mut self, design: BeaconDesign, wheel_base_m: f64) -> Result<(), TrackerError> {
+    pub fn add_robot(
+        &mut self,
+        design: BeaconDesign,
+        wheel_base_m: f64,
+    ) -> Result<(), TrackerError> {
         let robot = design.robot.clone();
         if let Some(t) = self.robots.get(&robot)
             && t.design == design
@@ -178,12 +182,11 @@ impl Tracker {
         {
             return Ok(());
         }
-        let ekf = RobotEkf::new(EkfConfig::new(wheel_base_m)).map_err(|source| {
-            TrackerError::Robot {
+        let ekf =
+            RobotEkf::new(EkfConfig::new(wheel_base_m)).map_err(|source| TrackerError::Robot {
                 robot: robot.clone(),
                 source,
-            }
-        })?;
+            })?;
         self.robots.insert(
             robot,
             Track {
@@ -212,6 +215,24 @@ impl Tracker {
         self.robots.get(robot).and_then(|t| t.ekf.estimate())
     }
 
+    /// The robot's pose `[x, y, θ]` now: the estimate carried forward to `now_ns` at the
+    /// wheels' last speeds (the estimate itself if it is newer), for the controller.
+    pub fn pose_now(&self, robot: &str, now_ns: u64) -> Option<Vector3<f64>> {
+        let t = self.robots.get(robot)?;
+        let e = t.ekf.estimate()?;
+        if now_ns > e.stamp_ns
+            && let Ok(p) = t.ekf.predict(now_ns)
+        {
+            return Some(p.pose);
+        }
+        Some(e.pose)
+    }
+
+    /// The wheel base the robot's filter uses, metres.
+    pub fn wheel_base_m(&self, robot: &str) -> Option<f64> {
+        self.robots.get(robot).map(|t| t.ekf.config().wheel_base_m)
+    }
+
     pub fn mode(&self, robot: &str, now_ns: u64) -> Option<LocalizationMode> {
         self.robots.get(robot).map(|t| t.ekf.mode(now_ns))
     }
@@ -233,27 +254,39 @@ impl Tracker {
             self.count("observations_unknown_camera", |c| c.dropped += 1);
             return vec![];
         };
-        cam.last_stamp_ns = Some(cam.last_stamp_ns.map_or(obs.stamp_ns, |s| s.max(obs.stamp_ns)));
+        cam.last_stamp_ns = Some(
+            cam.last_stamp_ns
+                .map_or(obs.stamp_ns, |s| s.max(obs.stamp_ns)),
+        );
         cam.last_arrival_ns = Some(now.wall_ns);
         cam.first_arrival_ns.get_or_insert(now.wall_ns);
         cam.frames += 1;
         cam.robots = obs.beacons.iter().filter_map(|b| b.robot.clone()).collect();
         self.refresh_expected(now.wall_ns);
         let groups = self.grouper.push(obs, now.wall_ns);
-        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+        groups
+            .into_iter()
+            .map(|g| self.process(g, now.clock_ns))
+            .collect()
     }
 
     /// Release and process the groups that waited long enough for missing cameras.
     pub fn poll(&mut self, now: Now) -> Vec<GroupOutcome> {
         self.refresh_expected(now.wall_ns);
         let groups = self.grouper.poll(now.wall_ns);
-        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+        groups
+            .into_iter()
+            .map(|g| self.process(g, now.clock_ns))
+            .collect()
     }
 
     /// Release and process everything pending (shutdown, tests).
     pub fn flush(&mut self, now: Now) -> Vec<GroupOutcome> {
         let groups = self.grouper.flush();
-        groups.into_iter().map(|g| self.process(g, now.clock_ns)).collect()
+        groups
+            .into_iter()
+            .map(|g| self.process(g, now.clock_ns))
+            .collect()
     }
 
     /// When [`Tracker::poll`] should next be called, on the wall clock of [`Now::wall_ns`].
@@ -357,6 +390,7 @@ impl Tracker {
                 Ok(_) => {
                     track.count("vision", |c| c.received += 1);
                     track.cameras = pose.cameras.clone();
+                    track.cameras.sort();
                     track.last_update_ns = Some(now_ns);
                     let latency = now_ns.saturating_sub(group.stamp_ns);
                     track.latency.record(latency);
@@ -480,11 +514,7 @@ pub mod synthetic {
 
     /// A 768×576 camera (f = 988 px, mild distortion) at `centre` looking at `target`.
     pub fn camera(name: &str, centre: [f64; 3], target: [f64; 3]) -> Camera {
-        let pose = look_at(
-            &Point3::from(centre),
-            &Point3::from(target),
-            &Vector3::z(),
-        );
+        let pose = look_at(&Point3::from(centre), &Point3::from(target), &Vector3::z());
         let intrinsics = Intrinsics {
             fx: 988.0,
             fy: 1024.0,
@@ -504,7 +534,13 @@ pub mod synthetic {
     }
 
     /// The world position of a design's element for a robot at (x, y, yaw).
-    pub fn element_world(design: &BeaconDesign, e: Element, x: f64, y: f64, yaw: f64) -> Point3<f64> {
+    pub fn element_world(
+        design: &BeaconDesign,
+        e: Element,
+        x: f64,
+        y: f64,
+        yaw: f64,
+    ) -> Point3<f64> {
         let r = design.element(e);
         let (s, c) = yaw.sin_cos();
         Point3::new(x + c * r.x - s * r.y, y + s * r.x + c * r.y, r.z)
@@ -587,12 +623,22 @@ mod tests {
         (t, cams, d)
     }
 
-    fn feed(t: &mut Tracker, cams: &[Camera], d: &BeaconDesign, k: u64, pose: [f64; 3], rng: &mut ChaCha8Rng) -> Vec<GroupOutcome> {
+    fn feed(
+        t: &mut Tracker,
+        cams: &[Camera],
+        d: &BeaconDesign,
+        k: u64,
+        pose: [f64; 3],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<GroupOutcome> {
         let stamp = 1_000_000_000 + k * PERIOD_NS;
         let mut out = vec![];
         for c in cams {
             let obs = observation(c, stamp, &[(d, pose)], 0.05, rng);
-            let now = Now { clock_ns: stamp + 2_000_000, wall_ns: stamp + 2_000_000 };
+            let now = Now {
+                clock_ns: stamp + 2_000_000,
+                wall_ns: stamp + 2_000_000,
+            };
             out.extend(t.on_observation(obs, now));
         }
         out
@@ -609,10 +655,16 @@ mod tests {
         // The first trigger is released as soon as the first camera reports (no camera was
         // online before it); from then on, one group per trigger.
         assert_eq!(outcomes.len(), 11);
-        assert!(outcomes[2..].iter().all(|o| o.updated == ["r1"]), "{outcomes:?}");
+        assert!(
+            outcomes[2..].iter().all(|o| o.updated == ["r1"]),
+            "{outcomes:?}"
+        );
         assert!(outcomes[1].late, "the second camera's first report is late");
         let e = t.estimate("r1").unwrap();
-        assert!((e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3, "{e:?}");
+        assert!(
+            (e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3,
+            "{e:?}"
+        );
         let p = &outcomes.last().unwrap().predictions[0];
         assert_eq!(p.stamp_ns, 1_000_000_000 + 10 * PERIOD_NS);
         let s = t.robot_state("r1", p.stamp_ns).unwrap();
@@ -629,7 +681,10 @@ mod tests {
             let mut delayed = vec![];
             for k in 0..20 {
                 let stamp = 1_000_000_000 + k * PERIOD_NS;
-                let now = Now { clock_ns: stamp + 1_000_000, wall_ns: stamp + 1_000_000 };
+                let now = Now {
+                    clock_ns: stamp + 1_000_000,
+                    wall_ns: stamp + 1_000_000,
+                };
                 // The robot drives straight along +x: both wheels cover the same distance.
                 let travelled = pose_at(k)[0] - pose_at(0)[0];
                 let odo = Odometry {
@@ -648,23 +703,33 @@ mod tests {
                         t.on_observation(obs, now);
                     }
                 }
-                t.poll(Now { clock_ns: stamp + 10_000_000, wall_ns: stamp + 10_000_000 });
+                t.poll(Now {
+                    clock_ns: stamp + 10_000_000,
+                    wall_ns: stamp + 10_000_000,
+                });
                 // the delayed one arrives 200 ms late
                 if let Some(dk) = delay_k
                     && k == dk + 6
                 {
                     for obs in delayed.drain(..) {
-                        let now = Now { clock_ns: stamp + 2_000_000, wall_ns: stamp + 2_000_000 };
+                        let now = Now {
+                            clock_ns: stamp + 2_000_000,
+                            wall_ns: stamp + 2_000_000,
+                        };
                         t.on_observation(obs, now);
                     }
-                    t.flush(Now { clock_ns: stamp + 3_000_000, wall_ns: stamp + 3_000_000 });
+                    t.flush(Now {
+                        clock_ns: stamp + 3_000_000,
+                        wall_ns: stamp + 3_000_000,
+                    });
                 }
             }
             t.estimate("r1").unwrap()
         };
         let on_time = run(None);
         let late = run(Some(8));
-        let d = ((on_time.pose.x - late.pose.x).powi(2) + (on_time.pose.y - late.pose.y).powi(2)).sqrt();
+        let d = ((on_time.pose.x - late.pose.x).powi(2) + (on_time.pose.y - late.pose.y).powi(2))
+            .sqrt();
         assert!(d < 1e-3, "late observation moved the estimate by {d} m");
     }
 
@@ -677,16 +742,28 @@ mod tests {
         }
         for k in 5..40 {
             let stamp = 1_000_000_000 + k * PERIOD_NS;
-            let now = Now { clock_ns: stamp + 1_000_000, wall_ns: stamp + 1_000_000 };
+            let now = Now {
+                clock_ns: stamp + 1_000_000,
+                wall_ns: stamp + 1_000_000,
+            };
             let obs = observation(&cams[0], stamp, &[(&d, [1.0, -1.0, 0.0])], 0.05, &mut rng);
             t.on_observation(obs, now);
-            t.poll(Now { clock_ns: stamp + 20_000_000, wall_ns: stamp + 20_000_000 });
+            t.poll(Now {
+                clock_ns: stamp + 20_000_000,
+                wall_ns: stamp + 20_000_000,
+            });
         }
         let now = 1_000_000_000 + 40 * PERIOD_NS;
         let s = t.robot_state("r1", now).unwrap();
         assert_eq!(s.mode, LocalizationMode::Vision);
         assert_eq!(s.cameras, ["c1"]);
-        let fs = t.fleet_state(Now { clock_ns: now, wall_ns: now }, BTreeMap::new());
+        let fs = t.fleet_state(
+            Now {
+                clock_ns: now,
+                wall_ns: now,
+            },
+            BTreeMap::new(),
+        );
         let c2 = fs.cameras.iter().find(|c| c.camera == "c2").unwrap();
         assert!(!c2.online, "a quiet camera is reported offline");
     }
@@ -696,6 +773,9 @@ mod tests {
         let mut t = Tracker::new(TrackerConfig::default());
         let mut c = camera("c9", [0.0, 0.0, 2.5], [1.0, 0.0, 0.0]);
         c.camera_from_world = None;
-        assert!(matches!(t.add_camera(c), Err(TrackerError::CameraNotPlaced { .. })));
+        assert!(matches!(
+            t.add_camera(c),
+            Err(TrackerError::CameraNotPlaced { .. })
+        ));
     }
 }

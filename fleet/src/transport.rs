@@ -3,7 +3,9 @@
 //! Subscribes to every camera's observations and every robot's odometry and beacon advert;
 //! learns cameras from the edges' liveliness tokens and `lps/cameras/{cam}/info`, robots from
 //! their adverts; feeds the [`Tracker`]; publishes each robot's prediction for the next capture;
-//! answers `lps/fleet/state` and `lps/robots/{id}/state` in JSON. Callbacks only decode and queue
+//! answers `lps/fleet/state` and `lps/robots/{id}/state` in JSON; takes missions on
+//! `lps/robots/{id}/mission` and, at the control rate, publishes each guided robot's wheel
+//! setpoints on `lps/robots/{id}/setpoint` ([`crate::guide`]). Callbacks only decode and queue
 //! (no network call inside a Zenoh callback); one task owns the tracker and does the rest.
 
 use std::collections::BTreeSet;
@@ -16,15 +18,20 @@ use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, Observation, Odometry};
+use schemas::messages::{
+    BeaconAdvert, Mission, MissionProgress, MissionStatus, Observation, Odometry,
+};
 use schemas::net::{Intake, NetError, NetOptions};
 use tokio::sync::mpsc;
 use zenoh::Session;
 use zenoh::bytes::Encoding;
 use zenoh::key_expr::KeyExpr;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::Query;
 use zenoh::sample::SampleKind;
 
+use crate::guide::{Guide, GuideOptions, TickOutput};
 use crate::tracker::{GroupOutcome, Now, Tracker, TrackerConfig};
 
 /// Inputs queued by the callbacks for the service task. Beyond this many, messages are dropped
@@ -45,6 +52,8 @@ pub struct FleetOptions {
     /// Robots known from the start, with their wheel bases; others are learned from adverts.
     pub robots: Vec<(BeaconDesign, f64)>,
     pub clock: Arc<dyn Clock>,
+    /// Map, robot limits and control rate for guiding robots on missions.
+    pub guidance: GuideOptions,
 }
 
 /// Errors that stop the fleet service.
@@ -71,6 +80,8 @@ enum Input {
     RobotUp(String),
     FleetQuery(Query),
     RobotQuery(Query),
+    Mission(String, Mission),
+    Control,
 }
 
 /// A monotonic host clock in ns since the service started (for delivery timeouts).
@@ -102,6 +113,9 @@ async fn serve(
     let clock = opts.clock.clone();
 
     let mut tracker = Tracker::new(opts.tracker.clone());
+    let mut guide = Guide::new(opts.guidance.clone());
+    let mut setpoint_pubs: std::collections::BTreeMap<String, Publisher<'static>> =
+        std::collections::BTreeMap::new();
     for cam in opts.cameras {
         tracker
             .add_camera(cam)
@@ -119,7 +133,9 @@ async fn serve(
             .declare_subscriber(keys::all_observations())
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                let Some(obs) = intake.decode::<Observation>("observations", key, &s.payload().to_bytes()) else {
+                let Some(obs) =
+                    intake.decode::<Observation>("observations", key, &s.payload().to_bytes())
+                else {
                     return;
                 };
                 if keys::camera_from_key(key) != Some(obs.camera.as_str()) {
@@ -137,7 +153,8 @@ async fn serve(
             .declare_subscriber(keys::all_odometry())
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                let Some(odo) = intake.decode::<Odometry>("odometry", key, &s.payload().to_bytes()) else {
+                let Some(odo) = intake.decode::<Odometry>("odometry", key, &s.payload().to_bytes())
+                else {
                     return;
                 };
                 if keys::robot_from_key(key) != Some(odo.robot.as_str()) {
@@ -155,7 +172,8 @@ async fn serve(
             .declare_subscriber(keys::all_beacons())
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                if let Some(a) = intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
+                if let Some(a) =
+                    intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
                 {
                     if keys::robot_from_key(key) != Some(a.robot.as_str()) {
                         intake.refuse("beacons", key, "robot id differs from the key's");
@@ -191,6 +209,44 @@ async fn serve(
             .await
             .map_err(z)?
     };
+    let _missions = {
+        let (tx, intake) = (tx.clone(), intake.clone());
+        session
+            .declare_subscriber(keys::all_missions())
+            .callback(move |s| {
+                let key = s.key_expr().as_str();
+                let Some(robot) = keys::robot_from_key(key) else {
+                    intake.refuse("missions", key, "not a robot's mission key");
+                    return;
+                };
+                let Some(m) =
+                    intake.decode_json::<Mission>("missions", key, &s.payload().to_bytes())
+                else {
+                    return;
+                };
+                if tx.try_send(Input::Mission(robot.to_string(), m)).is_err() {
+                    intake.refuse("missions", key, "fleet input queue full");
+                }
+            })
+            .await
+            .map_err(z)?
+    };
+    // The control tick, on the fleet's clock.
+    {
+        let tx = tx.clone();
+        let period = clock.wall_duration(guide.control_period_ns());
+        tokio::spawn(async move {
+            let mut every = tokio::time::interval(period.max(Duration::from_micros(100)));
+            every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                every.tick().await;
+                match tx.try_send(Input::Control) {
+                    Err(mpsc::error::TrySendError::Closed(_)) => break,
+                    _ => continue,
+                }
+            }
+        });
+    }
     let _fleet_q = {
         let tx = tx.clone();
         session
@@ -246,7 +302,9 @@ async fn serve(
             None => tracker.poll(now),
             Some(Input::Observation(obs)) => tracker.on_observation(obs, now),
             Some(Input::Odometry(odo)) => {
-                if !tracker.robot_ids().contains(&odo.robot) && asked_robots.insert(odo.robot.clone()) {
+                if !tracker.robot_ids().contains(&odo.robot)
+                    && asked_robots.insert(odo.robot.clone())
+                {
                     spawn_advert_queries(session, &tx, keys::beacon(&odo.robot));
                 }
                 if let Err(e) = tracker.on_odometry(&odo, now.clock_ns) {
@@ -281,6 +339,45 @@ async fn serve(
                 reply_json(&q, keys::FLEET_STATE, &state).await;
                 vec![]
             }
+            Some(Input::Mission(robot, mission)) => {
+                let progress = match tracker.wheel_base_m(&robot) {
+                    None => MissionProgress {
+                        status: MissionStatus::Refused,
+                        id: mission.id.clone(),
+                        goal: Some(mission.goal),
+                        remaining_m: None,
+                        reason: Some(format!("robot {robot} is unknown to the fleet")),
+                    },
+                    Some(wheel_base) => {
+                        let pose = tracker.pose_now(&robot, now.clock_ns);
+                        guide.on_mission(&robot, wheel_base, mission, pose)
+                    }
+                };
+                if progress.status == MissionStatus::Refused {
+                    tracing::info!(
+                        robot,
+                        "mission refused: {}",
+                        progress.reason.as_deref().unwrap_or("")
+                    );
+                }
+                tracker.set_mission(&robot, progress);
+                vec![]
+            }
+            Some(Input::Control) => {
+                let poses = tracker
+                    .robot_ids()
+                    .into_iter()
+                    .filter_map(|r| tracker.pose_now(&r, now.clock_ns).map(|p| (r, p)))
+                    .collect();
+                let (setpoints, progress) = guide.tick(now.clock_ns, &poses);
+                for (robot, p) in progress {
+                    tracker.set_mission(&robot, p);
+                }
+                for sp in setpoints {
+                    send_setpoint(session, &mut setpoint_pubs, sp).await;
+                }
+                vec![]
+            }
             Some(Input::RobotQuery(q)) => {
                 for robot in tracker.robot_ids() {
                     let key = keys::robot_state(&robot);
@@ -298,6 +395,43 @@ async fn serve(
     Ok(())
 }
 
+async fn send_setpoint(
+    session: &Session,
+    pubs: &mut std::collections::BTreeMap<String, Publisher<'static>>,
+    out: TickOutput,
+) {
+    let robot = out.setpoint.robot.clone();
+    if !pubs.contains_key(&robot) {
+        let declared = session
+            .declare_publisher(keys::setpoint(&robot))
+            .encoding(Encoding::from(POSTCARD_ENCODING))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::RealTime)
+            .express(true)
+            .await;
+        match declared {
+            Ok(p) => {
+                pubs.insert(robot.clone(), p);
+            }
+            Err(e) => {
+                tracing::warn!("cannot declare the setpoint publisher of {robot}: {e}");
+                return;
+            }
+        }
+    }
+    let Some(publisher) = pubs.get(&robot) else {
+        return;
+    };
+    match schemas::encode(&out.setpoint) {
+        Ok(bytes) => {
+            if let Err(e) = publisher.put(bytes).await {
+                tracing::warn!("cannot publish the setpoint of {robot}: {e}");
+            }
+        }
+        Err(e) => tracing::warn!("setpoint of {robot} not encodable: {e}"),
+    }
+}
+
 fn add_robot(tracker: &mut Tracker, a: BeaconAdvert) {
     let design = BeaconDesign {
         robot: a.robot.clone(),
@@ -308,7 +442,10 @@ fn add_robot(tracker: &mut Tracker, a: BeaconAdvert) {
             .map(|p| nalgebra::Point3::new(p[0], p[1], p[2])),
     };
     if let Err(reason) = design.validate() {
-        tracing::warn!("robot {} advertises a beacon that is not a valid T: {reason}", a.robot);
+        tracing::warn!(
+            "robot {} advertises a beacon that is not a valid T: {reason}",
+            a.robot
+        );
         return;
     }
     let wheel_base = a.wheel_base_m.unwrap_or(DEFAULT_WHEEL_BASE_M);
@@ -346,7 +483,11 @@ async fn publish(session: &Session, outcomes: &[GroupOutcome]) {
 async fn reply_json<T: schemas::codec::JsonMessage>(q: &Query, key: &str, msg: &T) {
     match schemas::codec::encode_json(msg) {
         Ok(bytes) => {
-            if let Err(e) = q.reply(key, bytes).encoding(Encoding::from(JSON_ENCODING)).await {
+            if let Err(e) = q
+                .reply(key, bytes)
+                .encoding(Encoding::from(JSON_ENCODING))
+                .await
+            {
                 tracing::debug!("state reply on {key} failed: {e}");
             }
         }
@@ -367,7 +508,8 @@ fn spawn_camera_queries(session: &Session, tx: &mpsc::Sender<Input>, selector: S
             let parsed = std::str::from_utf8(&bytes)
                 .map_err(|e| e.to_string())
                 .and_then(|text| {
-                    Camera::from_json_str(std::path::Path::new(&key), text).map_err(|e| e.to_string())
+                    Camera::from_json_str(std::path::Path::new(&key), text)
+                        .map_err(|e| e.to_string())
                 });
             match parsed {
                 Ok(cam) if keys::camera_from_key(&key) == Some(cam.name.as_str()) => {

@@ -1,0 +1,200 @@
+//! `lps goto ROBOT X Y`: put a mission on `lps/robots/{id}/mission` (JSON) and follow the
+//! robot's state (`lps/robots/{id}/state`) until the mission is reached, aborted or refused.
+//! A Zenoh client like any other. World frame, metres, radians (DESIGN.md).
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use schemas::codec::{JSON_ENCODING, decode_json, encode_json};
+use schemas::keys;
+use schemas::messages::{Mission, MissionStatus, RobotState};
+use schemas::net::NetOptions;
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+
+/// How often the robot's state is asked for while following (host time).
+const POLL: Duration = Duration::from_millis(250);
+/// How long one state query waits.
+const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+
+#[derive(Debug, Args)]
+pub struct GotoArgs {
+    /// The robot's id.
+    pub robot: String,
+    /// Goal x, metres.
+    #[arg(allow_hyphen_values = true)]
+    pub x: f64,
+    /// Goal y, metres.
+    #[arg(allow_hyphen_values = true)]
+    pub y: f64,
+    /// Final heading, radians from +X.
+    #[arg(long, allow_hyphen_values = true)]
+    pub heading: Option<f64>,
+    /// A point to pass through on the way, `X,Y` (repeat for several, in order).
+    #[arg(long = "via", value_parser = parse_xy, allow_hyphen_values = true)]
+    pub via: Vec<[f64; 2]>,
+    /// Cruise speed, m/s (capped by the robot's limit).
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// A name for the mission, echoed in its progress.
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Put the mission and return without following it.
+    #[arg(long)]
+    pub no_wait: bool,
+    /// Give up following after this many seconds (host time).
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout: f64,
+    /// Zenoh endpoint to connect to (the embedded system's, or a router's).
+    #[arg(long, default_value = schemas::net::DEFAULT_LISTEN)]
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 config file instead of --connect.
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+}
+
+fn parse_xy(text: &str) -> std::result::Result<[f64; 2], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [x, y] = parts.as_slice() else {
+        return Err(format!("`{text}` is not X,Y"));
+    };
+    let x: f64 = x.parse().map_err(|e| format!("x in `{text}`: {e}"))?;
+    let y: f64 = y.parse().map_err(|e| format!("y in `{text}`: {e}"))?;
+    if !x.is_finite() || !y.is_finite() {
+        return Err(format!("`{text}` is not finite"));
+    }
+    Ok([x, y])
+}
+
+/// Ask the fleet for one robot's state.
+pub async fn robot_state(session: &Session, robot: &str) -> Result<Option<RobotState>> {
+    let key = keys::robot_state(robot);
+    let replies = session
+        .get(&key)
+        .timeout(QUERY_TIMEOUT)
+        .await
+        .map_err(|e| anyhow!("query {key}: {e}"))?;
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            let state = decode_json::<RobotState>(&sample.payload().to_bytes())
+                .with_context(|| format!("the reply on {key}"))?;
+            return Ok(Some(state));
+        }
+    }
+    Ok(None)
+}
+
+/// Put `mission` for `robot`.
+pub async fn put_mission(session: &Session, robot: &str, mission: &Mission) -> Result<()> {
+    let key = keys::mission(robot);
+    session
+        .put(&key, encode_json(mission)?)
+        .encoding(Encoding::from(JSON_ENCODING))
+        .await
+        .map_err(|e| anyhow!("put {key}: {e}"))
+}
+
+pub async fn run(args: GotoArgs) -> Result<ExitCode> {
+    keys::validate_id(&args.robot).map_err(|e| anyhow!("robot id `{}`: {e}", args.robot))?;
+    if !args.x.is_finite() || !args.y.is_finite() {
+        bail!("the goal ({}, {}) is not finite", args.x, args.y);
+    }
+    if let Some(h) = args.heading
+        && !h.is_finite()
+    {
+        bail!("--heading {h} is not finite");
+    }
+    if let Some(s) = args.speed
+        && !(s.is_finite() && s > 0.0)
+    {
+        bail!("--speed must be a positive speed in m/s, not {s}");
+    }
+    let mission = Mission {
+        goal: [args.x, args.y],
+        heading_rad: args.heading,
+        via: args.via.clone(),
+        speed_mps: args.speed,
+        id: args.id.clone(),
+    };
+    let mut net = NetOptions::client_of(args.connect.clone());
+    net.config_file = args.config.clone();
+    let session = net.open().await?;
+    let result = follow(&session, &args, &mission).await;
+    let _ = session.close().await;
+    result
+}
+
+async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result<ExitCode> {
+    // The robot must be known: its state answers before the mission goes out.
+    let Some(before) = robot_state(session, &args.robot).await? else {
+        bail!(
+            "no fleet answered for robot {} (is `lps up` running at {}?)",
+            args.robot,
+            args.connect.join(", ")
+        );
+    };
+    put_mission(session, &args.robot, mission).await?;
+    println!(
+        "{}: mission to ({:.3}, {:.3}) sent",
+        args.robot, mission.goal[0], mission.goal[1]
+    );
+    if args.no_wait {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let started = std::time::Instant::now();
+    let mut seen_new = false;
+    let mut last_line = String::new();
+    loop {
+        tokio::time::sleep(POLL).await;
+        if started.elapsed().as_secs_f64() > args.timeout {
+            bail!("gave up following after {:.0} s", args.timeout);
+        }
+        let Some(state) = robot_state(session, &args.robot).await? else {
+            continue;
+        };
+        let m = &state.mission;
+        // Ignore the previous mission's final state until ours shows up.
+        if !seen_new {
+            if m == &before.mission && m.goal != Some(mission.goal) {
+                continue;
+            }
+            seen_new = true;
+        }
+        let pose = state
+            .estimate
+            .as_ref()
+            .map(|e| {
+                format!(
+                    "({:.3}, {:.3}, {:.1}°)",
+                    e.pose.x_m,
+                    e.pose.y_m,
+                    e.pose.yaw_rad.to_degrees()
+                )
+            })
+            .unwrap_or_else(|| "(no pose)".to_string());
+        let line = format!(
+            "{} {:?} at {pose} remaining {} {:?}{}",
+            args.robot,
+            m.status,
+            m.remaining_m
+                .map(|r| format!("{r:.2} m"))
+                .unwrap_or_else(|| "-".into()),
+            state.mode,
+            m.reason
+                .as_ref()
+                .map(|r| format!(" ({r})"))
+                .unwrap_or_default(),
+        );
+        if line != last_line {
+            println!("{line}");
+            last_line = line;
+        }
+        match m.status {
+            MissionStatus::Reached => return Ok(ExitCode::SUCCESS),
+            MissionStatus::Aborted | MissionStatus::Refused => return Ok(ExitCode::FAILURE),
+            _ => {}
+        }
+    }
+}
