@@ -2,3 +2,5 @@
 //! scenario in one process on a loopback Zenoh network).
 
 pub mod world;
+pub mod demo;
+pub mod report;

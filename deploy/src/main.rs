@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod calibrate_cmd;
 mod camera_cmd;
+mod demo_cmd;
 mod goto_cmd;
 mod roles_cmd;
 mod status_cmd;
@@ -33,6 +34,9 @@ enum Command {
     Camera(camera_cmd::CameraCommand),
     /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
     Status(status_cmd::StatusArgs),
+    /// Run a scenario end to end (default: four robots in the paper's building), print the
+    /// paper's Table 1 per robot, write report.json and trajectories.png.
+    Demo(demo_cmd::DemoArgs),
     /// Send a robot to a point (a mission on `lps/robots/{id}/mission`) and follow it.
     Goto(goto_cmd::GotoArgs),
     /// Run every role of a scenario in one process (simulated world, embedded Zenoh) until
@@ -64,6 +68,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
+        Command::Demo(args) => block_on(demo_cmd::run_demo(args)),
         Command::Goto(args) => block_on(goto_cmd::run(args)),
         Command::Up(args) => block_on(roles_cmd::up(args)),
         Command::Fleet(args) => block_on(roles_cmd::fleet(args)),

@@ -1,0 +1,78 @@
+//! `lps demo`: run a scenario end to end in one process (embedded Zenoh, simulated world,
+//! accelerated), show progress, print per robot the paper's Table 1 and its localization error,
+//! and write `report.json` and `trajectories.png` (see `deploy::report`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use deploy::demo::{RunOptions, run};
+use deploy::report::write_picture;
+use schemas::scenario::Scenario;
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// The scenario to run.
+    #[arg(long, default_value = "deploy/scenarios/demo.toml")]
+    pub scenario: PathBuf,
+    /// Where to write report.json and trajectories.png.
+    #[arg(long, default_value = "lps-demo-out")]
+    pub out: PathBuf,
+    /// Where the embedded system listens (outside clients, `lps status`, may join there).
+    #[arg(long, default_value = schemas::net::DEFAULT_LISTEN)]
+    pub listen: String,
+    /// Sim time per host time (default: the scenario's).
+    #[arg(long)]
+    pub time_scale: Option<f64>,
+}
+
+pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(x) = args.time_scale {
+        if !(x.is_finite() && x > 0.0 && x <= 100.0) {
+            bail!("--time-scale must be in (0, 100], not {x}");
+        }
+        scenario.sim.time_scale = x;
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    eprintln!(
+        "lps demo: scenario {} ({} robots, {} cameras, {} missions) at {}× real time, listening on {}",
+        scenario.name,
+        scenario.robots.len(),
+        scenario.cameras.len(),
+        scenario.missions.len(),
+        scenario.sim.time_scale,
+        args.listen
+    );
+    let wall = Instant::now();
+    let opts = RunOptions {
+        listen: args.listen.clone(),
+        progress: true,
+    };
+    let rec = run(&scenario, &opts).await?;
+    let report = rec.report(&scenario);
+    print!("{}", report.tables());
+    if let Some((a, b, d)) = rec.closest_approach() {
+        println!("\nclosest approach of two robots: {a} and {b}, {d:.3} m between centres");
+    }
+    let json = report.write_json(&args.out)?;
+    let png = write_picture(&scenario, &rec, &args.out)?;
+    println!(
+        "\nwrote {} and {} ({:.1} s wall)",
+        json.display(),
+        png.display(),
+        wall.elapsed().as_secs_f64()
+    );
+    let all_reached = report
+        .robots
+        .iter()
+        .all(|r| r.mission == "reached" || r.mission == "none");
+    Ok(if all_reached {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}

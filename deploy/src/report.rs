@@ -1,0 +1,569 @@
+//! What a demo run recorded, and the report made from it: per robot the paper's Table 1
+//! (intended waypoint, the point of the true path nearest to it, the error), the localization
+//! error (the fleet's estimate against the truth at the estimate's own stamp), the share of
+//! time in each localization mode, `report.json` and `trajectories.png` (the paper's
+//! Figs. 14–16: map, cameras and their floor coverage, intended, true and estimated paths).
+//!
+//! Pure: no transport, no clock. World frame, metres, radians; times in ns of the sim clock.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use image::{Rgb, RgbImage};
+use nalgebra::{Point2, Point3};
+use schemas::messages::{LocalizationMode, MissionStatus};
+use schemas::scenario::{Scenario, camera_sees};
+use serde::Serialize;
+
+/// Margin inside the image for a camera to count as seeing a floor point, pixels (as the
+/// coverage tool's).
+const COVERAGE_MARGIN_PX: f64 = 8.0;
+/// Scale of the trajectories picture, pixels per metre.
+const PX_PER_M: f64 = 50.0;
+
+/// One fleet estimate as the recorder saw it in a state reply.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimateSample {
+    pub stamp_ns: u64,
+    /// `[x, y, θ]`.
+    pub pose: [f64; 3],
+    pub mode: LocalizationMode,
+    /// Cameras in the latest vision update (0 in odometry-only mode).
+    pub cameras: usize,
+}
+
+/// Everything recorded for one robot.
+#[derive(Debug, Clone, Default)]
+pub struct RobotRecording {
+    /// True poses `(stamp_ns, [x, y, θ])`, stamps increasing.
+    pub truth: Vec<(u64, [f64; 3])>,
+    /// Fleet estimates, stamps increasing (duplicates dropped).
+    pub estimates: Vec<EstimateSample>,
+    /// The intended waypoints of its mission (the goal last), empty without a mission.
+    pub waypoints: Vec<[f64; 2]>,
+    /// The mission's last known status.
+    pub mission: Option<MissionStatus>,
+    /// Sim time the mission was sent, and the time it ended, ns.
+    pub mission_sent_ns: Option<u64>,
+    pub mission_ended_ns: Option<u64>,
+}
+
+impl RobotRecording {
+    /// Add a truth sample (ignores one not newer than the last).
+    pub fn push_truth(&mut self, stamp_ns: u64, pose: [f64; 3]) {
+        if self.truth.last().is_none_or(|(t, _)| stamp_ns > *t) {
+            self.truth.push((stamp_ns, pose));
+        }
+    }
+
+    /// Add an estimate (ignores one not newer than the last).
+    pub fn push_estimate(&mut self, e: EstimateSample) {
+        if self
+            .estimates
+            .last()
+            .is_none_or(|l| e.stamp_ns > l.stamp_ns)
+        {
+            self.estimates.push(e);
+        }
+    }
+
+    /// The true position at `stamp_ns`, linearly interpolated; None outside the recording.
+    pub fn truth_at(&self, stamp_ns: u64) -> Option<[f64; 2]> {
+        let i = self.truth.partition_point(|(t, _)| *t < stamp_ns);
+        let (t1, p1) = self.truth.get(i)?;
+        if *t1 == stamp_ns {
+            return Some([p1[0], p1[1]]);
+        }
+        let (t0, p0) = self.truth.get(i.checked_sub(1)?)?;
+        let a = (stamp_ns - t0) as f64 / (t1 - t0) as f64;
+        Some([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1])])
+    }
+}
+
+/// A run's recording.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    pub robots: BTreeMap<String, RobotRecording>,
+    /// Sim time the run started and ended, ns.
+    pub start_ns: u64,
+    pub end_ns: u64,
+}
+
+/// One row of the paper's Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WaypointReport {
+    pub name: String,
+    pub intended: [f64; 2],
+    /// The point of the true path nearest the intended one.
+    pub actual: [f64; 2],
+    pub error_m: f64,
+}
+
+/// Summary of a set of errors, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ErrorStats {
+    pub mean: f64,
+    pub p95: f64,
+    pub max: f64,
+}
+
+/// Share of the estimates in each mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModeFraction {
+    pub cameras_2plus: f64,
+    pub camera_1: f64,
+    pub odometry_only: f64,
+}
+
+/// One robot's report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobotReport {
+    pub robot: String,
+    /// "reached", "aborted", "refused", "active", "waiting", "idle", or "none" without a
+    /// mission.
+    pub mission: String,
+    pub waypoints: Vec<WaypointReport>,
+    /// None when there was no estimate with truth beside it.
+    pub localization_error_m: Option<ErrorStats>,
+    pub mode_fraction: ModeFraction,
+}
+
+/// The whole report (`report.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    pub scenario: String,
+    pub duration_s: f64,
+    pub robots: Vec<RobotReport>,
+}
+
+/// The nearest point of the polyline `path` to `p`.
+pub fn nearest_on_path(path: &[[f64; 2]], p: [f64; 2]) -> Option<[f64; 2]> {
+    let q = Point2::from(p);
+    let mut best: Option<(f64, Point2<f64>)> = None;
+    let mut consider = |c: Point2<f64>| {
+        let d = (c - q).norm_squared();
+        if best.is_none_or(|(b, _)| d < b) {
+            best = Some((d, c));
+        }
+    };
+    match path {
+        [] => return None,
+        [only] => consider(Point2::from(*only)),
+        _ => {
+            for w in path.windows(2) {
+                let (a, b) = (Point2::from(w[0]), Point2::from(w[1]));
+                let ab = b - a;
+                let len2 = ab.norm_squared();
+                let t = if len2 > 0.0 {
+                    ((q - a).dot(&ab) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                consider(a + ab * t);
+            }
+        }
+    }
+    best.map(|(_, c)| [c.x, c.y])
+}
+
+fn stats(mut errors: Vec<f64>) -> Option<ErrorStats> {
+    if errors.is_empty() {
+        return None;
+    }
+    errors.sort_by(f64::total_cmp);
+    let n = errors.len();
+    let mean = errors.iter().sum::<f64>() / n as f64;
+    let p95 = errors[((0.95 * n as f64).ceil() as usize).clamp(1, n) - 1];
+    Some(ErrorStats {
+        mean,
+        p95,
+        max: errors[n - 1],
+    })
+}
+
+fn status_name(s: Option<MissionStatus>) -> String {
+    match s {
+        None => "none",
+        Some(MissionStatus::Idle) => "idle",
+        Some(MissionStatus::Active) => "active",
+        Some(MissionStatus::Waiting) => "waiting",
+        Some(MissionStatus::Reached) => "reached",
+        Some(MissionStatus::Aborted) => "aborted",
+        Some(MissionStatus::Refused) => "refused",
+    }
+    .to_string()
+}
+
+impl RobotRecording {
+    /// The robot's report.
+    pub fn report(&self, robot: &str) -> RobotReport {
+        let path: Vec<[f64; 2]> = self.truth.iter().map(|(_, p)| [p[0], p[1]]).collect();
+        let waypoints = self
+            .waypoints
+            .iter()
+            .enumerate()
+            .filter_map(|(i, w)| {
+                let actual = nearest_on_path(&path, *w)?;
+                Some(WaypointReport {
+                    name: format!("P{}", i + 1),
+                    intended: *w,
+                    actual,
+                    error_m: (Point2::from(actual) - Point2::from(*w)).norm(),
+                })
+            })
+            .collect();
+        let errors: Vec<f64> = self
+            .estimates
+            .iter()
+            .filter_map(|e| {
+                let t = self.truth_at(e.stamp_ns)?;
+                Some(((e.pose[0] - t[0]).powi(2) + (e.pose[1] - t[1]).powi(2)).sqrt())
+            })
+            .collect();
+        let localized: Vec<&EstimateSample> = self
+            .estimates
+            .iter()
+            .filter(|e| e.mode != LocalizationMode::Uninitialized)
+            .collect();
+        let n = localized.len().max(1) as f64;
+        let count = |f: &dyn Fn(&EstimateSample) -> bool| {
+            localized.iter().filter(|e| f(e)).count() as f64 / n
+        };
+        let vision = |e: &EstimateSample| e.mode == LocalizationMode::Vision;
+        RobotReport {
+            robot: robot.to_string(),
+            mission: status_name(self.mission),
+            waypoints,
+            localization_error_m: stats(errors),
+            mode_fraction: ModeFraction {
+                cameras_2plus: count(&|e| vision(e) && e.cameras >= 2),
+                camera_1: count(&|e| vision(e) && e.cameras <= 1),
+                odometry_only: count(&|e| e.mode == LocalizationMode::OdometryOnly),
+            },
+        }
+    }
+}
+
+impl Recording {
+    /// The report of the run of `scenario`.
+    pub fn report(&self, scenario: &Scenario) -> Report {
+        Report {
+            scenario: scenario.name.clone(),
+            duration_s: self.end_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
+            robots: self.robots.iter().map(|(id, r)| r.report(id)).collect(),
+        }
+    }
+
+    /// The smallest distance between two robots' true positions over the run (sampled at the
+    /// first robot's truth stamps), with the pair; None with fewer than two robots.
+    pub fn closest_approach(&self) -> Option<(String, String, f64)> {
+        let ids: Vec<&String> = self.robots.keys().collect();
+        let mut best: Option<(String, String, f64)> = None;
+        for (i, a) in ids.iter().enumerate() {
+            for b in &ids[i + 1..] {
+                let (ra, rb) = (&self.robots[*a], &self.robots[*b]);
+                for (t, p) in ra.truth.iter().step_by(10) {
+                    if let Some(q) = rb.truth_at(*t) {
+                        let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                        if best.as_ref().is_none_or(|(_, _, bd)| d < *bd) {
+                            best = Some(((*a).clone(), (*b).clone(), d));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+impl Report {
+    /// The tables for people: per robot the waypoints (Table 1), localization error and modes.
+    pub fn tables(&self) -> String {
+        let mut s = format!(
+            "scenario {}: {:.1} s of sim time\n",
+            self.scenario, self.duration_s
+        );
+        for r in &self.robots {
+            s += &format!("\n{} — mission {}\n", r.robot, r.mission);
+            if !r.waypoints.is_empty() {
+                s += "  point   intended x    y (m)    actual x     y (m)   error (mm)\n";
+                for w in &r.waypoints {
+                    s += &format!(
+                        "  {:<6} {:>10.3} {:>8.3}   {:>10.4} {:>8.4}   {:>9.1}\n",
+                        w.name,
+                        w.intended[0],
+                        w.intended[1],
+                        w.actual[0],
+                        w.actual[1],
+                        w.error_m * 1000.0
+                    );
+                }
+            }
+            match &r.localization_error_m {
+                Some(e) => {
+                    s += &format!(
+                        "  localization error: mean {:.2} mm, p95 {:.2} mm, max {:.2} mm\n",
+                        e.mean * 1000.0,
+                        e.p95 * 1000.0,
+                        e.max * 1000.0
+                    )
+                }
+                None => s += "  localization error: no estimate recorded\n",
+            }
+            let m = &r.mode_fraction;
+            s += &format!(
+                "  modes: 2+ cameras {:.1} %, 1 camera {:.1} %, odometry only {:.1} %\n",
+                100.0 * m.cameras_2plus,
+                100.0 * m.camera_1,
+                100.0 * m.odometry_only
+            );
+        }
+        s
+    }
+
+    /// Write `report.json` into `dir`.
+    pub fn write_json(&self, dir: &Path) -> Result<std::path::PathBuf> {
+        let path = dir.join("report.json");
+        let text = serde_json::to_string_pretty(self)?;
+        std::fs::write(&path, text + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(path)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The picture.
+// ---------------------------------------------------------------------------------------------
+
+const OUTSIDE: Rgb<u8> = Rgb([60, 60, 60]);
+const OBSTACLE: Rgb<u8> = Rgb([110, 80, 50]);
+const WALL: Rgb<u8> = Rgb([0, 0, 0]);
+const INTENDED: Rgb<u8> = Rgb([90, 90, 90]);
+/// Floor seen by 0, 1, 2, 3+ cameras (pale, so the paths stand out).
+const COUNT: [Rgb<u8>; 4] = [
+    Rgb([240, 205, 200]),
+    Rgb([250, 240, 200]),
+    Rgb([215, 240, 210]),
+    Rgb([205, 225, 250]),
+];
+/// Camera marks and footprint outlines.
+const CAMERA: [Rgb<u8>; 4] = [
+    Rgb([170, 0, 170]),
+    Rgb([0, 90, 200]),
+    Rgb([230, 110, 0]),
+    Rgb([0, 150, 150]),
+];
+/// Per robot: true path, estimated path.
+const ROBOT: [(Rgb<u8>, Rgb<u8>); 4] = [
+    (Rgb([200, 0, 0]), Rgb([255, 140, 140])),
+    (Rgb([0, 120, 0]), Rgb([120, 220, 120])),
+    (Rgb([0, 0, 200]), Rgb([130, 150, 255])),
+    (Rgb([150, 0, 150]), Rgb([230, 130, 230])),
+];
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
+    if x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+fn disc(img: &mut RgbImage, cx: f64, cy: f64, r: f64, c: Rgb<u8>) {
+    let ri = r.ceil() as i64;
+    for dy in -ri..=ri {
+        for dx in -ri..=ri {
+            if (dx * dx + dy * dy) as f64 <= r * r {
+                put(img, cx.round() as i64 + dx, cy.round() as i64 + dy, c);
+            }
+        }
+    }
+}
+
+fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), half: f64, c: Rgb<u8>) {
+    let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+    let n = (len * 2.0).ceil().max(1.0) as usize;
+    for k in 0..=n {
+        let t = k as f64 / n as f64;
+        disc(img, a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, half, c);
+    }
+}
+
+/// Draw `trajectories.png` into `dir`: the map (floor tinted by how many cameras see it at
+/// beacon height, footprint outlines per camera), walls, cameras, and per robot the intended
+/// route (start and waypoints, grey), the estimated path (pale) and the true path (dark).
+pub fn write_picture(
+    scenario: &Scenario,
+    rec: &Recording,
+    dir: &Path,
+) -> Result<std::path::PathBuf> {
+    let map = &scenario.map;
+    let Some((lo, hi)) = map.bounds() else {
+        bail!("scenario {}: the map has no free space", scenario.name);
+    };
+    let height_m = scenario
+        .robots
+        .first()
+        .map(|r| r.beacon.height_m())
+        .unwrap_or(0.3);
+    let pad = 0.5;
+    let (x0, y1) = (lo.x - pad, hi.y + pad);
+    let width = ((hi.x - lo.x + 2.0 * pad) * PX_PER_M).ceil() as u32;
+    let height = ((hi.y - lo.y + 2.0 * pad) * PX_PER_M).ceil() as u32;
+    if width as u64 * height as u64 > 40_000_000 {
+        bail!("the picture would be {width}×{height} px");
+    }
+    let to_px = |p: [f64; 2]| ((p[0] - x0) * PX_PER_M, (y1 - p[1]) * PX_PER_M);
+    let n_cams = scenario.cameras.len();
+    let mut seen = vec![false; width as usize * height as usize * n_cams];
+    let mut img = RgbImage::from_pixel(width, height, OUTSIDE);
+    for py in 0..height {
+        for px in 0..width {
+            let p = Point2::new(
+                x0 + (px as f64 + 0.5) / PX_PER_M,
+                y1 - (py as f64 + 0.5) / PX_PER_M,
+            );
+            if !map
+                .free_space
+                .iter()
+                .any(|r| schemas::scenario::point_in_polygon(&p, &r.polygon))
+            {
+                continue;
+            }
+            if !map.is_free(&p) {
+                img.put_pixel(px, py, OBSTACLE);
+                continue;
+            }
+            let q = Point3::new(p.x, p.y, height_m);
+            let mut count = 0;
+            for (i, cam) in scenario.cameras.iter().enumerate() {
+                if camera_sees(cam, map, &q, scenario.sim.max_range_m, COVERAGE_MARGIN_PX) {
+                    count += 1;
+                    seen[(py as usize * width as usize + px as usize) * n_cams + i] = true;
+                }
+            }
+            img.put_pixel(px, py, COUNT[count.min(3)]);
+        }
+    }
+    let is_seen = |px: i64, py: i64, i: usize| {
+        px >= 0
+            && py >= 0
+            && px < width as i64
+            && py < height as i64
+            && seen[(py as usize * width as usize + px as usize) * n_cams + i]
+    };
+    for i in 0..n_cams {
+        for py in 0..height as i64 {
+            for px in 0..width as i64 {
+                if is_seen(px, py, i)
+                    && [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                        .iter()
+                        .any(|(dx, dy)| !is_seen(px + dx, py + dy, i))
+                {
+                    img.put_pixel(px as u32, py as u32, CAMERA[i % CAMERA.len()]);
+                }
+            }
+        }
+    }
+    for w in &map.walls {
+        line(
+            &mut img,
+            to_px([w.a.x, w.a.y]),
+            to_px([w.b.x, w.b.y]),
+            1.5,
+            WALL,
+        );
+    }
+    for (i, cam) in scenario.cameras.iter().enumerate() {
+        if let Ok(c) = cam.centre_in_world() {
+            let (cx, cy) = to_px([c.x, c.y]);
+            disc(&mut img, cx, cy, 5.0, WALL);
+            disc(&mut img, cx, cy, 3.5, CAMERA[i % CAMERA.len()]);
+        }
+    }
+    for (k, (id, r)) in rec.robots.iter().enumerate() {
+        let (true_c, est_c) = ROBOT[k % ROBOT.len()];
+        if let Some(spec) = scenario.robot(id) {
+            let mut route = vec![[spec.start.x_m, spec.start.y_m]];
+            route.extend(r.waypoints.iter().copied());
+            for w in route.windows(2) {
+                line(&mut img, to_px(w[0]), to_px(w[1]), 0.5, INTENDED);
+            }
+            for p in &r.waypoints {
+                let (x, y) = to_px(*p);
+                line(
+                    &mut img,
+                    (x - 5.0, y - 5.0),
+                    (x + 5.0, y + 5.0),
+                    0.6,
+                    INTENDED,
+                );
+                line(
+                    &mut img,
+                    (x - 5.0, y + 5.0),
+                    (x + 5.0, y - 5.0),
+                    0.6,
+                    INTENDED,
+                );
+            }
+        }
+        for w in r.estimates.windows(2) {
+            let (a, b) = (&w[0].pose, &w[1].pose);
+            line(
+                &mut img,
+                to_px([a[0], a[1]]),
+                to_px([b[0], b[1]]),
+                2.0,
+                est_c,
+            );
+        }
+        for w in r.truth.windows(2) {
+            let (a, b) = (&w[0].1, &w[1].1);
+            line(
+                &mut img,
+                to_px([a[0], a[1]]),
+                to_px([b[0], b[1]]),
+                0.6,
+                true_c,
+            );
+        }
+        if let Some((_, p)) = r.truth.first() {
+            let (x, y) = to_px([p[0], p[1]]);
+            disc(&mut img, x, y, 4.0, true_c);
+        }
+    }
+    let path = dir.join("trajectories.png");
+    img.save(&path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn nearest_point_lies_on_the_segment_between_samples() {
+        let path = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]];
+        assert_eq!(nearest_on_path(&path, [0.5, 0.2]), Some([0.5, 0.0]));
+        assert_eq!(nearest_on_path(&path, [1.3, 0.7]), Some([1.0, 0.7]));
+        assert_eq!(nearest_on_path(&[], [0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn truth_is_interpolated_at_an_estimate_stamp() {
+        let mut r = RobotRecording::default();
+        r.push_truth(10, [0.0, 0.0, 0.0]);
+        r.push_truth(20, [1.0, 2.0, 0.0]);
+        assert_eq!(r.truth_at(15), Some([0.5, 1.0]));
+        assert_eq!(r.truth_at(20), Some([1.0, 2.0]));
+        assert_eq!(r.truth_at(5), None);
+        assert_eq!(r.truth_at(25), None);
+    }
+
+    #[test]
+    fn error_stats_take_mean_p95_and_max() {
+        let s = stats((1..=100).map(|i| i as f64).collect()).unwrap();
+        assert_eq!((s.mean, s.p95, s.max), (50.5, 95.0, 100.0));
+    }
+}
