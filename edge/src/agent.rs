@@ -126,7 +126,10 @@ impl EdgeCore {
             && !ws.is_empty()
         {
             for robot in self.predictions.keys() {
-                let found = result.beacons.iter().any(|b| b.robot.as_deref() == Some(robot));
+                let found = result
+                    .beacons
+                    .iter()
+                    .any(|b| b.robot.as_deref() == Some(robot));
                 let m = self.misses.entry(robot.clone()).or_insert(0);
                 *m = if found { 0 } else { m.saturating_add(1) };
             }

@@ -32,7 +32,9 @@ pub enum SourceError {
     Empty { path: PathBuf },
     #[error("{path}: cannot read the image: {message}")]
     Image { path: PathBuf, message: String },
-    #[error("{path}: the image is {width}×{height} px but the camera is {camera_width}×{camera_height} px")]
+    #[error(
+        "{path}: the image is {width}×{height} px but the camera is {camera_width}×{camera_height} px"
+    )]
     Size {
         path: PathBuf,
         width: u32,
@@ -195,8 +197,13 @@ pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Op
 }
 
 fn wrap(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-    if w <= -std::f64::consts::PI { w + 2.0 * std::f64::consts::PI } else { w }
+    let w =
+        (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + 2.0 * std::f64::consts::PI
+    } else {
+        w
+    }
 }
 
 #[cfg(test)]
@@ -208,7 +215,11 @@ mod tests {
         TruthSample {
             robot: "r1".into(),
             stamp_ns: t,
-            pose: Pose2 { x_m: x, y_m: 0.0, yaw_rad: yaw },
+            pose: Pose2 {
+                x_m: x,
+                y_m: 0.0,
+                yaw_rad: yaw,
+            },
             v_left_mps: 0.3,
             v_right_mps: 0.3,
         }
@@ -219,7 +230,11 @@ mod tests {
         let v = [s(0, 0.0, 3.1), s(10, 1.0, -3.1)];
         let m = truth_at(&v, 5, 0.35).unwrap();
         assert!((m.pose.x_m - 0.5).abs() < 1e-12);
-        assert!(m.pose.yaw_rad.abs() > 3.1, "went the short way round: {}", m.pose.yaw_rad);
+        assert!(
+            m.pose.yaw_rad.abs() > 3.1,
+            "went the short way round: {}",
+            m.pose.yaw_rad
+        );
     }
 
     #[test]
@@ -233,7 +248,10 @@ mod tests {
     fn refuses_a_directory_without_images() {
         let dir = std::env::temp_dir().join(format!("lps-empty-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        assert!(matches!(DirSource::open(&dir, 768, 576), Err(SourceError::Empty { .. })));
+        assert!(matches!(
+            DirSource::open(&dir, 768, 576),
+            Err(SourceError::Empty { .. })
+        ));
     }
 }
 

@@ -145,7 +145,8 @@ async fn serve(
             .declare_subscriber(keys::all_predictions())
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                if let Some(p) = intake.decode::<Prediction>("predictions", key, &s.payload().to_bytes())
+                if let Some(p) =
+                    intake.decode::<Prediction>("predictions", key, &s.payload().to_bytes())
                     && let Ok(mut sh) = shared.lock()
                 {
                     sh.predictions.push(p);
@@ -160,7 +161,8 @@ async fn serve(
             .declare_subscriber(keys::all_beacons())
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                let Some(a) = intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
+                let Some(a) =
+                    intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
                 else {
                     return;
                 };
@@ -238,12 +240,17 @@ async fn serve(
         .map_err(z)?;
 
     // Robots already up answer their beacon queryable.
-    if let Ok(replies) = session.get(keys::all_beacons()).timeout(QUERY_TIMEOUT).await {
+    if let Ok(replies) = session
+        .get(keys::all_beacons())
+        .timeout(QUERY_TIMEOUT)
+        .await
+    {
         let shared = shared.clone();
         tokio::spawn(async move {
             while let Ok(reply) = replies.recv_async().await {
                 if let Ok(sample) = reply.result()
-                    && let Ok(a) = schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes())
+                    && let Ok(a) =
+                        schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes())
                     && let Ok(d) = design_of(&a)
                     && let Ok(mut sh) = shared.lock()
                 {
@@ -300,7 +307,10 @@ async fn serve(
 
         // Take what the callbacks gathered.
         let (predictions, designs) = match shared.lock() {
-            Ok(mut sh) => (std::mem::take(&mut sh.predictions), std::mem::take(&mut sh.designs)),
+            Ok(mut sh) => (
+                std::mem::take(&mut sh.predictions),
+                std::mem::take(&mut sh.designs),
+            ),
             Err(_) => (vec![], vec![]),
         };
         for d in designs {
@@ -385,7 +395,10 @@ async fn wait_for_truth(
     Some(
         sh.truth
             .values()
-            .filter(|v| v.last().is_some_and(|l| l.stamp_ns + TRUTH_STALE_NS >= stamp_ns))
+            .filter(|v| {
+                v.last()
+                    .is_some_and(|l| l.stamp_ns + TRUTH_STALE_NS >= stamp_ns)
+            })
             .filter_map(|v| truth_at(v, stamp_ns, wheel_base_m))
             .collect(),
     )

@@ -129,7 +129,8 @@ async fn serve(
             .declare_subscriber(keys::setpoint(&id))
             .callback(move |s| {
                 let key = s.key_expr().as_str();
-                let Some(sp) = counters.decode::<Setpoint>("setpoint", key, &s.payload().to_bytes())
+                let Some(sp) =
+                    counters.decode::<Setpoint>("setpoint", key, &s.payload().to_bytes())
                 else {
                     return;
                 };
@@ -148,11 +149,12 @@ async fn serve(
             .map_err(z)?
     };
 
-    let advert_json = schemas::codec::encode_json(&advert(&beacon, wheel_base_m))
-        .map_err(|e| RobotError::Setup {
+    let advert_json = schemas::codec::encode_json(&advert(&beacon, wheel_base_m)).map_err(|e| {
+        RobotError::Setup {
             id: id.clone(),
             reason: e.to_string(),
-        })?;
+        }
+    })?;
     let _beacon_q = {
         let (key, payload) = (keys::beacon(&id), advert_json.clone());
         session
@@ -227,7 +229,7 @@ async fn serve(
             continue;
         }
         step += 1;
-        if step % odometry_every.max(1) == 0 {
+        if step.is_multiple_of(odometry_every.max(1)) {
             let (left_m, right_m) = drive.wheel_distances_m();
             odo_seq += 1;
             let odo = Odometry {

@@ -46,7 +46,11 @@ impl SimClockSource {
     pub fn new(start_ns: u64, time_scale: f64) -> Self {
         SimClockSource {
             start_ns,
-            time_scale: if time_scale.is_finite() { time_scale.max(0.0) } else { 1.0 },
+            time_scale: if time_scale.is_finite() {
+                time_scale.max(0.0)
+            } else {
+                1.0
+            },
             origin: Instant::now(),
         }
     }
@@ -88,7 +92,11 @@ impl SimTime {
 
     /// Take an announcement (`SimClock { stamp_ns, time_scale }`) received now.
     pub fn announce(&self, stamp_ns: u64, time_scale: f64) {
-        let scale = if time_scale.is_finite() { time_scale.max(0.0) } else { 1.0 };
+        let scale = if time_scale.is_finite() {
+            time_scale.max(0.0)
+        } else {
+            1.0
+        };
         if let Ok(mut a) = self.anchor.lock() {
             let last = a.map(|a| a.last_read_ns).unwrap_or(0);
             *a = Some(Anchor {
@@ -153,7 +161,11 @@ mod tests {
         t.announce(5_000_000_000, 0.0);
         assert_eq!(t.now_ns(), 5_000_000_000);
         t.announce(4_000_000_000, 0.0);
-        assert_eq!(t.now_ns(), 5_000_000_000, "an older announcement does not rewind");
+        assert_eq!(
+            t.now_ns(),
+            5_000_000_000,
+            "an older announcement does not rewind"
+        );
     }
 
     #[test]

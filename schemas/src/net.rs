@@ -94,12 +94,10 @@ impl NetOptions {
     /// The Zenoh config these options describe.
     pub fn to_config(&self) -> Result<zenoh::Config, NetError> {
         let mut c = match &self.config_file {
-            Some(path) => {
-                zenoh::Config::from_file(path).map_err(|e| NetError::ConfigFile {
-                    path: path.clone(),
-                    message: e.to_string(),
-                })?
-            }
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| NetError::ConfigFile {
+                path: path.clone(),
+                message: e.to_string(),
+            })?,
             None => zenoh::Config::default(),
         };
         let mut set = |key: &str, value: String| -> Result<(), NetError> {
@@ -117,9 +115,7 @@ impl NetOptions {
             set("mode", mode.to_string())?;
             set("scouting/multicast/enabled", "false".to_string())?;
         }
-        let list = |v: &[String]| {
-            serde_json::to_string(v).unwrap_or_else(|_| "[]".to_string())
-        };
+        let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".to_string());
         if !self.listen.is_empty() {
             set("listen/endpoints", list(&self.listen))?;
         }
@@ -173,14 +169,16 @@ impl Intake {
         self.with(stream, |s| {
             s.counters.received += 1;
             s.counters.dropped += 1;
-            log_limited(s, stream, || format!("dropped a message on {key}: {reason}"));
+            log_limited(s, stream, || {
+                format!("dropped a message on {key}: {reason}")
+            });
         });
     }
 
     /// The counters of every stream so far.
     pub fn counters(&self) -> BTreeMap<String, MessageCounters> {
         match self.streams.lock() {
-            Ok(m) => m.iter().map(|(k, v)| (k.clone(), v.counters.clone())).collect(),
+            Ok(m) => m.iter().map(|(k, v)| (k.clone(), v.counters)).collect(),
             Err(_) => BTreeMap::new(),
         }
     }
@@ -249,7 +247,11 @@ mod tests {
         .unwrap();
         assert!(intake.decode::<Odometry>("odometry", "k", &good).is_some());
         for _ in 0..3 {
-            assert!(intake.decode::<Odometry>("odometry", "k", &[0xff, 1, 2]).is_none());
+            assert!(
+                intake
+                    .decode::<Odometry>("odometry", "k", &[0xff, 1, 2])
+                    .is_none()
+            );
         }
         let c = &intake.counters()["odometry"];
         assert_eq!((c.received, c.malformed), (4, 3));
