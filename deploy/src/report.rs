@@ -139,19 +139,26 @@ pub struct Report {
 
 /// The nearest point of the polyline `path` to `p`.
 pub fn nearest_on_path(path: &[[f64; 2]], p: [f64; 2]) -> Option<[f64; 2]> {
+    nearest_from(path, 0, p).map(|(c, _)| c)
+}
+
+/// The nearest point of the polyline `path[from..]` to `p`, and the index of the sample that
+/// starts its segment.
+fn nearest_from(path: &[[f64; 2]], from: usize, p: [f64; 2]) -> Option<([f64; 2], usize)> {
+    let path = path.get(from..)?;
     let q = Point2::from(p);
-    let mut best: Option<(f64, Point2<f64>)> = None;
-    let mut consider = |c: Point2<f64>| {
+    let mut best: Option<(f64, Point2<f64>, usize)> = None;
+    let mut consider = |c: Point2<f64>, i: usize| {
         let d = (c - q).norm_squared();
-        if best.is_none_or(|(b, _)| d < b) {
-            best = Some((d, c));
+        if best.is_none_or(|(b, _, _)| d < b) {
+            best = Some((d, c, i));
         }
     };
     match path {
         [] => return None,
-        [only] => consider(Point2::from(*only)),
+        [only] => consider(Point2::from(*only), 0),
         _ => {
-            for w in path.windows(2) {
+            for (i, w) in path.windows(2).enumerate() {
                 let (a, b) = (Point2::from(w[0]), Point2::from(w[1]));
                 let ab = b - a;
                 let len2 = ab.norm_squared();
@@ -160,11 +167,31 @@ pub fn nearest_on_path(path: &[[f64; 2]], p: [f64; 2]) -> Option<[f64; 2]> {
                 } else {
                     0.0
                 };
-                consider(a + ab * t);
+                consider(a + ab * t, i);
             }
         }
     }
-    best.map(|(_, c)| [c.x, c.y])
+    best.map(|(_, c, i)| ([c.x, c.y], from + i))
+}
+
+/// The paper's reading of each waypoint: the point of the true path nearest it, each searched
+/// after the previous one's (so a route that returns to its start is read on its way back).
+pub fn waypoint_readings(path: &[[f64; 2]], waypoints: &[[f64; 2]]) -> Vec<WaypointReport> {
+    let mut from = 0;
+    let mut out = Vec::new();
+    for (i, w) in waypoints.iter().enumerate() {
+        let Some((actual, at)) = nearest_from(path, from, *w) else {
+            break;
+        };
+        from = at;
+        out.push(WaypointReport {
+            name: format!("P{}", i + 1),
+            intended: *w,
+            actual,
+            error_m: (Point2::from(actual) - Point2::from(*w)).norm(),
+        });
+    }
+    out
 }
 
 fn stats(mut errors: Vec<f64>) -> Option<ErrorStats> {
@@ -199,20 +226,7 @@ impl RobotRecording {
     /// The robot's report.
     pub fn report(&self, robot: &str) -> RobotReport {
         let path: Vec<[f64; 2]> = self.truth.iter().map(|(_, p)| [p[0], p[1]]).collect();
-        let waypoints = self
-            .waypoints
-            .iter()
-            .enumerate()
-            .filter_map(|(i, w)| {
-                let actual = nearest_on_path(&path, *w)?;
-                Some(WaypointReport {
-                    name: format!("P{}", i + 1),
-                    intended: *w,
-                    actual,
-                    error_m: (Point2::from(actual) - Point2::from(*w)).norm(),
-                })
-            })
-            .collect();
+        let waypoints = waypoint_readings(&path, &self.waypoints);
         let errors: Vec<f64> = self
             .estimates
             .iter()
@@ -548,6 +562,22 @@ mod tests {
         assert_eq!(nearest_on_path(&path, [0.5, 0.2]), Some([0.5, 0.0]));
         assert_eq!(nearest_on_path(&path, [1.3, 0.7]), Some([1.0, 0.7]));
         assert_eq!(nearest_on_path(&[], [0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn a_loop_back_to_the_start_is_read_on_the_way_back() {
+        // Out to (2, 0) and back, stopping 5 mm short of the start.
+        let path = [
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [2.0, 0.0],
+            [1.0, 0.01],
+            [0.005, 0.01],
+        ];
+        let r = waypoint_readings(&path, &[[2.0, 0.0], [0.0, 0.0]]);
+        assert_eq!(r.len(), 2);
+        assert!(r[0].error_m < 1e-12);
+        assert!((r[1].error_m - (0.005f64.powi(2) + 0.01f64.powi(2)).sqrt()).abs() < 1e-9);
     }
 
     #[test]
