@@ -1,0 +1,126 @@
+//! The fleet's guidance of several robots (`fleet::guide::Guide`), driven here by a kinematic
+//! differential drive at the control rate: missions refused with their reason, setpoints with
+//! increasing seq and a deadline three periods ahead, the end of a mission, waiting for a robot
+//! in the way.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+
+use fleet::guide::{Guide, GuideOptions, RobotLimits, SETPOINT_VALID_PERIODS};
+use fleet::plan::{Map, Region, RegionKind};
+use nalgebra::{Point2, Vector3};
+use schemas::messages::{Mission, MissionStatus};
+
+const B: f64 = 0.38;
+
+fn options() -> GuideOptions {
+    let map = Map::new(vec![Region::rectangle(
+        RegionKind::Free,
+        Point2::new(0.0, 0.0),
+        Point2::new(6.0, 4.0),
+    )])
+    .unwrap();
+    let limits = RobotLimits {
+        wheel_base_m: B,
+        max_speed_mps: 0.5,
+        max_accel_mps2: 0.5,
+        radius_m: 0.25,
+    };
+    GuideOptions {
+        map: Some(map),
+        robots: [("r1".to_string(), limits), ("r2".to_string(), limits)].into(),
+        control_rate_hz: 20.0,
+    }
+}
+
+fn drive(q: &Vector3<f64>, vl: f64, vr: f64, dt: f64) -> Vector3<f64> {
+    let (v, w) = (0.5 * (vl + vr), (vr - vl) / B);
+    let mid = q.z + 0.5 * w * dt;
+    Vector3::new(
+        q.x + v * dt * mid.cos(),
+        q.y + v * dt * mid.sin(),
+        q.z + w * dt,
+    )
+}
+
+#[test]
+fn refuses_every_mission_without_a_map() {
+    let mut g = Guide::new(GuideOptions::default());
+    let p = g.on_mission(
+        "r1",
+        B,
+        Mission::to([1.0, 1.0]),
+        Some(Vector3::new(0.5, 0.5, 0.0)),
+    );
+    assert_eq!(p.status, MissionStatus::Refused);
+    assert!(p.reason.unwrap().contains("no map"));
+}
+
+#[test]
+fn refuses_a_goal_off_the_map_or_by_the_wall_with_the_reason() {
+    let mut g = Guide::new(options());
+    let pose = Some(Vector3::new(1.0, 1.0, 0.0));
+    let off = g.on_mission("r1", B, Mission::to([7.0, 1.0]), pose);
+    assert_eq!(off.status, MissionStatus::Refused);
+    assert!(off.reason.unwrap().contains("off the map"));
+    let wall = g.on_mission("r1", B, Mission::to([5.9, 1.0]), pose);
+    assert_eq!(wall.status, MissionStatus::Refused);
+    assert!(wall.reason.unwrap().contains("radius"));
+}
+
+#[test]
+fn drives_to_the_goal_with_increasing_seq_and_deadlines_then_stops_sending() {
+    let mut g = Guide::new(options());
+    let period_ns = g.control_period_ns();
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    let p = g.on_mission("r1", B, Mission::to([4.0, 2.0]), Some(pose));
+    assert_eq!(p.status, MissionStatus::Active);
+    let mut now = 1_000_000_000u64;
+    let mut last_seq = 0;
+    let mut reached_at = None;
+    for k in 0..2000 {
+        now += period_ns;
+        let poses = BTreeMap::from([("r1".to_string(), pose)]);
+        let (out, progress) = g.tick(now, &poses);
+        if reached_at.is_some() {
+            assert!(out.is_empty(), "setpoints after the end");
+            break;
+        }
+        let sp = &out[0].setpoint;
+        assert!(sp.seq > last_seq);
+        last_seq = sp.seq;
+        assert_eq!(sp.stamp_ns, now);
+        assert_eq!(sp.valid_until_ns, now + SETPOINT_VALID_PERIODS * period_ns);
+        pose = drive(
+            &pose,
+            sp.v_left_mps,
+            sp.v_right_mps,
+            period_ns as f64 * 1e-9,
+        );
+        if progress[0].1.status == MissionStatus::Reached {
+            assert_eq!((sp.v_left_mps, sp.v_right_mps), (0.0, 0.0));
+            reached_at = Some(k);
+        }
+    }
+    assert!(reached_at.is_some(), "never reached");
+    assert!(
+        (pose.xy() - Vector3::new(4.0, 2.0, 0.0).xy()).norm() < 0.01,
+        "{pose}"
+    );
+}
+
+#[test]
+fn waits_while_another_robot_stands_on_its_path() {
+    let mut g = Guide::new(options());
+    let period_ns = g.control_period_ns();
+    let r1 = Vector3::new(1.0, 2.0, 0.0);
+    let r2 = Vector3::new(1.6, 2.0, 0.0);
+    g.on_mission("r1", B, Mission::to([5.0, 2.0]), Some(r1));
+    let poses = BTreeMap::from([("r1".to_string(), r1), ("r2".to_string(), r2)]);
+    let (out, progress) = g.tick(1_000_000_000 + period_ns, &poses);
+    assert_eq!(progress[0].1.status, MissionStatus::Waiting);
+    assert!(progress[0].1.reason.as_deref().unwrap().contains("r2"));
+    let sp = &out[0].setpoint;
+    assert_eq!((sp.v_left_mps, sp.v_right_mps), (0.0, 0.0));
+}
