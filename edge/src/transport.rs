@@ -328,7 +328,9 @@ async fn serve(
         let image = if let Some((renderer, wheel_base)) = sim.as_mut() {
             let truth = wait_for_truth(&shared, stamp, *wheel_base, &mut shutdown).await;
             let Some(truth) = truth else { break };
-            match renderer.render(stamp, &truth) {
+            // Rendering and detection are CPU work: hand this worker's other tasks to the
+            // runtime's other threads while they run.
+            match tokio::task::block_in_place(|| renderer.render(stamp, &truth)) {
                 Ok(img) => img,
                 Err(e) => {
                     tracing::warn!(camera = cam_name, "frame at {stamp} not rendered: {e}");
@@ -351,7 +353,7 @@ async fn serve(
             continue;
         };
         seq += 1;
-        match core.process(&frame, seq, stamp) {
+        match tokio::task::block_in_place(|| core.process(&frame, seq, stamp)) {
             Ok(obs) => match schemas::encode(&obs) {
                 Ok(bytes) => {
                     if let Err(e) = publisher.put(bytes).await {

@@ -9,12 +9,23 @@
 //! the measuring time).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use lps_tests::{client, free_endpoint, scenario};
 use schemas::codec::decode_json;
 use schemas::keys;
-use schemas::messages::FleetState;
+use schemas::messages::{FleetState, Observation, Prediction};
+
+fn percentiles(mut v: Vec<f64>) -> (f64, f64, usize) {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+    (rank(0.5), rank(0.99), v.len())
+}
 
 async fn fleet_state(session: &zenoh::Session) -> Option<FleetState> {
     let replies = session
@@ -44,8 +55,59 @@ fn main() {
         let ep = free_endpoint();
         let world = deploy::world::World::start(&sc, &ep).await.unwrap();
         let session = client(&ep).await;
+        // Where the time goes, seen from a client: capture → the last camera's observation
+        // arriving (the edges: simulated readout, i.e. rendering, then detection), and that
+        // arrival → the fleet's prediction for the next capture arriving (grouping, fusion, EKF,
+        // publishing).
+        let clock = world.clock();
+        let period_ns = sc.frame_period_ns();
+        let last_obs: Arc<Mutex<BTreeMap<u64, (Instant, u64)>>> = Arc::default();
+        let edge_ms: Arc<Mutex<Vec<f64>>> = Arc::default();
+        let fleet_ms: Arc<Mutex<Vec<f64>>> = Arc::default();
+        {
+            let (last_obs, edge_ms, clock) = (last_obs.clone(), edge_ms.clone(), clock.clone());
+            session
+                .declare_subscriber(keys::all_observations())
+                .callback(move |s| {
+                    if let Ok(o) = schemas::decode::<Observation>(&s.payload().to_bytes()) {
+                        let now = clock.now_ns();
+                        edge_ms.lock().unwrap().push(now.saturating_sub(o.stamp_ns) as f64 * 1e-6);
+                        let mut m = last_obs.lock().unwrap();
+                        let e = m.entry(o.stamp_ns).or_insert((Instant::now(), 0));
+                        e.0 = Instant::now();
+                        e.1 += 1;
+                    }
+                })
+                .background()
+                .await
+                .unwrap();
+        }
+        {
+            let (last_obs, fleet_ms) = (last_obs.clone(), fleet_ms.clone());
+            let seen: Arc<Mutex<std::collections::BTreeSet<u64>>> = Arc::default();
+            session
+                .declare_subscriber(keys::all_predictions())
+                .callback(move |s| {
+                    if let Ok(p) = schemas::decode::<Prediction>(&s.payload().to_bytes()) {
+                        let group = p.stamp_ns.saturating_sub(period_ns);
+                        if !seen.lock().unwrap().insert(group) {
+                            return;
+                        }
+                        if let Some((t, n)) = last_obs.lock().unwrap().get(&group)
+                            && *n == 4
+                        {
+                            fleet_ms.lock().unwrap().push(t.elapsed().as_secs_f64() * 1e3);
+                        }
+                    }
+                })
+                .background()
+                .await
+                .unwrap();
+        }
         // Warm up, then take the fleet's window of the last samples.
         tokio::time::sleep(Duration::from_secs(3)).await;
+        edge_ms.lock().unwrap().clear();
+        fleet_ms.lock().unwrap().clear();
         let t0 = Instant::now();
         let mut last = None;
         while t0.elapsed() < Duration::from_secs(seconds) {
@@ -55,6 +117,8 @@ fn main() {
             }
         }
         let state = last.expect("the fleet answered");
+        let (e50, e99, en) = percentiles(edge_ms.lock().unwrap().clone());
+        let (f50, f99, fnn) = percentiles(fleet_ms.lock().unwrap().clone());
         world.stop().await.unwrap();
         let l = state.latency.expect("latency samples");
         let online = state.cameras.iter().filter(|c| c.online).count();
@@ -76,6 +140,12 @@ fn main() {
             l.max_ns as f64 * 1e-6,
             fleet::stats::LATENCY_WINDOW.min(l.samples as usize),
             l.samples
+        );
+        println!(
+            "  capture → observation at a client (edges: render + detect + publish): p50 {e50:.2} ms, p99 {e99:.2} ms ({en} observations)"
+        );
+        println!(
+            "  last camera's observation → prediction at a client (fleet: group, fuse, EKF, publish): p50 {f50:.2} ms, p99 {f99:.2} ms ({fnn} triggers)"
         );
     });
 }
