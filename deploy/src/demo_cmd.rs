@@ -55,6 +55,14 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let rec = run(&scenario, &opts).await?;
     let report = rec.report(&scenario);
     print!("{}", report.tables());
+    for (id, r) in &rec.robots {
+        if let Some(e) = r.odometry_only_max_error_m() {
+            println!(
+                "{id}: largest localization error in odometry-only mode {:.1} mm",
+                e * 1000.0
+            );
+        }
+    }
     if let Some((a, b, d)) = rec.closest_approach() {
         println!("\nclosest approach of two robots: {a} and {b}, {d:.3} m between centres");
     }

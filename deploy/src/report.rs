@@ -259,6 +259,21 @@ impl RobotRecording {
     }
 }
 
+impl RobotRecording {
+    /// The largest localization error while the fleet had the robot in odometry-only mode
+    /// (the drift over a stretch no camera sees), metres; None without such estimates.
+    pub fn odometry_only_max_error_m(&self) -> Option<f64> {
+        self.estimates
+            .iter()
+            .filter(|e| e.mode == LocalizationMode::OdometryOnly)
+            .filter_map(|e| {
+                let t = self.truth_at(e.stamp_ns)?;
+                Some(((e.pose[0] - t[0]).powi(2) + (e.pose[1] - t[1]).powi(2)).sqrt())
+            })
+            .max_by(f64::total_cmp)
+    }
+}
+
 impl Recording {
     /// The report of the run of `scenario`.
     pub fn report(&self, scenario: &Scenario) -> Report {

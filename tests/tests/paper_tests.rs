@@ -50,6 +50,16 @@ async fn run_paper_test(name: &str) -> RobotReport {
     let report = rec.report(&sc);
     println!("{}", report.tables());
     println!("({:.1} s wall)", wall.elapsed().as_secs_f64());
+    if let Some(e) = rec
+        .robots
+        .get("r1")
+        .and_then(|r| r.odometry_only_max_error_m())
+    {
+        println!(
+            "largest localization error in odometry-only mode: {:.1} mm",
+            e * 1000.0
+        );
+    }
     report.robots.into_iter().find(|r| r.robot == "r1").unwrap()
 }
 
