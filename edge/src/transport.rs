@@ -90,19 +90,6 @@ struct Shared {
     truth: BTreeMap<String, Vec<TruthSample>>,
 }
 
-fn design_of(a: &BeaconAdvert) -> Result<BeaconDesign, String> {
-    let d = BeaconDesign {
-        robot: a.robot.clone(),
-        element_diameter_m: a.element_diameter,
-        elements: a
-            .elements
-            .to_array()
-            .map(|p| nalgebra::Point3::new(p[0], p[1], p[2])),
-    };
-    d.validate()?;
-    Ok(d)
-}
-
 /// Run the edge agent until `shutdown` completes or a directory source runs out.
 pub async fn run(opts: EdgeOptions, shutdown: impl Future<Output = ()>) -> Result<(), EdgeError> {
     keys::validate_id(&opts.camera.name).map_err(|e| EdgeError::Setup {
@@ -140,55 +127,47 @@ async fn serve(
     let shared = Arc::new(Mutex::new(Shared::default()));
 
     let _pred_sub = {
-        let (shared, intake) = (shared.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_predictions())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                if let Some(p) =
-                    intake.decode::<Prediction>("predictions", key, &s.payload().to_bytes())
-                    && let Ok(mut sh) = shared.lock()
-                {
+        let shared = shared.clone();
+        schemas::net::subscribe(
+            session,
+            keys::all_predictions(),
+            "predictions",
+            &intake,
+            move |_, p: Prediction| {
+                if let Ok(mut sh) = shared.lock() {
                     sh.predictions.push(p);
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
     let _beacon_sub = {
-        let (shared, intake) = (shared.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_beacons())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                let Some(a) =
-                    intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
-                else {
-                    return;
-                };
-                match design_of(&a) {
-                    Ok(d) => {
-                        if let Ok(mut sh) = shared.lock() {
-                            sh.designs.push(d);
-                        }
+        let (shared, counters) = (shared.clone(), intake.clone());
+        schemas::net::subscribe_json(
+            session,
+            keys::all_beacons(),
+            "beacons",
+            &intake,
+            move |key, a: BeaconAdvert| match BeaconDesign::from_advert(&a) {
+                Ok(d) => {
+                    if let Ok(mut sh) = shared.lock() {
+                        sh.designs.push(d);
                     }
-                    Err(why) => intake.refuse("beacons", key, &why),
                 }
-            })
-            .await
-            .map_err(z)?
+                Err(why) => counters.refuse("beacons", key, &why),
+            },
+        )
+        .await?
     };
     let _truth_sub = if matches!(source, SourceSpec::Sim { .. }) {
-        let (shared, intake) = (shared.clone(), intake.clone());
+        let shared = shared.clone();
         Some(
-            session
-                .declare_subscriber(keys::all_sim_truth())
-                .callback(move |s| {
-                    let key = s.key_expr().as_str();
-                    let Some(t) = intake.decode::<SimTruth>("truth", key, &s.payload().to_bytes())
-                    else {
-                        return;
-                    };
+            schemas::net::subscribe(
+                session,
+                keys::all_sim_truth(),
+                "truth",
+                &intake,
+                move |_, t: SimTruth| {
                     if let Ok(mut sh) = shared.lock() {
                         let v = sh.truth.entry(t.robot.clone()).or_default();
                         if v.last().is_some_and(|l| l.stamp_ns >= t.stamp_ns) {
@@ -206,9 +185,9 @@ async fn serve(
                             v.drain(..excess);
                         }
                     }
-                })
-                .await
-                .map_err(z)?,
+                },
+            )
+            .await?,
         )
     } else {
         None
@@ -251,7 +230,7 @@ async fn serve(
                 if let Ok(sample) = reply.result()
                     && let Ok(a) =
                         schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes())
-                    && let Ok(d) = design_of(&a)
+                    && let Ok(d) = BeaconDesign::from_advert(&a)
                     && let Ok(mut sh) = shared.lock()
                 {
                     sh.designs.push(d);

@@ -9,11 +9,11 @@
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 
-use schemas::beacon::{BeaconDesign, Element};
+use schemas::beacon::BeaconDesign;
 use schemas::clock::Clock;
 use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, BeaconElements, Odometry, Setpoint, SimTruth};
+use schemas::messages::{Odometry, Setpoint, SimTruth};
 use schemas::net::{Intake, NetError, NetOptions};
 use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
@@ -55,25 +55,6 @@ pub enum RobotError {
 
 fn z(e: impl std::fmt::Display) -> RobotError {
     RobotError::Zenoh(e.to_string())
-}
-
-/// The advert of a beacon design on `lps/robots/{id}/beacon`.
-pub fn advert(design: &BeaconDesign, wheel_base_m: f64) -> BeaconAdvert {
-    let p = |e: Element| {
-        let v = design.element(e);
-        [v.x, v.y, v.z]
-    };
-    BeaconAdvert {
-        robot: design.robot.clone(),
-        element_diameter: design.element_diameter_m,
-        elements: BeaconElements::from_array([
-            p(Element::A),
-            p(Element::B),
-            p(Element::C),
-            p(Element::D),
-        ]),
-        wheel_base_m: Some(wheel_base_m),
-    }
 }
 
 /// Run the robot agent until `shutdown` completes. The wheels are stopped on the way out.
@@ -125,15 +106,12 @@ async fn serve(
             clock.clone(),
             id.clone(),
         );
-        session
-            .declare_subscriber(keys::setpoint(&id))
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                let Some(sp) =
-                    counters.decode::<Setpoint>("setpoint", key, &s.payload().to_bytes())
-                else {
-                    return;
-                };
+        schemas::net::subscribe(
+            session,
+            &keys::setpoint(&id),
+            "setpoint",
+            &intake_counters,
+            move |key, sp: Setpoint| {
                 if sp.robot != id {
                     counters.refuse("setpoint", key, "setpoint is for another robot");
                     return;
@@ -144,17 +122,18 @@ async fn serve(
                 {
                     counters.refuse("setpoint", key, &why.to_string());
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
 
-    let advert_json = schemas::codec::encode_json(&advert(&beacon, wheel_base_m)).map_err(|e| {
-        RobotError::Setup {
-            id: id.clone(),
-            reason: e.to_string(),
-        }
-    })?;
+    let advert_json =
+        schemas::codec::encode_json(&beacon.to_advert(Some(wheel_base_m))).map_err(|e| {
+            RobotError::Setup {
+                id: id.clone(),
+                reason: e.to_string(),
+            }
+        })?;
     let _beacon_q = {
         let (key, payload) = (keys::beacon(&id), advert_json.clone());
         session

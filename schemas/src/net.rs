@@ -14,6 +14,8 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use std::sync::Arc;
+
 use crate::codec::{DecodeError, JsonMessage, WireMessage};
 use crate::messages::MessageCounters;
 
@@ -56,6 +58,8 @@ pub enum NetError {
     },
     #[error("cannot open the zenoh session: {0}")]
     Open(String),
+    #[error("cannot subscribe to {key}: {message}")]
+    Declare { key: String, message: String },
 }
 
 impl NetOptions {
@@ -132,6 +136,64 @@ impl NetOptions {
             .await
             .map_err(|e| NetError::Open(e.to_string()))
     }
+}
+
+/// Subscribe to `key_expr`, decode every payload as a `T` (postcard) through `intake` under
+/// `stream`, and hand each good message with its key to `handle`. Runs on Zenoh's runtime: the
+/// handler must not make network calls (queue the message instead).
+pub async fn subscribe<T, F>(
+    session: &zenoh::Session,
+    key_expr: &str,
+    stream: &'static str,
+    intake: &Arc<Intake>,
+    handle: F,
+) -> Result<zenoh::pubsub::Subscriber<()>, NetError>
+where
+    T: WireMessage + Send + 'static,
+    F: Fn(&str, T) + Send + Sync + 'static,
+{
+    let intake = intake.clone();
+    session
+        .declare_subscriber(key_expr)
+        .callback(move |s| {
+            let key = s.key_expr().as_str();
+            if let Some(msg) = intake.decode::<T>(stream, key, &s.payload().to_bytes()) {
+                handle(key, msg);
+            }
+        })
+        .await
+        .map_err(|e| NetError::Declare {
+            key: key_expr.to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// [`subscribe`] for JSON messages.
+pub async fn subscribe_json<T, F>(
+    session: &zenoh::Session,
+    key_expr: &str,
+    stream: &'static str,
+    intake: &Arc<Intake>,
+    handle: F,
+) -> Result<zenoh::pubsub::Subscriber<()>, NetError>
+where
+    T: JsonMessage + Send + 'static,
+    F: Fn(&str, T) + Send + Sync + 'static,
+{
+    let intake = intake.clone();
+    session
+        .declare_subscriber(key_expr)
+        .callback(move |s| {
+            let key = s.key_expr().as_str();
+            if let Some(msg) = intake.decode_json::<T>(stream, key, &s.payload().to_bytes()) {
+                handle(key, msg);
+            }
+        })
+        .await
+        .map_err(|e| NetError::Declare {
+            key: key_expr.to_string(),
+            message: e.to_string(),
+        })
 }
 
 #[derive(Debug, Default)]
