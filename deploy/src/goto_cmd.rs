@@ -38,7 +38,7 @@ pub struct GotoArgs {
     /// Cruise speed, m/s (capped by the robot's limit).
     #[arg(long)]
     pub speed: Option<f64>,
-    /// A name for the mission, echoed in its progress.
+    /// A name for the mission, echoed in its progress (default: one made up from the process).
     #[arg(long)]
     pub id: Option<String>,
     /// Put the mission and return without following it.
@@ -116,7 +116,14 @@ pub async fn run(args: GotoArgs) -> Result<ExitCode> {
         heading_rad: args.heading,
         via: args.via.clone(),
         speed_mps: args.speed,
-        id: args.id.clone(),
+        // An id of our own, so that the previous mission's end is not taken for this one's.
+        id: Some(args.id.clone().unwrap_or_else(|| {
+            let t = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_millis())
+                .unwrap_or(0);
+            format!("goto-{}-{t}", std::process::id())
+        })),
     };
     let mut net = NetOptions::client_of(args.connect.clone());
     net.config_file = args.config.clone();
@@ -128,13 +135,13 @@ pub async fn run(args: GotoArgs) -> Result<ExitCode> {
 
 async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result<ExitCode> {
     // The robot must be known: its state answers before the mission goes out.
-    let Some(before) = robot_state(session, &args.robot).await? else {
+    if robot_state(session, &args.robot).await?.is_none() {
         bail!(
             "no fleet answered for robot {} (is `lps up` running at {}?)",
             args.robot,
             args.connect.join(", ")
         );
-    };
+    }
     put_mission(session, &args.robot, mission).await?;
     println!(
         "{}: mission to ({:.3}, {:.3}) sent",
@@ -144,7 +151,6 @@ async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result
         return Ok(ExitCode::SUCCESS);
     }
     let started = std::time::Instant::now();
-    let mut seen_new = false;
     let mut last_line = String::new();
     loop {
         tokio::time::sleep(POLL).await;
@@ -155,12 +161,9 @@ async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result
             continue;
         };
         let m = &state.mission;
-        // Ignore the previous mission's final state until ours shows up.
-        if !seen_new {
-            if m == &before.mission && m.goal != Some(mission.goal) {
-                continue;
-            }
-            seen_new = true;
+        // Ignore the previous mission's state until ours shows up.
+        if m.id != mission.id {
+            continue;
         }
         let pose = state
             .estimate
