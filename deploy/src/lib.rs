@@ -1,6 +1,6 @@
 //! What the `lps` command runs that tests need too: the embedded world (every role of a
 //! scenario in one process on a loopback Zenoh network).
 
-pub mod world;
 pub mod demo;
 pub mod report;
+pub mod world;

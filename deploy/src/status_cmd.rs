@@ -82,7 +82,10 @@ pub fn table(state: &FleetState) -> String {
                 format!("{:.4}", e.pose.x_m),
                 format!("{:.4}", e.pose.y_m),
                 format!("{:.2}", e.pose.yaw_rad.to_degrees()),
-                format!("{:.2}", (e.cov.xx.max(0.0) + e.cov.yy.max(0.0)).sqrt() * 1000.0),
+                format!(
+                    "{:.2}",
+                    (e.cov.xx.max(0.0) + e.cov.yy.max(0.0)).sqrt() * 1000.0
+                ),
             ),
             None => ("-".into(), "-".into(), "-".into(), "-".into()),
         };

@@ -25,8 +25,16 @@ fn fleet(robots: usize, cameras: usize) -> (Vec<Camera>, Vec<(BeaconDesign, [f64
     let mut cams = Vec::new();
     for r in 0..rooms {
         let x0 = r as f64 * 10.0;
-        cams.push(camera(&format!("c{}", 2 * r), [x0 - 1.8, 1.8, 2.6], [x0 + 1.2, -1.2, 0.0]));
-        cams.push(camera(&format!("c{}", 2 * r + 1), [x0 + 1.1, -4.4, 2.6], [x0 + 1.2, -1.0, 0.0]));
+        cams.push(camera(
+            &format!("c{}", 2 * r),
+            [x0 - 1.8, 1.8, 2.6],
+            [x0 + 1.2, -1.2, 0.0],
+        ));
+        cams.push(camera(
+            &format!("c{}", 2 * r + 1),
+            [x0 + 1.1, -4.4, 2.6],
+            [x0 + 1.2, -1.0, 0.0],
+        ));
     }
     let mut rs = Vec::new();
     for i in 0..robots {

@@ -86,7 +86,10 @@ impl Grouper {
                 i
             }
             None => {
-                let late = self.released.iter().any(|s| s.abs_diff(obs.stamp_ns) <= tol);
+                let late = self
+                    .released
+                    .iter()
+                    .any(|s| s.abs_diff(obs.stamp_ns) <= tol);
                 self.pending.push(Group {
                     stamp_ns: obs.stamp_ns,
                     first_arrival_ns: arrival_ns,
@@ -136,8 +139,9 @@ impl Grouper {
     }
 
     fn release_where(&mut self, pred: impl Fn(&Group) -> bool) -> Vec<Group> {
-        let (mut out, keep): (Vec<Group>, Vec<Group>) =
-            std::mem::take(&mut self.pending).into_iter().partition(|g| pred(g));
+        let (mut out, keep): (Vec<Group>, Vec<Group>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|g| pred(g));
         self.pending = keep;
         out.sort_by_key(|g| g.stamp_ns);
         for g in &out {
@@ -221,6 +225,9 @@ mod tests {
         g.push(obs("c1", 33_333_333), 1);
         let out = g.push(obs("c2", 33_333_333), 2);
         // the later instant completes, and the older one is released with it
-        assert_eq!(out.iter().map(|g| g.stamp_ns).collect::<Vec<_>>(), [0, 33_333_333]);
+        assert_eq!(
+            out.iter().map(|g| g.stamp_ns).collect::<Vec<_>>(),
+            [0, 33_333_333]
+        );
     }
 }

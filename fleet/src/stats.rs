@@ -57,7 +57,10 @@ mod tests {
             w.record(i);
         }
         let s = w.stats().unwrap();
-        assert_eq!((s.p50_ns, s.p99_ns, s.max_ns, s.samples), (50, 99, 100, 100));
+        assert_eq!(
+            (s.p50_ns, s.p99_ns, s.max_ns, s.samples),
+            (50, 99, 100, 100)
+        );
     }
 
     #[test]

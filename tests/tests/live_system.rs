@@ -253,7 +253,7 @@ async fn garbage_on_every_key_changes_no_estimate() {
             session.put(k.as_str(), garbage(n)).await.unwrap();
             sent += 1;
         }
-        if sent % 450 == 0 && robot_state(&session, "r1").await.is_some() {
+        if sent.is_multiple_of(450) && robot_state(&session, "r1").await.is_some() {
             answered += 1;
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
