@@ -128,62 +128,55 @@ async fn serve(
     }
 
     let _obs = {
-        let (tx, intake) = (tx.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_observations())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                let Some(obs) =
-                    intake.decode::<Observation>("observations", key, &s.payload().to_bytes())
-                else {
-                    return;
-                };
+        let (tx, counters) = (tx.clone(), intake.clone());
+        schemas::net::subscribe(
+            session,
+            keys::all_observations(),
+            "observations",
+            &intake,
+            move |key, obs: Observation| {
                 if keys::camera_from_key(key) != Some(obs.camera.as_str()) {
-                    intake.refuse("observations", key, "camera id differs from the key's");
+                    counters.refuse("observations", key, "camera id differs from the key's");
                 } else if tx.try_send(Input::Observation(obs)).is_err() {
-                    intake.refuse("observations", key, "fleet input queue full");
+                    counters.refuse("observations", key, "fleet input queue full");
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
     let _odo = {
-        let (tx, intake) = (tx.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_odometry())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                let Some(odo) = intake.decode::<Odometry>("odometry", key, &s.payload().to_bytes())
-                else {
-                    return;
-                };
+        let (tx, counters) = (tx.clone(), intake.clone());
+        schemas::net::subscribe(
+            session,
+            keys::all_odometry(),
+            "odometry",
+            &intake,
+            move |key, odo: Odometry| {
                 if keys::robot_from_key(key) != Some(odo.robot.as_str()) {
-                    intake.refuse("odometry", key, "robot id differs from the key's");
+                    counters.refuse("odometry", key, "robot id differs from the key's");
                 } else if tx.try_send(Input::Odometry(odo)).is_err() {
-                    intake.refuse("odometry", key, "fleet input queue full");
+                    counters.refuse("odometry", key, "fleet input queue full");
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
     let _adverts = {
-        let (tx, intake) = (tx.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_beacons())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                if let Some(a) =
-                    intake.decode_json::<BeaconAdvert>("beacons", key, &s.payload().to_bytes())
-                {
-                    if keys::robot_from_key(key) != Some(a.robot.as_str()) {
-                        intake.refuse("beacons", key, "robot id differs from the key's");
-                    } else {
-                        let _ = tx.try_send(Input::Advert(a));
-                    }
+        let (tx, counters) = (tx.clone(), intake.clone());
+        schemas::net::subscribe_json(
+            session,
+            keys::all_beacons(),
+            "beacons",
+            &intake,
+            move |key, a: BeaconAdvert| {
+                if keys::robot_from_key(key) != Some(a.robot.as_str()) {
+                    counters.refuse("beacons", key, "robot id differs from the key's");
+                } else {
+                    let _ = tx.try_send(Input::Advert(a));
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
     let _alive = {
         let tx = tx.clone();
@@ -210,26 +203,23 @@ async fn serve(
             .map_err(z)?
     };
     let _missions = {
-        let (tx, intake) = (tx.clone(), intake.clone());
-        session
-            .declare_subscriber(keys::all_missions())
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
+        let (tx, counters) = (tx.clone(), intake.clone());
+        schemas::net::subscribe_json(
+            session,
+            keys::all_missions(),
+            "missions",
+            &intake,
+            move |key, m: Mission| {
                 let Some(robot) = keys::robot_from_key(key) else {
-                    intake.refuse("missions", key, "not a robot's mission key");
-                    return;
-                };
-                let Some(m) =
-                    intake.decode_json::<Mission>("missions", key, &s.payload().to_bytes())
-                else {
+                    counters.refuse("missions", key, "not a robot's mission key");
                     return;
                 };
                 if tx.try_send(Input::Mission(robot.to_string(), m)).is_err() {
-                    intake.refuse("missions", key, "fleet input queue full");
+                    counters.refuse("missions", key, "fleet input queue full");
                 }
-            })
-            .await
-            .map_err(z)?
+            },
+        )
+        .await?
     };
     // The control tick, on the fleet's clock.
     {
@@ -433,21 +423,16 @@ async fn send_setpoint(
 }
 
 fn add_robot(tracker: &mut Tracker, a: BeaconAdvert) {
-    let design = BeaconDesign {
-        robot: a.robot.clone(),
-        element_diameter_m: a.element_diameter,
-        elements: a
-            .elements
-            .to_array()
-            .map(|p| nalgebra::Point3::new(p[0], p[1], p[2])),
+    let design = match BeaconDesign::from_advert(&a) {
+        Ok(d) => d,
+        Err(reason) => {
+            tracing::warn!(
+                "robot {} advertises a beacon that is not a valid T: {reason}",
+                a.robot
+            );
+            return;
+        }
     };
-    if let Err(reason) = design.validate() {
-        tracing::warn!(
-            "robot {} advertises a beacon that is not a valid T: {reason}",
-            a.robot
-        );
-        return;
-    }
     let wheel_base = a.wheel_base_m.unwrap_or(DEFAULT_WHEEL_BASE_M);
     if let Err(e) = tracker.add_robot(design, wheel_base) {
         tracing::warn!("{e}");
