@@ -152,20 +152,10 @@ where
     T: WireMessage + Send + 'static,
     F: Fn(&str, T) + Send + Sync + 'static,
 {
-    let intake = intake.clone();
-    session
-        .declare_subscriber(key_expr)
-        .callback(move |s| {
-            let key = s.key_expr().as_str();
-            if let Some(msg) = intake.decode::<T>(stream, key, &s.payload().to_bytes()) {
-                handle(key, msg);
-            }
-        })
-        .await
-        .map_err(|e| NetError::Declare {
-            key: key_expr.to_string(),
-            message: e.to_string(),
-        })
+    subscribe_with(session, key_expr, intake, handle, move |i, k, b| {
+        i.decode::<T>(stream, k, b)
+    })
+    .await
 }
 
 /// [`subscribe`] for JSON messages.
@@ -180,12 +170,30 @@ where
     T: JsonMessage + Send + 'static,
     F: Fn(&str, T) + Send + Sync + 'static,
 {
+    subscribe_with(session, key_expr, intake, handle, move |i, k, b| {
+        i.decode_json::<T>(stream, k, b)
+    })
+    .await
+}
+
+async fn subscribe_with<T, F, D>(
+    session: &zenoh::Session,
+    key_expr: &str,
+    intake: &Arc<Intake>,
+    handle: F,
+    decode: D,
+) -> Result<zenoh::pubsub::Subscriber<()>, NetError>
+where
+    T: Send + 'static,
+    F: Fn(&str, T) + Send + Sync + 'static,
+    D: Fn(&Intake, &str, &[u8]) -> Option<T> + Send + Sync + 'static,
+{
     let intake = intake.clone();
     session
         .declare_subscriber(key_expr)
         .callback(move |s| {
             let key = s.key_expr().as_str();
-            if let Some(msg) = intake.decode_json::<T>(stream, key, &s.payload().to_bytes()) {
+            if let Some(msg) = decode(&intake, key, &s.payload().to_bytes()) {
                 handle(key, msg);
             }
         })
