@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use image::{DynamicImage, GrayImage};
 use schemas::messages::Pose2;
+use schemas::scenario::wrap_angle;
 
 /// A captured 8-bit frame.
 #[derive(Debug, Clone)]
@@ -162,14 +163,14 @@ pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Op
             } else {
                 0.0
             };
-            let dyaw = wrap(b.pose.yaw_rad - a.pose.yaw_rad);
+            let dyaw = wrap_angle(b.pose.yaw_rad - a.pose.yaw_rad);
             Some(TruthSample {
                 robot: a.robot.clone(),
                 stamp_ns,
                 pose: Pose2 {
                     x_m: a.pose.x_m + f * (b.pose.x_m - a.pose.x_m),
                     y_m: a.pose.y_m + f * (b.pose.y_m - a.pose.y_m),
-                    yaw_rad: wrap(a.pose.yaw_rad + f * dyaw),
+                    yaw_rad: wrap_angle(a.pose.yaw_rad + f * dyaw),
                 },
                 v_left_mps: a.v_left_mps + f * (b.v_left_mps - a.v_left_mps),
                 v_right_mps: a.v_right_mps + f * (b.v_right_mps - a.v_right_mps),
@@ -187,22 +188,12 @@ pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Op
                 pose: Pose2 {
                     x_m: last.pose.x_m + v * dt * yaw.cos(),
                     y_m: last.pose.y_m + v * dt * yaw.sin(),
-                    yaw_rad: wrap(last.pose.yaw_rad + w * dt),
+                    yaw_rad: wrap_angle(last.pose.yaw_rad + w * dt),
                 },
                 v_left_mps: last.v_left_mps,
                 v_right_mps: last.v_right_mps,
             })
         }
-    }
-}
-
-fn wrap(a: f64) -> f64 {
-    let w =
-        (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-    if w <= -std::f64::consts::PI {
-        w + 2.0 * std::f64::consts::PI
-    } else {
-        w
     }
 }
 
