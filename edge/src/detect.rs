@@ -97,6 +97,10 @@ pub const PERIMETER_RATIO_RANGE: (f64, f64) = (0.8, 1.2);
 /// Below this area (px) the ellipse fit of a blob's boundary is dominated by pixelisation: the
 /// default method filters such blobs on their moment eccentricity only.
 pub const MIN_ELLIPSE_FILTER_AREA_PX: u32 = 20;
+/// A blob that passes as a disc but whose intensity moments are more eccentric than this is
+/// also tried at half height: two discs merged by blur have an eccentricity of ≈ 0.9, one
+/// round disc 0.3–0.7 (noise) and a foreshortened one stays one piece.
+pub const SPLIT_TRY_ECCENTRICITY: f64 = 0.8;
 /// Standard deviation of a bounding-box centre per axis, px, used as the paper method's
 /// covariance. Measured by the accuracy benchmark (`edge/tests/detect_accuracy.rs`): the 2-D RMS
 /// error of box centres is 0.21–0.26 px for discs of 3–20 px, ≈ 0.17 px per axis.
@@ -303,10 +307,13 @@ pub fn segment<T: Sample>(
             Method::Default => {
                 for b in extract_blobs_with(frame, w, &config.blobs, background) {
                     // Discs merged by blur, or a disc standing on a bright patch: split at
-                    // half height.
-                    if !config.is_disc(&b) && !b.touches_frame_edge && !b.touches_window_edge {
+                    // half height. An elongated blob that passes as a disc may be two or
+                    // three discs of a foreshortened bar: it is replaced only by two or more.
+                    let edge = b.touches_frame_edge || b.touches_window_edge;
+                    let disc = config.is_disc(&b);
+                    if !edge && (!disc || b.moment_eccentricity > SPLIT_TRY_ECCENTRICITY) {
                         let parts = blobs::split_blob(frame, &b, w, background, &config.blobs);
-                        if !parts.is_empty() {
+                        if parts.len() >= if disc { 2 } else { 1 } {
                             all.extend(parts);
                             continue;
                         }

@@ -31,11 +31,17 @@ fn nearest<'a>(blobs: &'a [BlobStats], p: &Point2<f64>, reach: f64) -> Option<&'
         .min_by(|a, b| (a.centroid - p).norm().total_cmp(&(b.centroid - p).norm()))
 }
 
+/// `config` for these scenes' sensor: uniform noise, no shot noise.
+fn uniform_noise(mut config: DetectConfig) -> DetectConfig {
+    config.blobs.shot_noise_gain = 0.0;
+    config
+}
+
 fn run(size: f64, scene: &Scene) -> Row {
     let spacing = (size * 2.5 + 12.0).ceil();
     let dim = (spacing * GRID as f64 + spacing) as u32;
-    let default = DetectConfig::default();
-    let paper = DetectConfig::paper();
+    let default = uniform_noise(DetectConfig::default());
+    let paper = uniform_noise(DetectConfig::paper());
     let methods = [
         (&default, CentroidMethod::Intensity),
         (&default, CentroidMethod::EllipseCentre),
@@ -226,7 +232,7 @@ fn sixteen_bit_frames_keep_the_precision_that_eight_bits_round_away() {
         .iter()
         .map(|v| (v * 257.0).round().clamp(0.0, 65535.0) as u16)
         .collect();
-    let config = DetectConfig::default();
+    let config = uniform_noise(DetectConfig::default());
     let rms = |blobs: Vec<BlobStats>| {
         let mut sq = 0.0;
         for d in &discs {
@@ -266,7 +272,7 @@ fn through_the_simulated_camera_against_the_projected_centres() {
         ..RenderSettings::default()
     };
     let sim = SimCamera::new(&cam, &settings).unwrap();
-    let config = DetectConfig::default();
+    let config = uniform_noise(DetectConfig::default());
     println!("\nThrough edge::sim: RMS error against the projected disc centre, px (σ = 2)");
     println!("| disc px | range m | found | intensity (default) | ellipse centre | box centre |");
     println!("| --- | --- | --- | --- | --- | --- |");

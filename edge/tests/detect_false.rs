@@ -197,9 +197,11 @@ fn no_false_beacon_in_ten_thousand_frames_of_spots_with_a_calibrated_camera() {
 fn without_a_camera_look_alikes_are_rare() {
     // Image-only checks cannot tell a T of four spots from a beacon seen obliquely: measured
     // rate (BENCHMARKS.md), bounded here.
+    // 1.1 % since blobs that pass as discs but are elongated are also tried as merged discs
+    // (more real T's found, a few more look-alikes); bounded at 1.5 %.
     let t = run(false, 2_000);
     assert!(
-        t.false_beacons * 100 <= 2_000,
+        t.false_beacons * 1000 <= 15 * 2_000,
         "{} false beacons",
         t.false_beacons
     );

@@ -203,6 +203,14 @@ pub struct BlobConfig {
     pub min_area_px: u32,
     /// Largest blob kept, px: larger ones (a sunlit wall) are dropped before measurement.
     pub max_area_px: u32,
+    /// The sensor's shot-noise gain, grey levels per photo-electron: a pixel whose light above
+    /// the background is w grey levels has noise variance σ² + gain·w, σ the background's
+    /// (measured) noise. 0 models uniform noise. The centroid covariance depends on it: bright
+    /// discs' edge pixels carry most of the centroid's information and most of its noise.
+    pub shot_noise_gain: f64,
+    /// Samples at or above this grey level are saturated (clipped, so without the noise of
+    /// their light); `None`: the sample type's maximum.
+    pub saturation: Option<u32>,
 }
 
 /// A disc 3 px across has ~7 pixels above a low threshold; fewer is noise or a hot pixel.
@@ -211,12 +219,19 @@ pub const DEFAULT_MIN_AREA_PX: u32 = 4;
 /// the bound leaves room for blur and closer views.
 pub const DEFAULT_MAX_AREA_PX: u32 = 2000;
 
+/// The shot-noise gain of the XC-ST70CE-like sensor the simulator renders by default
+/// (`edge::sim::RenderSettings::default`, the scenarios' `[sensor] shot_noise_gain`). A real
+/// camera's is measured (variance against mean of a flat field) and set in the config.
+pub const DEFAULT_SHOT_NOISE_GAIN: f64 = 0.25;
+
 impl Default for BlobConfig {
     fn default() -> Self {
         BlobConfig {
             threshold: Threshold::default(),
             min_area_px: DEFAULT_MIN_AREA_PX,
             max_area_px: DEFAULT_MAX_AREA_PX,
+            shot_noise_gain: DEFAULT_SHOT_NOISE_GAIN,
+            saturation: None,
         }
     }
 }
@@ -264,6 +279,11 @@ pub struct BlobStats {
     pub flux: f64,
     /// The noise σ used for the covariance, grey levels.
     pub noise_sigma: f64,
+    /// Pixels of the centroid box at the saturation level (clipped).
+    pub saturated_px: u32,
+    /// The level its pixels were thresholded at (grey levels; the edge-magnitude level for the
+    /// paper's segmentation): areas of blobs cut at different levels do not compare.
+    pub level: u32,
     /// The blob reaches the frame's edge: it may be cut, its centroid is not trusted.
     pub touches_frame_edge: bool,
     /// The blob reaches the scanned window's edge (inside the frame).
@@ -422,6 +442,8 @@ pub(crate) fn components(runs: &[Run]) -> Vec<Vec<Run>> {
 pub(crate) struct MeasureContext<'w> {
     pub window: &'w PixelWindow,
     pub background: Background,
+    /// The grey level the blobs were thresholded at.
+    pub level: u32,
 }
 
 /// Measure one component. `None` when it has no light above its local background.
@@ -429,6 +451,7 @@ pub(crate) fn measure<T: Sample>(
     frame: &FrameView<'_, T>,
     runs: &[Run],
     ctx: &MeasureContext<'_>,
+    config: &BlobConfig,
     others: &[Point2<f64>],
 ) -> Option<BlobStats> {
     let first = runs.first()?;
@@ -508,48 +531,58 @@ pub(crate) fn measure<T: Sample>(
         }
     }
 
-    // Local background: median of the ring just outside the centroid box.
+    // Local background: a plane fitted to the ring just outside the centroid box, after
+    // dropping the ring's samples lit by a neighbouring disc (a spot's gradient under a disc
+    // would otherwise pull its centroid uphill).
     let m = CENTROID_MARGIN_PX as i64;
     let (bx0, by0, bx1, by1) = (u0 as i64 - m, v0 as i64 - m, u1 as i64 + m, v1 as i64 + m);
-    let mut ring = Vec::with_capacity(((bx1 - bx0 + by1 - by0) * 2 + 8) as usize);
-    for u in bx0 - 1..=bx1 {
-        for v in [by0 - 1, by1] {
-            if let Some(s) = frame.get(u, v) {
-                ring.push(s as i64);
+    let mut ring: Vec<(i64, i64, i64)> = Vec::with_capacity(
+        ((bx1 - bx0 + by1 - by0 + 4 * RING_WIDTH_PX) * 2 * RING_WIDTH_PX) as usize,
+    );
+    for k in 1..=RING_WIDTH_PX {
+        for u in bx0 - k..bx1 + k {
+            for v in [by0 - k, by1 + k - 1] {
+                if let Some(s) = frame.get(u, v) {
+                    ring.push((u, v, s as i64));
+                }
+            }
+        }
+        for v in by0 - k + 1..by1 + k - 1 {
+            for u in [bx0 - k, bx1 + k - 1] {
+                if let Some(s) = frame.get(u, v) {
+                    ring.push((u, v, s as i64));
+                }
             }
         }
     }
-    for v in by0..by1 {
-        for u in [bx0 - 1, bx1] {
-            if let Some(s) = frame.get(u, v) {
-                ring.push(s as i64);
-            }
-        }
-    }
-    let ring_median = if T::MAX <= 255 {
-        histogram_median(&ring)
-    } else {
-        median(&mut ring)
-    };
-    let background = ring_median.map_or(ctx.background.level, |b| b as f64);
+    // The blob's own frame: coordinates about `own` (x, y).
+    // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
+    // tails of two close discs overlap; each keeps its side of the bisector).
+    let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
+    let noise_sigma = ctx.background.noise_sigma;
+    let plane = fit_background_plane(&ring, own, noise_sigma, ctx.background.level);
+    let background = plane.level_at(0.0, 0.0);
 
     // Intensity-weighted centroid on background-subtracted samples over the grown box.
     let (cx0, cy0) = (bx0.max(0) as u32, by0.max(0) as u32);
     let (cx1, cy1) = (bx1.min(fw as i64) as u32, by1.min(fh as i64) as u32);
-    // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
-    // tails of two close discs overlap; each keeps its side of the bisector).
-    let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
     let mine = |u: usize, v: u32| {
         let p = Point2::new(u as f64, v as f64);
         let d = (p - own).norm_squared();
         others.iter().all(|o| (p - o).norm_squared() >= d)
     };
-    // One pass of sums in coordinates about `own` (x, y), from which the centroid, its
-    // covariance and the second moments follow exactly: S = [n, Σx, Σy, Σx², Σxy, Σy²]
-    // unweighted, W = the same weighted by w, P = weighted by max(w, 0).
+    let saturated = config.saturation.unwrap_or(T::MAX).min(T::MAX);
+    let var0 = noise_sigma * noise_sigma;
+    let gain = config.shot_noise_gain.max(0.0);
+    // One pass of sums in coordinates about `own`, from which the centroid, its covariance
+    // and the second moments follow exactly: S = [n, Σx, Σy, Σx², Σxy, Σy²] unweighted,
+    // W = the same weighted by w, P = weighted by max(w, 0), V = weighted by each pixel's
+    // noise variance.
     let mut s_n = [0.0f64; 6];
     let mut s_w = [0.0f64; 3];
     let mut s_p = [0.0f64; 6];
+    let mut s_v = [0.0f64; 6];
+    let mut saturated_px = 0u32;
     for v in cy0..cy1 {
         let row = frame.row(v);
         let y = v as f64 - own.y;
@@ -558,7 +591,8 @@ pub(crate) fn measure<T: Sample>(
                 continue;
             }
             let x = u as f64 - own.x;
-            let wgt = sample.value() as f64 - background;
+            let value = sample.value();
+            let wgt = value as f64 - plane.level_at(x, y);
             let (xx, xy, yy) = (x * x, x * y, y * y);
             s_n[0] += 1.0;
             s_n[1] += x;
@@ -576,6 +610,21 @@ pub(crate) fn measure<T: Sample>(
             s_p[3] += wp * xx;
             s_p[4] += wp * xy;
             s_p[5] += wp * yy;
+            // Shot noise grows with all the light above the window's background (a disc on a
+            // lit patch is noisier than the window); a clipped sample has lost its light's
+            // noise (and is no more than quantised).
+            let var = if value >= saturated {
+                saturated_px += 1;
+                NOISE_FLOOR * NOISE_FLOOR
+            } else {
+                var0 + gain * (value as f64 - ctx.background.level).max(0.0)
+            };
+            s_v[0] += var;
+            s_v[1] += var * x;
+            s_v[2] += var * y;
+            s_v[3] += var * xx;
+            s_v[4] += var * xy;
+            s_v[5] += var * yy;
         }
     }
     let sw = s_w[0];
@@ -584,18 +633,33 @@ pub(crate) fn measure<T: Sample>(
     }
     let (cx, cy) = (s_w[1] / sw, s_w[2] / sw);
     let centroid = Point2::new(own.x + cx, own.y + cy);
-    // Σ(x − c)², Σ(x − c)(y − c), Σ(y − c)² over the pixels.
-    let cuu = s_n[3] - 2.0 * cx * s_n[1] + s_n[0] * cx * cx;
-    let cuv = s_n[4] - cx * s_n[2] - cy * s_n[1] + s_n[0] * cx * cy;
-    let cvv = s_n[5] - 2.0 * cy * s_n[2] + s_n[0] * cy * cy;
     // Positive-weight second moments about the centroid.
     let mw = s_p[0];
     let muu = s_p[3] - 2.0 * cx * s_p[1] + cx * cx * mw;
     let muv = s_p[4] - cx * s_p[2] - cy * s_p[1] + cx * cy * mw;
     let mvv = s_p[5] - 2.0 * cy * s_p[2] + cy * cy * mw;
-    let noise_sigma = ctx.background.noise_sigma;
-    let k = noise_sigma * noise_sigma / (sw * sw);
-    let cov = Matrix2::new(cuu * k, cuv * k, cuv * k, cvv * k);
+    // Pixel noise: ∂c/∂wᵢ = (xᵢ − c)/W, so Cov = Σ varᵢ (xᵢ − c)(xᵢ − c)ᵀ / W² (see
+    // [`centroid_covariance`] for uniform noise).
+    let vuu = s_v[3] - 2.0 * cx * s_v[1] + s_v[0] * cx * cx;
+    let vuv = s_v[4] - cx * s_v[2] - cy * s_v[1] + s_v[0] * cx * cy;
+    let vvv = s_v[5] - 2.0 * cy * s_v[2] + s_v[0] * cy * cy;
+    // Background plane θ = (level, slope x, slope y), subtracted from every pixel:
+    // ∂c/∂θ = −Σ (xᵢ − c) φᵢᵀ / W with φᵢ = (1, xᵢ, yᵢ).
+    let d = nalgebra::Matrix2x3::new(
+        s_n[1] - s_n[0] * cx,
+        s_n[3] - cx * s_n[1],
+        s_n[4] - cx * s_n[2],
+        s_n[2] - s_n[0] * cy,
+        s_n[4] - cy * s_n[1],
+        s_n[5] - cy * s_n[2],
+    );
+    let from_background = d * plane.cov * d.transpose();
+    // Sampling: the centroid of a pixelated disc depends on its sub-pixel phase ("pixel
+    // locking"), and far more once clipping has flattened its top and sharpened its rim.
+    let diameter = 2.0 * (area as f64 / std::f64::consts::PI).sqrt();
+    let locking = pixel_locking_sigma_px(diameter, saturated_px as f64 / area.max(1) as f64);
+    let cov = (Matrix2::new(vuu, vuv, vuv, vvv) + from_background) / (sw * sw)
+        + Matrix2::identity() * (locking * locking);
     let moment_eccentricity = if mw > 0.0 {
         let (a, b, c) = (muu / mw, muv / mw, mvv / mw);
         let tr = a + c;
@@ -637,9 +701,137 @@ pub(crate) fn measure<T: Sample>(
         peak: peak as f64,
         flux: sw,
         noise_sigma,
+        saturated_px,
+        level: ctx.level,
         touches_frame_edge,
         touches_window_edge,
     })
+}
+
+/// Phase error of the intensity centroid per axis times the disc's diameter, px²: for an
+/// unsaturated disc, and its growth with the fraction of the blob's pixels that are clipped.
+/// Measured on noise-free frames of the paper's building rendered by `edge::sim` (blur σ 0.6 px,
+/// 300 random poses × 2 cameras, discs 2.5–7.5 px across, LED radiance 230–5000 grey levels,
+/// i.e. 1–20 × the clipping level): RMS × diameter 0.02–0.04 unsaturated, 0.07–0.13 at 5 ×,
+/// 0.12–0.16 at 10 ×, 0.17–0.24 at 20 × with 45–78 % of the pixels clipped. The localization
+/// benchmark (`tests/tests/localize_accuracy.rs`) checks the whole covariance against the
+/// errors of noisy frames: mean centroid NEES 1.85 for 2 dof (BENCHMARKS.md).
+pub const PIXEL_LOCKING_PX2: f64 = 0.04;
+/// See [`PIXEL_LOCKING_PX2`].
+pub const PIXEL_LOCKING_SATURATED_PX2: f64 = 0.2;
+
+/// The RMS phase error per axis of the intensity centroid of a disc `diameter_px` across with
+/// `saturated_fraction` of its pixels clipped: a systematic error (the same at the same
+/// sub-pixel position), carried in the covariance as if it were noise.
+pub fn pixel_locking_sigma_px(diameter_px: f64, saturated_fraction: f64) -> f64 {
+    (PIXEL_LOCKING_PX2 + PIXEL_LOCKING_SATURATED_PX2 * saturated_fraction.clamp(0.0, 1.0))
+        / diameter_px.max(1.0)
+}
+
+/// A background plane b(x, y) = θ₀ + θ₁x + θ₂y about a blob's centre, with the covariance of θ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BackgroundPlane {
+    theta: nalgebra::Vector3<f64>,
+    cov: nalgebra::Matrix3<f64>,
+}
+
+impl BackgroundPlane {
+    fn level_at(&self, x: f64, y: f64) -> f64 {
+        self.theta.x + self.theta.y * x + self.theta.z * y
+    }
+}
+
+/// Width of the ring of background samples around a blob's centroid box, px: a plane's slope
+/// from a ring three pixels wide is ~5 × less uncertain than from one.
+const RING_WIDTH_PX: i64 = 3;
+/// The plane's slope is used only when it is this significant (χ² of the two slopes, 2 dof,
+/// p = 0.003): on a flat background the flat median is exact and its slope adds no noise.
+const SLOPE_CHI2: f64 = 11.6;
+/// Ring samples further than this many noise σ above the ring's median are a neighbouring
+/// disc's light, not background.
+const RING_OUTLIER_SIGMAS: f64 = 4.0;
+/// Below this many usable ring samples the plane is not fitted: the median stands alone.
+const MIN_RING_FOR_PLANE: usize = 12;
+
+/// Fit the background plane to `ring` samples (u, v, grey level) in coordinates about `own`:
+/// samples more than [`RING_OUTLIER_SIGMAS`] above the median dropped, least squares, then once
+/// more without the samples whose residual exceeds that many σ. A slope that is not
+/// significant ([`SLOPE_CHI2`]), or too few samples (a blob at the frame's corner), give the
+/// flat median (the window's level if the ring is empty), its variance that of a median,
+/// (π/2)·σ²/n.
+fn fit_background_plane(
+    ring: &[(i64, i64, i64)],
+    own: Point2<f64>,
+    noise_sigma: f64,
+    fallback_level: f64,
+) -> BackgroundPlane {
+    let var = noise_sigma * noise_sigma;
+    let values: Vec<i64> = ring.iter().map(|r| r.2).collect();
+    let Some(med) = (if values.iter().all(|&v| (0..=255).contains(&v)) {
+        histogram_median(&values)
+    } else {
+        median(&mut values.clone())
+    }) else {
+        return BackgroundPlane {
+            theta: nalgebra::Vector3::new(fallback_level, 0.0, 0.0),
+            cov: nalgebra::Matrix3::from_diagonal_element(var),
+        };
+    };
+    let flat = |n: usize| BackgroundPlane {
+        theta: nalgebra::Vector3::new(med as f64, 0.0, 0.0),
+        cov: nalgebra::Matrix3::new(
+            std::f64::consts::FRAC_PI_2 * var / n.max(1) as f64,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ),
+    };
+    let cut = RING_OUTLIER_SIGMAS * noise_sigma;
+    let mut keep: Vec<bool> = ring.iter().map(|r| (r.2 - med) as f64 <= cut).collect();
+    let mut fit = None;
+    for _ in 0..2 {
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        let mut n = 0;
+        for (r, &k) in ring.iter().zip(&keep) {
+            if !k {
+                continue;
+            }
+            let phi = nalgebra::Vector3::new(1.0, r.0 as f64 - own.x, r.1 as f64 - own.y);
+            ata += phi * phi.transpose();
+            atb += phi * r.2 as f64;
+            n += 1;
+        }
+        if n < MIN_RING_FOR_PLANE {
+            return flat(n);
+        }
+        let Some(inv) = ata.try_inverse() else {
+            return flat(n);
+        };
+        let plane = BackgroundPlane {
+            theta: inv * atb,
+            cov: inv * var,
+        };
+        for (r, k) in ring.iter().zip(keep.iter_mut()) {
+            let res = r.2 as f64 - plane.level_at(r.0 as f64 - own.x, r.1 as f64 - own.y);
+            *k = res.abs() <= cut;
+        }
+        fit = Some((plane, n));
+    }
+    let Some((plane, n)) = fit else {
+        return flat(ring.len());
+    };
+    let slopes = nalgebra::Vector2::new(plane.theta.y, plane.theta.z);
+    let slope_cov = plane.cov.fixed_view::<2, 2>(1, 1).into_owned();
+    match slope_cov.try_inverse() {
+        Some(inv) if slopes.dot(&(inv * slopes)) >= SLOPE_CHI2 => plane,
+        _ => flat(n),
+    }
 }
 
 /// Measure the components whose area is within the configured bounds, each knowing the
@@ -697,7 +889,7 @@ pub(crate) fn measure_components<T: Sample>(
             })
             .map(|(_, (_, _, centre))| *centre)
             .collect();
-        if let Some(stats) = measure(frame, c, ctx, &others) {
+        if let Some(stats) = measure(frame, c, ctx, config, &others) {
             out.push(stats);
         }
     }
@@ -737,8 +929,54 @@ pub fn extract_blobs_with<T: Sample>(
     let ctx = MeasureContext {
         window: &w,
         background,
+        level,
     };
-    measure_components(frame, &components(&runs), &ctx, config)
+    let comps = components(&runs);
+    let mut out = measure_components(frame, &comps, &ctx, config);
+    // A component too large to be a disc (a lit window, a lamp's glare) may hold discs in
+    // front of it: they stand out above it at half the component's height.
+    for c in comps.iter().filter(|c| area_of(c) > config.max_area_px) {
+        let (bbox, peak) = extent_and_peak(frame, c);
+        let half = background.level + SPLIT_LEVEL_FRACTION * (peak as f64 - background.level);
+        let half = half.floor().clamp(0.0, T::MAX as f64) as u32;
+        if half <= level {
+            continue;
+        }
+        let inner = MeasureContext {
+            window: &w,
+            background,
+            level: half,
+        };
+        let parts = components(&threshold_runs(frame, &bbox, half));
+        out.extend(measure_components(frame, &parts, &inner, config));
+    }
+    out
+}
+
+fn area_of(runs: &[Run]) -> u32 {
+    runs.iter().map(|r| r.u1 - r.u0).sum()
+}
+
+/// The bounding box (half-open) of a component's runs and its brightest sample.
+fn extent_and_peak<T: Sample>(frame: &FrameView<'_, T>, runs: &[Run]) -> (PixelWindow, u32) {
+    let mut b = PixelWindow {
+        u_min_px: u32::MAX,
+        v_min_px: u32::MAX,
+        u_max_px: 0,
+        v_max_px: 0,
+    };
+    let mut peak = 0;
+    for r in runs {
+        b.u_min_px = b.u_min_px.min(r.u0);
+        b.u_max_px = b.u_max_px.max(r.u1);
+        b.v_min_px = b.v_min_px.min(r.v);
+        b.v_max_px = b.v_max_px.max(r.v + 1);
+        let row = frame.row(r.v);
+        for s in &row[r.u0 as usize..r.u1 as usize] {
+            peak = peak.max(s.value());
+        }
+    }
+    (b, peak)
 }
 
 /// Fraction of the way from a blob's local background to its peak at which a blob that is not
@@ -747,7 +985,8 @@ pub fn extract_blobs_with<T: Sample>(
 pub const SPLIT_LEVEL_FRACTION: f64 = 0.5;
 
 /// Threshold `blob`'s box again at [`SPLIT_LEVEL_FRACTION`] of its height and measure the parts
-/// (each knowing its neighbours, edges judged against `window`). Empty if it does not split.
+/// (each knowing its neighbours, edges judged against `window`): several discs merged by blur,
+/// or one disc cut off the bright patch it stands on. Empty if that gives the blob back.
 pub fn split_blob<T: Sample>(
     frame: &FrameView<'_, T>,
     blob: &BlobStats,
@@ -759,10 +998,16 @@ pub fn split_blob<T: Sample>(
     let level = level.floor().clamp(0.0, T::MAX as f64) as u32;
     let runs = threshold_runs(frame, &blob.bbox, level);
     let comps = components(&runs);
-    if comps.len() < 2 {
+    // One part that is the whole blob again: nothing to split. One smaller part: a disc
+    // standing on a bright patch, cut off the patch.
+    if comps.is_empty() || (comps.len() == 1 && area_of(&comps[0]) >= blob.area_px) {
         return Vec::new();
     }
-    let ctx = MeasureContext { window, background };
+    let ctx = MeasureContext {
+        window,
+        background,
+        level,
+    };
     measure_components(frame, &comps, &ctx, config)
 }
 
@@ -881,6 +1126,100 @@ mod tests {
         assert!(b.noise_sigma < 1.5, "{b:?}");
     }
 
+    /// A round blob of `level` centred on (cu, cv), radius 2.5 px, over `background(u, v)`.
+    fn disc_over(
+        w: u32,
+        h: u32,
+        cu: f64,
+        cv: f64,
+        level: f64,
+        bg: impl Fn(f64, f64) -> f64,
+    ) -> Vec<u8> {
+        let mut d = vec![0u8; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let (x, y) = (u as f64, v as f64);
+                let r = ((x - cu).powi(2) + (y - cv).powi(2)).sqrt();
+                let on = if r <= 2.5 { level } else { 0.0 };
+                d[(v * w + u) as usize] = (bg(x, y) + on).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn a_background_gradient_under_a_disc_does_not_pull_its_centroid() {
+        // 1.5 grey levels per pixel uphill to the right, as at a lit patch's edge: a flat
+        // background would leave a ramp under the disc and pull the centroid ≈ 0.1 px right.
+        let d = disc_over(40, 40, 20.0, 20.0, 150.0, |u, _| 20.0 + 1.5 * u);
+        let f = FrameView::new(40, 40, &d).unwrap();
+        let cfg = BlobConfig {
+            threshold: Threshold::Fixed(110),
+            ..BlobConfig::default()
+        };
+        let blobs = extract_blobs(&f, None, &cfg);
+        assert_eq!(blobs.len(), 1);
+        let e = blobs[0].centroid - Point2::new(20.0, 20.0);
+        assert!(e.norm() < 0.01, "centroid off by {e:?}");
+    }
+
+    #[test]
+    fn shot_noise_makes_a_bright_disc_less_certain_than_uniform_noise() {
+        let d = disc_over(40, 40, 20.0, 20.0, 200.0, |_, _| 12.0);
+        let f = FrameView::new(40, 40, &d).unwrap();
+        let at = |gain: f64| {
+            let cfg = BlobConfig {
+                shot_noise_gain: gain,
+                ..BlobConfig::default()
+            };
+            extract_blobs(&f, None, &cfg)[0].cov
+        };
+        let (uniform, shot) = (at(0.0), at(0.25));
+        // The disc's 200 grey levels add 0.25 · 200 = 50 grey levels² to each lit pixel.
+        assert!(shot[(0, 0)] > 2.0 * uniform[(0, 0)], "{shot} vs {uniform}");
+    }
+
+    #[test]
+    fn discs_in_front_of_a_large_bright_patch_are_found_above_it() {
+        // A lit window 60 × 60 px at 70 grey levels (larger than the largest blob kept) with
+        // two saturated discs on it.
+        let mut d = vec![10u8; 100 * 100];
+        for v in 20..80 {
+            for u in 20..80 {
+                d[v * 100 + u] = 70;
+            }
+        }
+        for (cu, cv) in [(40.0f64, 50.0f64), (60.0, 50.0)] {
+            for v in 0..100 {
+                for u in 0..100 {
+                    if ((u as f64 - cu).powi(2) + (v as f64 - cv).powi(2)).sqrt() <= 3.0 {
+                        d[v * 100 + u] = 255;
+                    }
+                }
+            }
+        }
+        let f = FrameView::new(100, 100, &d).unwrap();
+        let cfg = BlobConfig {
+            threshold: Threshold::Fixed(30),
+            max_area_px: 2000,
+            ..BlobConfig::default()
+        };
+        let mut found: Vec<Point2<f64>> = extract_blobs(&f, None, &cfg)
+            .iter()
+            .map(|b| b.centroid)
+            .collect();
+        found.sort_by(|a, b| a.x.total_cmp(&b.x));
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(
+            (found[0] - Point2::new(40.0, 50.0)).norm() < 0.05,
+            "{found:?}"
+        );
+        assert!(
+            (found[1] - Point2::new(60.0, 50.0)).norm() < 0.05,
+            "{found:?}"
+        );
+    }
+
     #[test]
     fn symmetric_blob_centroid_is_its_centre_and_covariance_scales_with_noise() {
         // A plus-shaped blob centred on (10, 7).
@@ -897,6 +1236,8 @@ mod tests {
             threshold: Threshold::Fixed(100),
             min_area_px: 1,
             max_area_px: 100,
+            shot_noise_gain: 0.0,
+            saturation: None,
         };
         let blobs = extract_blobs(&f, None, &cfg);
         assert_eq!(blobs.len(), 1);
@@ -906,7 +1247,10 @@ mod tests {
         assert_eq!(b.area_px, 5);
         assert_eq!(b.background, 10.0);
         assert!(b.cov[(0, 0)] > 0.0 && (b.cov[(0, 0)] - b.cov[(1, 1)]).abs() < 1e-15);
-        // σ = floor (noise-free frame); doubling σ would quadruple the covariance.
+        // σ = floor (noise-free frame); doubling σ would quadruple the covariance. The flat
+        // background (no slope) centred on the blob adds nothing; the phase error of a 5 px,
+        // unclipped blob does.
+        let locking = pixel_locking_sigma_px(b.equivalent_diameter_px(), 0.0);
         let expect = centroid_covariance(
             // The 3×3 box grown by the 2 px margin: offsets −3..=3.
             &(-3..=3)
@@ -914,7 +1258,7 @@ mod tests {
                 .collect::<Vec<_>>(),
             b.flux,
             b.noise_sigma,
-        );
+        ) + Matrix2::identity() * locking * locking;
         assert!(
             (b.cov - expect).norm() < 1e-12 * expect.norm(),
             "{} vs {expect}",

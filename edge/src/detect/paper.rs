@@ -132,6 +132,7 @@ pub fn paper_blobs<T: Sample>(
     let ctx = MeasureContext {
         window: &w,
         background,
+        level: t.max(0.0).round() as u32,
     };
     blobs::measure_components(frame, &blobs::components(&runs), &ctx, config)
 }

@@ -196,13 +196,33 @@ pub fn group_tees(
     out
 }
 
-/// Two discs of one beacon: similar area and similar light.
+/// Two discs of one beacon: similar light, and similar area when both were cut at the same
+/// level (a disc split from its neighbours at half height has a smaller area than one
+/// thresholded just above the background).
 fn alike(a: &BlobStats, b: &BlobStats) -> bool {
     let ratio = |x: f64, y: f64| if x > y { x / y } else { y / x };
-    ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO
+    (a.level != b.level || ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO)
         && a.flux > 0.0
         && b.flux > 0.0
         && ratio(a.flux, b.flux) <= MAX_SIZE_RATIO
+}
+
+/// How unlike four discs are in size, in units of [`MAX_SIZE_RATIO`]'s logarithm: by area if
+/// they were all cut at one level, by light otherwise.
+fn size_spread(members: [usize; 4], blobs: &[BlobStats]) -> f64 {
+    let one_level = members
+        .iter()
+        .all(|&i| blobs[i].level == blobs[members[0]].level);
+    let sizes = members.map(|i| {
+        if one_level {
+            blobs[i].area_px as f64
+        } else {
+            blobs[i].flux
+        }
+    });
+    let max = sizes.iter().cloned().fold(0.0, f64::max);
+    let min = sizes.iter().cloned().fold(f64::INFINITY, f64::min);
+    (max / min).ln() / MAX_SIZE_RATIO.ln()
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -225,10 +245,7 @@ fn score_candidate(
     if ratio_err > 1.0 {
         return None;
     }
-    let areas = members.map(|i| blobs[i].area_px as f64);
-    let amax = areas.iter().cloned().fold(0.0, f64::max);
-    let amin = areas.iter().cloned().fold(f64::INFINITY, f64::min);
-    let size_err = (amax / amin).ln() / MAX_SIZE_RATIO.ln();
+    let size_err = size_spread(members, blobs);
     let mut err2 = collinear_err.powi(2) + ratio_err.powi(2) + size_err.powi(2);
     let (robot, metric_residual_m) = match camera {
         Some(cam) => {
