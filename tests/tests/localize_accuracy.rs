@@ -68,8 +68,9 @@ fn render_settings(s: &Scenario) -> RenderSettings {
     }
 }
 
-/// Whether camera `k` sees all four discs at `pose` (range, walls, field of view, margin).
-fn sees(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
+/// Whether camera `k` has all four discs at `pose` in view (range, walls, field of view,
+/// margin).
+fn in_view(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
     beacon_discs(design, pose, 0.0, 0.0, 1.0).iter().all(|d| {
         camera_sees(
             &s.cameras[k],
@@ -81,10 +82,45 @@ fn sees(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
     })
 }
 
+/// Whether camera `k` sees the T at `pose`: all four discs in view, and resolved (every two
+/// discs' images at least [`MIN_GAP_PX`] apart rim to rim).
+fn sees(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
+    in_view(s, k, design, pose)
+        && resolves(&s.cameras[k], &beacon_discs(design, pose, 0.0, 0.0, 1.0))
+}
+
+/// Two discs whose images are closer than this, px, rim to rim (diameters from the range),
+/// merge at the threshold: a disc 5 × brighter than the clipping level, blurred by σ = 0.6 px,
+/// is above the threshold ≈ 1.3 px beyond its rim, so two such tails touch at a 2.6 px gap and
+/// the half-height split then cuts biased parts. A bar seen end-on from across the room (its
+/// three discs 2–5 px apart) is not resolved by these cameras.
+const MIN_GAP_PX: f64 = 2.0;
+
+fn resolves(cam: &schemas::camera::Camera, discs: &[edge::sim::Disc]) -> bool {
+    let Ok(centre) = cam.centre_in_world() else {
+        return false;
+    };
+    let f = cam.intrinsics.fx.max(cam.intrinsics.fy);
+    let image: Vec<Option<(Point2<f64>, f64)>> = discs
+        .iter()
+        .map(|d| {
+            let p = cam.project(&d.centre_world).ok()?;
+            Some((p, f * d.diameter_m / (d.centre_world - centre).norm()))
+        })
+        .collect();
+    image.iter().enumerate().all(|(i, a)| {
+        image[i + 1..].iter().all(|b| match (a, b) {
+            (Some((pa, da)), Some((pb, db))) => (pa - pb).norm() - (da + db) / 2.0 >= MIN_GAP_PX,
+            _ => false,
+        })
+    })
+}
+
 /// 30 poses spread uniformly over the part of the room that two cameras see (Fig. 5a): the
-/// grid points of the room where at least two cameras see the beacon at four headings, thinned
-/// by farthest-point sampling from the one nearest their centroid; headings spread over the
-/// circle.
+/// grid points of the room where at least two cameras have the beacon in view at four
+/// headings, thinned by farthest-point sampling from the one nearest their centroid; headings
+/// spread over the circle, each turned on by twelfths of a turn until two cameras resolve the
+/// T ([`sees`]).
 fn poses(s: &Scenario, design: &BeaconDesign) -> Vec<Pose2> {
     let room = s
         .map
@@ -122,7 +158,7 @@ fn poses(s: &Scenario, design: &BeaconDesign) -> Vec<Pose2> {
                     yaw_rad: h as f64 * std::f64::consts::FRAC_PI_2,
                 };
                 (0..s.cameras.len())
-                    .filter(|&k| sees(s, k, design, &pose))
+                    .filter(|&k| in_view(s, k, design, &pose))
                     .count()
                     >= 2
             });
@@ -168,13 +204,27 @@ fn poses(s: &Scenario, design: &BeaconDesign) -> Vec<Pose2> {
         chosen.push(next);
     }
     chosen.sort_by(|a, b| b.y.total_cmp(&a.y).then(a.x.total_cmp(&b.x)));
+    // Headings spread over the circle; where that heading leaves the T unresolved in one of
+    // the two cameras (its bar end-on), the next twelfth of a turn that both resolve.
     chosen
         .iter()
         .enumerate()
-        .map(|(k, p)| Pose2 {
-            x_m: p.x,
-            y_m: p.y,
-            yaw_rad: wrap_angle(k as f64 * 0.7 - 3.0),
+        .map(|(k, p)| {
+            let at = |yaw: f64| Pose2 {
+                x_m: p.x,
+                y_m: p.y,
+                yaw_rad: wrap_angle(yaw),
+            };
+            let first = k as f64 * 0.7 - 3.0;
+            (0..12)
+                .map(|j| at(first + j as f64 * std::f64::consts::PI / 6.0))
+                .find(|pose| {
+                    (0..s.cameras.len())
+                        .filter(|&c| sees(s, c, design, pose))
+                        .count()
+                        >= 2
+                })
+                .unwrap_or_else(|| at(first))
         })
         .collect()
 }
@@ -359,10 +409,11 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
             }
         }
         let mut row = format!(
-            "{:>2} ({:5.2}, {:5.2}) {} cams",
+            "{:>2} ({:5.2}, {:5.2}, {:6.1}°) {} cams",
             pi + 1,
             truth.x_m,
             truth.y_m,
+            truth.yaw_rad.to_degrees(),
             seeing.len()
         );
         for (ci, s) in per_pose.iter().enumerate() {
@@ -429,7 +480,7 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
         "localization accuracy, {frames} frames per pose; per config: mean e_p mm, std e_p mm, RMS yaw °"
     );
     println!(
-        "pose (x, y)             | {} | {} | {} | {}",
+        "pose (x, y, yaw)                 | {} | {} | {} | {}",
         Config::ALL[0].name(),
         Config::ALL[1].name(),
         Config::ALL[2].name(),
@@ -500,25 +551,17 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
         "beyond {REGRESSION_FACTOR} × issue 5's targets (2 cameras, default):\n{}",
         violations.join("\n")
     );
-    // Consistency. The pose NEES depends on the detector's centroid covariances as much as on
-    // fusion: scaling every centroid covariance by s leaves each estimate unchanged and scales
-    // its covariance by s, so the NEES divided by the detector's own NEES ratio (measured on the
-    // same centroids, `pixel_ratio`) is the fusion's consistency given honest centroids. Both
-    // are printed; the band applies to the fusion's. Band: [0.8, 1.25] × 3 on the full run; the
-    // short run has ~75 samples (standard error of the mean ≈ 0.3) and gets about ±2 of them.
-    let pixel_ratio = mean(&pixel_nees) / 2.0;
+    // Consistency (issue 5): the mean NEES of (x, y, yaw) with the covariances the detector
+    // reports, within [0.8, 1.25] × 3 on the full run. The short run has ~75 samples per
+    // configuration (standard error of the mean ≈ 0.3) and gets about ±2 of them. The
+    // detector's own centroid NEES (dof 2) is printed above: fusion's consistency rests on it.
     let band = if full { (2.4, 3.75) } else { (1.5, 5.0) };
     for cfg in Config::ALL {
-        let raw = mean(&totals[cfg as usize].nees);
-        let fusion = raw / pixel_ratio;
-        println!(
-            "{:<22} NEES {raw:.3} with the detector's covariances, {fusion:.3} with them scaled \
-             by its measured ratio {pixel_ratio:.3}",
-            cfg.name()
-        );
+        let nees = mean(&totals[cfg as usize].nees);
+        println!("{:<22} NEES {nees:.3} (dof 3, band {band:?})", cfg.name());
         assert!(
-            fusion >= band.0 && fusion <= band.1,
-            "{}: fusion NEES {fusion:.3} outside {band:?}",
+            nees >= band.0 && nees <= band.1,
+            "{}: NEES {nees:.3} outside {band:?}",
             cfg.name()
         );
     }
