@@ -211,6 +211,8 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         Some(p) => BeaconRegistry::load(p)?,
         None => BeaconRegistry::default(),
     };
+    // A real camera: the detector's defaults (the simulated XC-ST70CE-like sensor's gain).
+    let mut detect = edge::detect::DetectConfig::default();
     let source = if args.source == "sim" {
         let Some(path) = &args.scenario else {
             bail!("--source sim needs --scenario FILE (its lighting, sensor and robots)");
@@ -219,6 +221,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         if registry.designs.is_empty() {
             registry = sc.beacon_registry();
         }
+        detect = world::detect_config(&sc);
         world::sim_source(&sc, &camera)?
     } else {
         let dir = PathBuf::from(&args.source);
@@ -237,7 +240,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
     let opts = edge::transport::EdgeOptions {
         camera,
         registry,
-        detect: edge::detect::DetectConfig::default(),
+        detect,
         full_scan_every: args.full_scan_every,
         source,
         net: args.net.options(),

@@ -25,6 +25,15 @@ const CLOCK_PERIOD: Duration = Duration::from_millis(10);
 /// Sim time starts here, so that stamps are never near zero (1 s).
 pub const SIM_START_NS: u64 = 1_000_000_000;
 
+/// The detector's configuration for a scenario's simulated sensor: its shot-noise gain and
+/// clipping level set the centroid covariances.
+pub fn detect_config(scenario: &Scenario) -> edge::detect::DetectConfig {
+    let mut config = edge::detect::DetectConfig::default();
+    config.blobs.shot_noise_gain = scenario.sensor.shot_noise_gain;
+    config.blobs.saturation = Some(scenario.sensor.saturation.clamp(0.0, 255.0).floor() as u32);
+    config
+}
+
 /// The simulated camera of `camera` in `scenario`.
 pub fn sim_source(
     scenario: &Scenario,
@@ -201,7 +210,7 @@ impl World {
             .clone();
         let opts = edge::transport::EdgeOptions {
             registry: scenario.beacon_registry(),
-            detect: edge::detect::DetectConfig::default(),
+            detect: detect_config(scenario),
             full_scan_every: edge::agent::DEFAULT_FULL_SCAN_EVERY,
             source: sim_source(scenario, &cam)?,
             net: NetOptions::peer_of(&self.listen),
