@@ -5,7 +5,11 @@
 //!   paper's building, four cameras, four robots moving at 0.3 m/s, window, floor reflection
 //!   and lamp, default sensor noise): the figure the budget is about.
 //! - `frame_c1_16_discs`: one frame of C1 with four robots in its view, then its parts: the
-//!   noise-free signal and the noise + quantisation pass.
+//!   noise-free signal and the noise + quantisation pass of that signal (`quantise`, which
+//!   `SimCamera::render` does not use: it noises the cached background and redoes only the
+//!   discs' pixels).
+//! - `frame_{camera}_no_robots`: each camera's frame with nothing in view (the fixed cost of a
+//!   frame: noise and quantisation over the background).
 //!
 //! The machine is shared, so wall-clock times swing with its load. To get CPU time per
 //! iteration, run one benchmark in profile mode under `perf stat` and divide its task-clock by
@@ -99,6 +103,17 @@ fn bench(c: &mut Criterion) {
             quantise(&signal, camera.settings(), seq)
         })
     });
+    // Each camera's frame with no robot in it: the readout's fixed cost (background, noise,
+    // quantisation), which depends on how much of the background the spots cover.
+    for (index, cam) in world.cameras().iter().enumerate() {
+        let name = format!("frame_{}_no_robots", cam.camera().name);
+        c.bench_function(&name, |b| {
+            b.iter(|| {
+                seq += 1;
+                world.render(index, seq, &[]).unwrap()
+            })
+        });
+    }
     c.bench_function("sim_world_new_demo", |b| {
         b.iter(|| SimWorld::new(&scenario).unwrap())
     });

@@ -2,6 +2,7 @@
 //! view), photometry (falloff, saturation, spots), blur and noise, determinism.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use edge::sim::render::quantise;
 use edge::sim::{
     Disc, RenderSettings, Signal, SimCamera, SimError, Spot, beacon_discs, render_frame,
     render_signal, target_discs,
@@ -331,6 +332,82 @@ fn same_seed_gives_the_same_frame_and_another_seed_another() {
     let c = render_frame(&camera, &discs, &settings, 43).unwrap();
     assert_eq!(a.as_raw(), b.as_raw());
     assert_ne!(a.as_raw(), c.as_raw());
+}
+
+#[test]
+fn rendered_frame_is_the_quantised_signal_of_the_same_seed() {
+    // Overlapping moving discs (two robots' beacons a few mm apart, blurred into each other)
+    // over a floor spot, default noise: `render` takes a shortcut (noise over the cached
+    // background, then only the discs' pixels again); it must give exactly the frame that
+    // quantising the full float signal gives.
+    let camera = paper_camera(barrel());
+    let settings = RenderSettings {
+        spots: vec![Spot {
+            centre_world: Point3::new(1.2, -1.0, 0.0),
+            normal_world: Vector3::z_axis(),
+            radius_m: 0.3,
+            level: 60.0,
+        }],
+        ..RenderSettings::default()
+    };
+    let design = t_design("r1", 0.10, 0.06, 0.30);
+    let pose = |x_m: f64| Pose2 {
+        x_m,
+        y_m: -1.0,
+        yaw_rad: 0.3,
+    };
+    let mut discs = beacon_discs(&design, &pose(1.0), 0.3, 0.1, 400.0).to_vec();
+    discs.extend(beacon_discs(&design, &pose(1.004), 0.3, -0.1, 900.0));
+    let sim = SimCamera::new(&camera, &settings).unwrap();
+    let signal = sim.signal(&discs).unwrap();
+    for seed in [1, 2, 99] {
+        let frame = sim.render(&discs, seed).unwrap();
+        let reference = quantise(&signal, &settings, seed);
+        assert_eq!(frame.as_raw(), reference.as_raw(), "seed {seed}");
+    }
+}
+
+#[test]
+fn noise_is_independent_from_frame_to_frame_at_each_pixel() {
+    // The noise is read from a shared buffer at a per-frame offset (edge::sim::render docs):
+    // at one pixel, successive frames must still look like independent draws.
+    let camera = paper_camera(Distortion::default());
+    let settings = RenderSettings {
+        ambient: 100.0,
+        read_noise_sigma: 3.0,
+        ..RenderSettings::noiseless()
+    };
+    let sim = SimCamera::new(&camera, &settings).unwrap();
+    let frames: Vec<Vec<f64>> = (0..40)
+        .map(|seed| {
+            let f = sim.render(&[], seed).unwrap();
+            // Every 97th pixel: 4 561 pixels per frame.
+            f.as_raw()
+                .iter()
+                .step_by(97)
+                .map(|&v| v as f64 - 100.0)
+                .collect()
+        })
+        .collect();
+    let var = 9.0 + 1.0 / 12.0;
+    let pairs = |lag: usize| {
+        let mut sum = 0.0;
+        let mut n = 0.0;
+        for k in 0..frames.len() - lag {
+            for (a, b) in frames[k].iter().zip(&frames[k + lag]) {
+                sum += a * b;
+                n += 1.0;
+            }
+        }
+        sum / n / var
+    };
+    // 40 frames × 4 561 pixels: a correlation's sampling σ is about 1/√(39·4561) = 0.0024.
+    for lag in [1, 2, 7] {
+        let c = pairs(lag);
+        assert!(c.abs() < 0.012, "frame lag {lag}: correlation {c}");
+    }
+    let same = pairs(0);
+    assert!((same - 1.0).abs() < 0.03, "variance ratio {same}");
 }
 
 #[test]

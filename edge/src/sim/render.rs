@@ -25,9 +25,22 @@
 //!    grey levels per electron) plus read noise `read_noise_sigma`, then rounding to 8 bits,
 //!    clipped at `saturation` (and at 255).
 //!
-//! Cost: only each disc's footprint (plus the blur margin) is sampled; the background is
-//! computed once per camera ([`SimCamera`]); noise uses a 65 536-entry inverse-CDF table fed
-//! by 16 random bits per pixel (tails truncated at 4.3σ).
+//! Cost: only each disc's footprint (plus the blur margin) is sampled; the background and its
+//! noise σ are computed once per camera ([`SimCamera`]). A frame is then one pass over the
+//! pixels (background + σ·z, rounded) plus a second look at the few pixels the discs touch;
+//! the full-frame float signal is built only when asked for ([`SimCamera::signal`]).
+//!
+//! Noise: the z values are read sequentially from one precomputed buffer of 2²² N(0, 1) samples
+//! (shared by every camera of the process, 16 MiB), starting at a random offset per frame and
+//! with a random sign per frame ([`NoiseStream`]). Within a frame every pixel gets its own
+//! sample (independent for frames of up to 2²² pixels; a larger frame repeats the buffer).
+//! Across frames the per-pixel noise is independent as long as two frames' offsets differ
+//! (probability 1 − 2⁻²²); what such a pair shares is one pixel-to-pixel correspondence at a
+//! fixed raster shift (the offset difference), each pixel of one frame with exactly one pixel of
+//! the other at that shift, sign-flipped half the time. Nothing that looks at a frame, or at one
+//! pixel over time, can tell; a test that correlated two whole frames at every raster shift
+//! could. This replaced drawing 16 random bits per pixel for an inverse-CDF table (1.6 ms per
+//! 768×576 frame, BENCHMARKS.md "Render speed").
 //!
 //! Note on centroids: the image of a disc's centre is not exactly the centroid of the disc's
 //! image (perspective foreshortens the far half). At the paper's distances the difference is a
@@ -39,6 +52,7 @@ use image::GrayImage;
 use nalgebra::{IsometryMatrix3, Point2, Point3, UnitVector3, Vector2, Vector3};
 use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 use schemas::beacon::BeaconDesign;
 use schemas::camera::{Camera, CameraError};
 use schemas::messages::Pose2;
@@ -73,8 +87,14 @@ const SPOT_EXTENT: f64 = 4.0;
 /// Spots are sampled on a lattice of this step (pixels) and interpolated: a spot is at least a
 /// few pixels across, so a bilinear lattice is as good as per-pixel rays at 1/16 of the cost.
 const SPOT_LATTICE_PX: usize = 4;
-/// Entries of the inverse normal CDF table used for noise (16 random bits per pixel).
-const NOISE_TABLE_BITS: u32 = 16;
+/// log2 of the number of precomputed N(0, 1) samples the noise is read from: 2²² (16 MiB of
+/// f32), 9.5 frames of 768×576, so that frames' offsets are spread over many frame lengths.
+const NOISE_BUFFER_BITS: u32 = 22;
+/// Pixels per chunk of [`SimCamera`]'s flat-background map (a third of a 768 px row: spots'
+/// edges cost little, the map is small).
+const FLAT_CHUNK: usize = 256;
+/// Seed of the noise buffer (fixed: the same frame seed gives the same frame in every run).
+const NOISE_BUFFER_SEED: u64 = 0x4c50_535f_6e6f_6973;
 
 /// A flat luminous disc in the world.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -245,6 +265,11 @@ pub struct SimCamera {
     /// Largest squared normalized radius that is rendered (see [`FOV_MARGIN`]).
     max_r2: f64,
     background: Vec<f32>,
+    /// The noise σ of each background pixel ([`NoiseModel::sigma`] of `background`).
+    background_sigma: Vec<f32>,
+    /// Per [`FLAT_CHUNK`] pixels (raster order): whether every background pixel in it is the
+    /// bare ambient level, so that the chunk's noise needs only its z values.
+    flat_chunks: Vec<bool>,
     response: PixelResponse,
 }
 
@@ -274,9 +299,19 @@ impl SimCamera {
             settings: settings.clone(),
             max_r2: max_r2 * FOV_MARGIN * FOV_MARGIN,
             background: Vec::new(),
+            background_sigma: Vec::new(),
+            flat_chunks: Vec::new(),
             response: PixelResponse::new(settings.blur_sigma_px, settings.supersample as usize),
         };
         sim.background = sim.compute_background();
+        let noise = NoiseModel::new(settings);
+        sim.background_sigma = sim.background.iter().map(|&b| noise.sigma(b)).collect();
+        let ambient = settings.ambient as f32;
+        sim.flat_chunks = sim
+            .background
+            .chunks(FLAT_CHUNK)
+            .map(|c| c.iter().all(|&b| b.to_bits() == ambient.to_bits()))
+            .collect();
         Ok(sim)
     }
 
@@ -291,9 +326,12 @@ impl SimCamera {
     /// The noise-free signal of the discs over the background.
     pub fn signal(&self, discs: &[Disc]) -> Result<Signal, SimError> {
         let mut data = self.background.clone();
-        for (index, disc) in discs.iter().enumerate() {
-            validate_disc(index, disc)?;
-            self.add_disc(disc, &mut data);
+        for patch in self.disc_patches(discs)? {
+            patch.for_each(self.camera.width, self.camera.height, |i, v| {
+                if let Some(px) = data.get_mut(i) {
+                    *px += v;
+                }
+            });
         }
         Ok(Signal {
             width: self.camera.width,
@@ -303,10 +341,73 @@ impl SimCamera {
     }
 
     /// The 8-bit frame: signal, shot and read noise (seeded: the same seed gives the same
-    /// frame), quantisation and saturation.
+    /// frame), quantisation and saturation. The same frame as
+    /// `quantise(&self.signal(discs)?, self.settings(), seed)`, without building the float
+    /// signal: the background (whose σ is cached) is noised and rounded in one pass, then the
+    /// pixels the discs reach are done again with their own signal.
     pub fn render(&self, discs: &[Disc], seed: u64) -> Result<GrayImage, SimError> {
-        let signal = self.signal(discs)?;
-        Ok(quantise(&signal, &self.settings, seed))
+        let (width, height) = (self.camera.width, self.camera.height);
+        // Every disc contribution as (pixel, value), in disc order within a pixel, so that
+        // each pixel's sum is added up in the same order as `signal` does.
+        let mut touched: Vec<(usize, f32)> = Vec::new();
+        for patch in self.disc_patches(discs)? {
+            patch.for_each(width, height, |i, v| touched.push((i, v)));
+        }
+        touched.sort_by_key(|&(i, _)| i);
+        let noise = NoiseModel::new(&self.settings);
+        let stream = NoiseStream::new(seed, self.background.len());
+        let mut pixels = vec![0u8; self.background.len()];
+        let ambient = self.settings.ambient as f32;
+        let ambient_sigma = noise.sigma(ambient);
+        stream.for_each_run(|start, z| {
+            let end = start + z.len();
+            let mut p = start;
+            while p < end {
+                // Up to the next chunk boundary.
+                let q = end.min((p / FLAT_CHUNK + 1) * FLAT_CHUNK);
+                let (Some(out), Some(zs)) = (pixels.get_mut(p..q), z.get(p - start..q - start))
+                else {
+                    return;
+                };
+                if self
+                    .flat_chunks
+                    .get(p / FLAT_CHUNK)
+                    .copied()
+                    .unwrap_or(false)
+                {
+                    noise.apply_flat(out, ambient, ambient_sigma, zs, stream.sign);
+                } else if let (Some(bg), Some(sg)) =
+                    (self.background.get(p..q), self.background_sigma.get(p..q))
+                {
+                    noise.apply(out, bg, sg, zs, stream.sign);
+                }
+                p = q;
+            }
+        });
+        let mut rest = touched.as_slice();
+        while let Some(&(i, first)) = rest.first() {
+            let run = rest.iter().take_while(|&&(j, _)| j == i).count();
+            let s = rest.get(1..run).unwrap_or(&[]).iter().fold(
+                self.background.get(i).copied().unwrap_or(0.0) + first,
+                |s, &(_, v)| s + v,
+            );
+            if let Some(px) = pixels.get_mut(i) {
+                *px = noise.pixel(s, noise.sigma(s), stream.z(i));
+            }
+            rest = rest.get(run..).unwrap_or(&[]);
+        }
+        Ok(GrayImage::from_raw(width, height, pixels)
+            .unwrap_or_else(|| GrayImage::new(width, height)))
+    }
+
+    /// Each disc's blurred image, checked first.
+    fn disc_patches(&self, discs: &[Disc]) -> Result<Vec<Patch>, SimError> {
+        let mut patches = Vec::with_capacity(discs.len());
+        for (index, disc) in discs.iter().enumerate() {
+            validate_disc(index, disc)?;
+            patches.extend(self.disc_patch(disc));
+        }
+        Ok(patches)
     }
 
     /// Whether a camera-frame point is within the rendered field of view.
@@ -438,19 +539,20 @@ impl SimCamera {
         Some((x0 as usize, y0 as usize, x1 as usize, y1 as usize))
     }
 
-    /// Render one disc (supersampled coverage, motion blur, optical blur) into `data`.
-    fn add_disc(&self, disc: &Disc, data: &mut [f32]) {
+    /// The image of one disc (supersampled coverage, motion blur, optical blur): `None` when
+    /// nothing of it reaches the frame.
+    fn disc_patch(&self, disc: &Disc) -> Option<Patch> {
         let pose = &self.camera_from_world;
         let c = pose * disc.centre_world;
         let n = pose.rotation * disc.normal_world.into_inner();
         let radius = disc.diameter_m / 2.0;
         if !self.in_view(&c) || radius <= 0.0 || disc.radiance <= 0.0 {
-            return;
+            return None;
         }
         // Seen from behind: invisible. cos θ between the normal and the way to the camera.
         let cos_theta = -n.dot(&c.coords) / c.coords.norm();
         if cos_theta <= 0.0 {
-            return;
+            return None;
         }
         let level = disc.radiance * cos_theta.powf(disc.beam_exponent);
         let sweep = pose.rotation * disc.velocity_world * self.settings.exposure_s;
@@ -459,7 +561,7 @@ impl SimCamera {
         let time_samples = if sweep.norm() > 0.0 {
             let (a, b) = (c - sweep * 0.5, c + sweep * 0.5);
             if a.z <= NEAR_PLANE_M || b.z <= NEAR_PLANE_M {
-                return;
+                return None;
             }
             let motion_px = (self.pixel(&a) - self.pixel(&b)).norm();
             ((motion_px / MOTION_STEP_PX).ceil() as usize).clamp(1, MAX_TIME_SAMPLES)
@@ -471,19 +573,14 @@ impl SimCamera {
             .collect();
         let nc: Vec<f64> = centres.iter().map(|ck| n.dot(ck)).collect();
 
-        let Some(bbox) = self.project_rim_swept(&c, &n, radius, &sweep) else {
-            return;
-        };
+        let bbox = self.project_rim_swept(&c, &n, radius, &sweep)?;
         let psf_radius = self.response.radius;
         let half_size = ((bbox.2 - bbox.0).max(bbox.3 - bbox.1)) / 2.0;
         let pad = FOOTPRINT_PAD_PX + FOOTPRINT_PAD_FRACTION * half_size;
         // The sampled area is clipped to the image grown by the blur's reach, so that light
         // of a disc just outside the frame still blurs in.
         let (x0, y0, x1, y1) =
-            match clip_signed(bbox, pad, self.camera.width, self.camera.height, psf_radius) {
-                Some(b) => b,
-                None => return,
-            };
+            clip_signed(bbox, pad, self.camera.width, self.camera.height, psf_radius)?;
         let (bw, bh) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
         let ss = self.settings.supersample as usize;
         let grid = NormalizedGrid::new(&self.camera, x0 as f64, y0 as f64, bw + 1, bh + 1, 1.0);
@@ -552,25 +649,47 @@ impl SimCamera {
                 }
             }
         }
-        let (blurred, ow, oh) = self.response.apply(&fine, bw, bh);
+        let (values, w, h) = self.response.apply(&fine, bw, bh);
         let margin = self.response.radius as i64;
-        let (w, h) = (self.camera.width as i64, self.camera.height as i64);
-        for j in 0..oh {
-            let y = y0 + j as i64 - margin;
-            if y < 0 || y >= h {
+        Some(Patch {
+            x0: x0 - margin,
+            y0: y0 - margin,
+            w,
+            h,
+            values,
+        })
+    }
+}
+
+/// A disc's blurred image: `w × h` values (grey levels, row-major) whose top-left pixel is
+/// (x0, y0) of the frame; parts of it may lie outside the frame.
+struct Patch {
+    x0: i64,
+    y0: i64,
+    w: usize,
+    h: usize,
+    values: Vec<f64>,
+}
+
+impl Patch {
+    /// Call `f(pixel index, value)` for each of its pixels inside a `width × height` frame.
+    fn for_each(&self, width: u32, height: u32, mut f: impl FnMut(usize, f32)) {
+        let (fw, fh) = (width as i64, height as i64);
+        for (j, row) in self
+            .values
+            .chunks_exact(self.w.max(1))
+            .take(self.h)
+            .enumerate()
+        {
+            let y = self.y0 + j as i64;
+            if y < 0 || y >= fh {
                 continue;
             }
-            for i in 0..ow {
-                let x = x0 + i as i64 - margin;
-                if x < 0 || x >= w {
-                    continue;
+            for (i, v) in row.iter().enumerate() {
+                let x = self.x0 + i as i64;
+                if x >= 0 && x < fw {
+                    f((y * fw + x) as usize, *v as f32);
                 }
-                let (Some(v), Some(px)) =
-                    (blurred.get(j * ow + i), data.get_mut((y * w + x) as usize))
-                else {
-                    continue;
-                };
-                *px += *v as f32;
             }
         }
     }
@@ -793,112 +912,144 @@ fn erf(x: f64) -> f64 {
     if x >= 0.0 { y } else { -y }
 }
 
-/// Acklam's inverse of the standard normal CDF (relative error ≤ 1.15e-9).
-fn inverse_normal_cdf(p: f64) -> f64 {
-    const A: [f64; 6] = [
-        -3.969_683_028_665_376e1,
-        2.209_460_984_245_205e2,
-        -2.759_285_104_469_687e2,
-        1.383_577_518_672_69e2,
-        -3.066_479_806_614_716e1,
-        2.506_628_277_459_239,
-    ];
-    const B: [f64; 5] = [
-        -5.447_609_879_822_406e1,
-        1.615_858_368_580_409e2,
-        -1.556_989_798_598_866e2,
-        6.680_131_188_771_972e1,
-        -1.328_068_155_288_572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784_894_002_430_293e-3,
-        -3.223_964_580_411_365e-1,
-        -2.400_758_277_161_838,
-        -2.549_732_539_343_734,
-        4.374_664_141_464_968,
-        2.938_163_982_698_783,
-    ];
-    const D: [f64; 4] = [
-        7.784_695_709_041_462e-3,
-        3.224_671_290_700_398e-1,
-        2.445_134_137_142_996,
-        3.754_408_661_907_416,
-    ];
-    const P_LOW: f64 = 0.024_25;
-    let tail = |q: f64| {
-        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
-            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
-    };
-    if p < P_LOW {
-        tail((-2.0 * p.ln()).sqrt())
-    } else if p > 1.0 - P_LOW {
-        -tail((-2.0 * (1.0 - p).ln()).sqrt())
-    } else {
-        let q = p - 0.5;
-        let r = q * q;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    }
-}
+/// Samples in the noise buffer.
+const NOISE_BUFFER_LEN: usize = 1 << NOISE_BUFFER_BITS;
 
-/// Entries of the noise table.
-const NOISE_TABLE_LEN: usize = 1 << NOISE_TABLE_BITS;
-
-/// Standard normal quantiles at the centres of 2^16 equiprobable bins (a fixed-size array, so
-/// that indexing by a `u16` needs no bounds check).
-fn noise_table() -> &'static [f32; NOISE_TABLE_LEN] {
-    static TABLE: OnceLock<Box<[f32; NOISE_TABLE_LEN]>> = OnceLock::new();
-    TABLE.get_or_init(|| {
-        let mut t = Box::new([0.0f32; NOISE_TABLE_LEN]);
-        for (i, z) in t.iter_mut().enumerate() {
-            *z = inverse_normal_cdf((i as f64 + 0.5) / NOISE_TABLE_LEN as f64) as f32;
-        }
-        t
+/// 2²² standard normal samples (ziggurat, seeded), made once per process and shared by every
+/// camera: what a frame's noise is read from (module docs).
+fn noise_buffer() -> &'static [f32] {
+    static BUFFER: OnceLock<Vec<f32>> = OnceLock::new();
+    BUFFER.get_or_init(|| {
+        let mut rng = ChaCha8Rng::seed_from_u64(NOISE_BUFFER_SEED);
+        (0..NOISE_BUFFER_LEN)
+            .map(|_| {
+                let z: f64 = StandardNormal.sample(&mut rng);
+                z as f32
+            })
+            .collect()
     })
 }
 
-/// Add shot and read noise to a signal, round to 8 bits and saturate.
-pub fn quantise(signal: &Signal, settings: &RenderSettings, seed: u64) -> GrayImage {
-    let clip = settings.saturation.min(255.0) as f32;
-    let noisy = settings.read_noise_sigma > 0.0 || settings.shot_noise_gain > 0.0;
-    let read2 = (settings.read_noise_sigma * settings.read_noise_sigma) as f32;
-    let gain = settings.shot_noise_gain as f32;
-    let table = noise_table();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    if !noisy {
-        let pixels: Vec<u8> = signal
-            .data
-            .iter()
-            .map(|&s| (s.clamp(0.0, clip) + 0.5) as u8)
-            .collect();
-        return GrayImage::from_raw(signal.width, signal.height, pixels)
-            .unwrap_or_else(|| GrayImage::new(signal.width, signal.height));
-    }
-    // Most pixels are background of one level: the noise σ is recomputed only when the
-    // signal changes from the previous pixel's.
-    let mut last_signal = f32::NAN;
-    let mut sigma = 0.0f32;
-    let mut pixels = vec![0u8; signal.data.len()];
-    let mut random = [0u8; 8192];
-    for (out, chunk) in pixels
-        .chunks_mut(random.len() / 2)
-        .zip(signal.data.chunks(random.len() / 2))
-    {
-        rng.fill_bytes(&mut random);
-        for ((o, &s), r) in out.iter_mut().zip(chunk).zip(random.chunks_exact(2)) {
-            if s != last_signal {
-                last_signal = s;
-                sigma = (read2 + gain * s.max(0.0)).sqrt();
-            }
-            let index = match r {
-                [a, b] => u16::from_le_bytes([*a, *b]),
-                _ => 0,
-            };
-            let z = table[index as usize];
-            // Adding ½ and truncating rounds a non-negative value (cheaper than `round`).
-            *o = ((s + sigma * z).clamp(0.0, clip) + 0.5) as u8;
+/// The z values of one frame: pixel `i` gets `sign · buffer[(offset + i) mod 2²²]`, offset and
+/// sign drawn from the frame's seed.
+#[derive(Debug, Clone, Copy)]
+struct NoiseStream {
+    offset: usize,
+    sign: f32,
+    pixels: usize,
+}
+
+impl NoiseStream {
+    fn new(seed: u64, pixels: usize) -> Self {
+        let draw = ChaCha8Rng::seed_from_u64(seed).next_u64();
+        NoiseStream {
+            offset: (draw >> 1) as usize % NOISE_BUFFER_LEN,
+            sign: if draw & 1 == 0 { 1.0 } else { -1.0 },
+            pixels,
         }
     }
+
+    /// The z value of pixel `i`.
+    fn z(&self, i: usize) -> f32 {
+        let buffer = noise_buffer();
+        self.sign
+            * buffer
+                .get((self.offset + i) % NOISE_BUFFER_LEN)
+                .copied()
+                .unwrap_or(0.0)
+    }
+
+    /// Hand the frame's buffer samples over in runs that are contiguous in the buffer:
+    /// `f(first pixel, samples)`; pixel `first + k` gets `self.sign · samples[k]`.
+    fn for_each_run(&self, mut f: impl FnMut(usize, &[f32])) {
+        let buffer = noise_buffer();
+        let mut start = 0;
+        while start < self.pixels {
+            let from = (self.offset + start) % NOISE_BUFFER_LEN;
+            let len = (self.pixels - start).min(NOISE_BUFFER_LEN - from);
+            let Some(samples) = buffer.get(from..from + len) else {
+                return;
+            };
+            f(start, samples);
+            start += len;
+        }
+    }
+}
+
+/// A camera's noise and 8-bit conversion: shot noise of variance `gain · signal` plus read
+/// noise, rounding, clipping at the saturation level (and 255).
+#[derive(Debug, Clone, Copy)]
+struct NoiseModel {
+    read2: f32,
+    gain: f32,
+    clip: f32,
+}
+
+impl NoiseModel {
+    fn new(settings: &RenderSettings) -> Self {
+        NoiseModel {
+            read2: (settings.read_noise_sigma * settings.read_noise_sigma) as f32,
+            gain: settings.shot_noise_gain as f32,
+            clip: settings.saturation.min(255.0) as f32,
+        }
+    }
+
+    /// The noise σ of a pixel whose expected signal is `s` grey levels.
+    #[inline]
+    fn sigma(&self, s: f32) -> f32 {
+        (self.read2 + self.gain * s.max(0.0)).sqrt()
+    }
+
+    /// The 8-bit value of a pixel of signal `s`, noise σ `sigma`, drawn z (already signed).
+    #[inline]
+    fn pixel(&self, s: f32, sigma: f32, z: f32) -> u8 {
+        round_to_u8((s + sigma * z).clamp(0.0, self.clip))
+    }
+
+    /// `out[i] = pixel(s, sigma, sign · z[i])`: [`NoiseModel::apply`] over a flat signal, with a
+    /// third of its memory traffic.
+    fn apply_flat(&self, out: &mut [u8], s: f32, sigma: f32, z: &[f32], sign: f32) {
+        for (o, &z) in out.iter_mut().zip(z) {
+            *o = self.pixel(s, sigma, sign * z);
+        }
+    }
+
+    /// `out[i] = pixel(s[i], sigma[i], sign · z[i])`: one loop the compiler vectorises
+    /// (multiplying by ±1 is exact, so this is the same as [`NoiseModel::pixel`]).
+    fn apply(&self, out: &mut [u8], s: &[f32], sigma: &[f32], z: &[f32], sign: f32) {
+        for (((o, &s), &sg), &z) in out.iter_mut().zip(s).zip(sigma).zip(z) {
+            *o = self.pixel(s, sg, sign * z);
+        }
+    }
+}
+
+/// `x` in [0, 255] rounded to the nearest integer (ties to even): adding 2²³ leaves the rounded
+/// value in the float's low mantissa bits. Unlike an `as u8` cast (saturating, scalar on x86)
+/// this vectorises.
+#[inline]
+fn round_to_u8(x: f32) -> u8 {
+    const TWO_POW_23: f32 = 8_388_608.0;
+    (x + TWO_POW_23).to_bits() as u8
+}
+
+/// Add shot and read noise to a signal, round to 8 bits and saturate (seeded; the frame
+/// [`SimCamera::render`] gives for the same signal and seed).
+pub fn quantise(signal: &Signal, settings: &RenderSettings, seed: u64) -> GrayImage {
+    let noise = NoiseModel::new(settings);
+    let stream = NoiseStream::new(seed, signal.data.len());
+    let mut pixels = vec![0u8; signal.data.len()];
+    let sigma: Vec<f32> = signal.data.iter().map(|&v| noise.sigma(v)).collect();
+    stream.for_each_run(|start, z| {
+        let end = start + z.len();
+        let (Some(out), Some(s), Some(sg)) = (
+            pixels.get_mut(start..end),
+            signal.data.get(start..end),
+            sigma.get(start..end),
+        ) else {
+            return;
+        };
+        noise.apply(out, s, sg, z, stream.sign);
+    });
     GrayImage::from_raw(signal.width, signal.height, pixels)
         .unwrap_or_else(|| GrayImage::new(signal.width, signal.height))
 }
@@ -1003,21 +1154,70 @@ mod tests {
     }
 
     #[test]
-    fn noise_table_has_unit_variance_and_zero_mean() {
-        let t = noise_table();
+    fn noise_buffer_has_unit_variance_and_zero_mean() {
+        let t = noise_buffer();
         let n = t.len() as f64;
         let mean: f64 = t.iter().map(|&z| z as f64).sum::<f64>() / n;
         let var: f64 = t.iter().map(|&z| (z as f64 - mean).powi(2)).sum::<f64>() / n;
-        assert!(mean.abs() < 1e-6, "mean {mean}");
-        // Truncating the tails at 4.3σ loses ≈ 4e-4 of the variance.
-        assert!((var - 1.0).abs() < 1e-3, "variance {var}");
+        let kurt: f64 = t.iter().map(|&z| (z as f64 - mean).powi(4)).sum::<f64>() / n / (var * var);
+        // Sampling error of 2^22 draws: mean 1σ = 5e-4, variance 1σ = 7e-4, kurtosis 1σ = 2.4e-3.
+        assert!(mean.abs() < 3e-3, "mean {mean}");
+        assert!((var - 1.0).abs() < 4e-3, "variance {var}");
+        assert!((kurt - 3.0).abs() < 1.5e-2, "kurtosis {kurt}");
     }
 
     #[test]
-    fn inverse_cdf_matches_known_quantiles() {
-        assert!(inverse_normal_cdf(0.5).abs() < 1e-9);
-        assert!((inverse_normal_cdf(0.975) - 1.959_963_985).abs() < 1e-6);
-        assert!((inverse_normal_cdf(0.001) + 3.090_232_306).abs() < 1e-6);
+    fn neighbouring_noise_samples_are_uncorrelated() {
+        let t = noise_buffer();
+        let n = (t.len() - 1) as f64;
+        for lag in [1, 2, 768] {
+            let c: f64 = t
+                .iter()
+                .zip(&t[lag..])
+                .map(|(&a, &b)| a as f64 * b as f64)
+                .sum::<f64>()
+                / n;
+            assert!(c.abs() < 3e-3, "lag {lag}: correlation {c}");
+        }
+    }
+
+    #[test]
+    fn a_frame_wrapping_the_buffer_end_reads_on_from_its_start() {
+        let stream = NoiseStream {
+            offset: NOISE_BUFFER_LEN - 3,
+            sign: -1.0,
+            pixels: 10,
+        };
+        let mut seen = Vec::new();
+        stream.for_each_run(|start, z| {
+            seen.extend(z.iter().enumerate().map(|(k, &v)| (start + k, -v)))
+        });
+        assert_eq!(seen.len(), 10);
+        for (i, z) in seen {
+            assert_eq!(z, stream.z(i));
+            assert_eq!(
+                z,
+                -noise_buffer()[(NOISE_BUFFER_LEN - 3 + i) % NOISE_BUFFER_LEN]
+            );
+        }
+    }
+
+    #[test]
+    fn rounding_to_u8_is_to_the_nearest_level() {
+        for (x, want) in [
+            (0.0, 0),
+            (0.49, 0),
+            (0.51, 1),
+            (1.5, 2),
+            (2.5, 2),
+            (254.6, 255),
+            (255.0, 255),
+        ] {
+            assert_eq!(round_to_u8(x), want, "{x}");
+        }
+        for k in 0..=255u8 {
+            assert_eq!(round_to_u8(k as f32 + 0.3), k);
+        }
     }
 
     #[test]
