@@ -657,7 +657,7 @@ pub(crate) fn measure<T: Sample>(
     // Sampling: the centroid of a pixelated disc depends on its sub-pixel phase ("pixel
     // locking"), and far more once clipping has flattened its top and sharpened its rim.
     let diameter = 2.0 * (area as f64 / std::f64::consts::PI).sqrt();
-    let locking = pixel_locking_sigma_px(diameter, saturated_px as f64 / area.max(1) as f64);
+    let locking = pixel_locking_sigma_px(diameter, saturated_px > 0);
     let cov = (Matrix2::new(vuu, vuv, vuv, vvv) + from_background) / (sw * sw)
         + Matrix2::identity() * (locking * locking);
     let moment_eccentricity = if mw > 0.0 {
@@ -708,24 +708,28 @@ pub(crate) fn measure<T: Sample>(
     })
 }
 
-/// Phase error of the intensity centroid per axis times the disc's diameter, px²: for an
-/// unsaturated disc, and its growth with the fraction of the blob's pixels that are clipped.
-/// Measured on noise-free frames of the paper's building rendered by `edge::sim` (blur σ 0.6 px,
-/// 300 random poses × 2 cameras, discs 2.5–7.5 px across, LED radiance 230–5000 grey levels,
-/// i.e. 1–20 × the clipping level): RMS × diameter 0.02–0.04 unsaturated, 0.07–0.13 at 5 ×,
-/// 0.12–0.16 at 10 ×, 0.17–0.24 at 20 × with 45–78 % of the pixels clipped. The localization
-/// benchmark (`tests/tests/localize_accuracy.rs`) checks the whole covariance against the
-/// errors of noisy frames: mean centroid NEES 1.85 for 2 dof (BENCHMARKS.md).
-pub const PIXEL_LOCKING_PX2: f64 = 0.04;
+/// Phase error of the intensity centroid per axis times the disc's diameter, px², for a disc
+/// with no clipped pixel and for one with some. Measured on noise-free frames of the paper's
+/// building rendered by `edge::sim` (blur σ 0.6 px, 300 random poses × 2 cameras, discs 2.5–7.5
+/// px across): RMS × diameter 0.02–0.04 unclipped, 0.07–0.13 with the LED 5 × the clipping
+/// level (the scenarios'), 0.12–0.16 at 10 ×, 0.17–0.24 at 20 × (brighter discs than the
+/// scenarios' are therefore underrated). The localization benchmark
+/// (`tests/tests/localize_accuracy.rs`) checks the whole covariance against the errors of noisy
+/// frames: mean centroid NEES 2.02 for 2 dof (BENCHMARKS.md).
+pub const PIXEL_LOCKING_PX2: f64 = 0.03;
 /// See [`PIXEL_LOCKING_PX2`].
-pub const PIXEL_LOCKING_SATURATED_PX2: f64 = 0.2;
+pub const PIXEL_LOCKING_CLIPPED_PX2: f64 = 0.10;
 
-/// The RMS phase error per axis of the intensity centroid of a disc `diameter_px` across with
-/// `saturated_fraction` of its pixels clipped: a systematic error (the same at the same
-/// sub-pixel position), carried in the covariance as if it were noise.
-pub fn pixel_locking_sigma_px(diameter_px: f64, saturated_fraction: f64) -> f64 {
-    (PIXEL_LOCKING_PX2 + PIXEL_LOCKING_SATURATED_PX2 * saturated_fraction.clamp(0.0, 1.0))
-        / diameter_px.max(1.0)
+/// The RMS phase error per axis of the intensity centroid of a disc `diameter_px` across,
+/// with or without clipped pixels: a systematic error (the same at the same sub-pixel
+/// position), carried in the covariance as if it were noise.
+pub fn pixel_locking_sigma_px(diameter_px: f64, clipped: bool) -> f64 {
+    let k = if clipped {
+        PIXEL_LOCKING_CLIPPED_PX2
+    } else {
+        PIXEL_LOCKING_PX2
+    };
+    k / diameter_px.max(1.0)
 }
 
 /// A background plane b(x, y) = θ₀ + θ₁x + θ₂y about a blob's centre, with the covariance of θ.
@@ -1008,7 +1012,13 @@ pub fn split_blob<T: Sample>(
         background,
         level,
     };
-    measure_components(frame, &comps, &ctx, config)
+    // Cut at half height, a small disc split from its neighbour keeps fewer pixels than the
+    // smallest blob of the full threshold.
+    let parts = BlobConfig {
+        min_area_px: (config.min_area_px / 2).max(1),
+        ..*config
+    };
+    measure_components(frame, &comps, &ctx, &parts)
 }
 
 /// The centroid covariance of an intensity-weighted centroid c = Σ xᵢwᵢ / Σ wᵢ when each wᵢ
@@ -1250,7 +1260,7 @@ mod tests {
         // σ = floor (noise-free frame); doubling σ would quadruple the covariance. The flat
         // background (no slope) centred on the blob adds nothing; the phase error of a 5 px,
         // unclipped blob does.
-        let locking = pixel_locking_sigma_px(b.equivalent_diameter_px(), 0.0);
+        let locking = pixel_locking_sigma_px(b.equivalent_diameter_px(), false);
         let expect = centroid_covariance(
             // The 3×3 box grown by the 2 px margin: offsets −3..=3.
             &(-3..=3)

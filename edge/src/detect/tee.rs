@@ -44,6 +44,10 @@ pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
 /// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
 /// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
 pub const A_FOOT_SLACK: f64 = 0.25;
+/// The same with a calibrated camera, whose metric check of the T on the beacon plane refuses
+/// what the image-space slack let through: a T near the image's edge seen from 5 m is sheared
+/// so far that A's foot lies 0.3 bar lengths beyond the bar's end.
+pub const A_FOOT_SLACK_WITH_CAMERA: f64 = 1.0;
 /// With a camera, each disc's equivalent diameter must be within this factor of the design's
 /// disc seen at its back-projected range (f·d/range, px): blur and a low threshold widen a
 /// small disc up to ×2 (3 px disc, blur σ 1.5 px), a split at half height narrows it.
@@ -102,6 +106,11 @@ pub fn group_tees(
     }
     let shapes = DesignShapes::new(registry);
     let camera = camera.filter(|c| c.camera_from_world.is_some());
+    let foot_slack = if camera.is_some() {
+        A_FOOT_SLACK_WITH_CAMERA
+    } else {
+        A_FOOT_SLACK
+    };
     let diam: Vec<f64> = blobs
         .iter()
         .map(BlobStats::equivalent_diameter_px)
@@ -154,7 +163,7 @@ pub fn group_tees(
                     }
                     // A's foot on the bar's line lies along the bar (a T, not an L).
                     let foot = (pa - px).dot(&dir) / bar_len;
-                    if !(-A_FOOT_SLACK..=1.0 + A_FOOT_SLACK).contains(&foot) {
+                    if !(-foot_slack..=1.0 + foot_slack).contains(&foot) {
                         continue;
                     }
                     // B is the bar end on the robot's left: negative image cross product.
