@@ -299,3 +299,124 @@ async fn garbage_on_every_key_changes_no_estimate() {
         );
     }
 }
+
+/// One run of the fleet service alone on its own session, fed by the test over Zenoh with
+/// odometry and the two cameras' observations of a robot driving straight at 0.3 m/s
+/// (exact projections plus seeded pixel noise, 30 Hz, host time); C2's observation of trigger
+/// `late` is held back and published `LATE_TRIGGERS` triggers (200 ms) later. Returns the
+/// robot's estimate after the last trigger.
+async fn fleet_fed_over_zenoh(late: Option<u64>) -> schemas::messages::RobotState {
+    use fleet::tracker::synthetic::observation;
+    use rand::SeedableRng;
+    use schemas::clock::{Clock, HostClock};
+    use schemas::messages::Odometry;
+    use std::sync::Arc;
+
+    const TRIGGERS: u64 = 30;
+    const PERIOD_NS: u64 = 33_333_333;
+    const LATE_TRIGGERS: u64 = 6;
+    const SPEED_MPS: f64 = 0.3;
+    let sc = test2_from(START, 1.0);
+    let cams: Vec<_> = ["C1", "C2"]
+        .iter()
+        .map(|n| sc.camera(n).unwrap().clone())
+        .collect();
+    let robot = &sc.robots[0];
+    let design = robot.beacon.clone();
+    let ep = free_endpoint();
+    let clock: Arc<dyn Clock> = Arc::new(HostClock);
+    let opts = fleet::transport::FleetOptions {
+        net: schemas::net::NetOptions::hub(ep.clone()),
+        tracker: fleet::tracker::TrackerConfig::default(),
+        cameras: cams.clone(),
+        robots: vec![(design.clone(), robot.wheel_base_m)],
+        clock: clock.clone(),
+        guidance: fleet::guide::GuideOptions::from_scenario(&sc).unwrap(),
+    };
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let fleet = tokio::spawn(fleet::transport::run(opts, async {
+        let _ = stop_rx.await;
+    }));
+    let session = client(&ep).await;
+    // Until the fleet answers, its subscribers may not be there yet.
+    wait_state(&session, &robot.id, Duration::from_secs(10), |_| true)
+        .await
+        .expect("the fleet answers");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let t0 = clock.now_ns() + 50_000_000;
+    let start = Instant::now();
+    let mut held = Vec::new();
+    for k in 0..TRIGGERS {
+        let stamp = t0 + k * PERIOD_NS;
+        tokio::time::sleep_until((start + Duration::from_nanos(50_000_000 + k * PERIOD_NS)).into())
+            .await;
+        let travelled = SPEED_MPS * (k * PERIOD_NS) as f64 * 1e-9;
+        let pose = [START[0] + travelled, START[1], START[2]];
+        let odo = Odometry {
+            robot: robot.id.clone(),
+            seq: k + 1,
+            stamp_ns: stamp,
+            left_m: travelled,
+            right_m: travelled,
+        };
+        session
+            .put(keys::odometry(&robot.id), schemas::encode(&odo).unwrap())
+            .await
+            .unwrap();
+        for cam in &cams {
+            let obs = observation(cam, stamp, &[(&design, pose)], 0.05, &mut rng);
+            assert_eq!(obs.beacons.len(), 1, "{} sees the robot", cam.name);
+            let bytes = schemas::encode(&obs).unwrap();
+            if Some(k) == late && cam.name == "C2" {
+                held.push(bytes);
+            } else {
+                session
+                    .put(keys::observations(&cam.name), bytes)
+                    .await
+                    .unwrap();
+            }
+        }
+        if late.is_some_and(|l| k == l + LATE_TRIGGERS) {
+            for bytes in held.drain(..) {
+                session.put(keys::observations("C2"), bytes).await.unwrap();
+            }
+        }
+    }
+    let last = t0 + (TRIGGERS - 1) * PERIOD_NS;
+    let state = wait_state(&session, &robot.id, Duration::from_secs(5), |s| {
+        s.estimate.as_ref().is_some_and(|e| e.stamp_ns >= last)
+            && s.last_vision_stamp_ns == Some(last)
+    })
+    .await
+    .expect("the fleet fused the last trigger");
+    session.close().await.unwrap();
+    let _ = stop_tx.send(());
+    fleet.await.unwrap().unwrap();
+    state
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_observation_200_ms_late_gives_the_on_time_estimate_within_a_millimetre() {
+    let _one = WORLD_LOCK.lock().await;
+    let on_time = fleet_fed_over_zenoh(None).await;
+    let late_state = fleet_fed_over_zenoh(Some(10)).await;
+    // The late observation was fused on its own, not dropped: one vision update more.
+    let vision = |s: &schemas::messages::RobotState| s.counters.get("vision").cloned().unwrap();
+    let (v_on_time, v_late) = (vision(&on_time), vision(&late_state));
+    println!("vision updates: on time {v_on_time:?}, late {v_late:?}");
+    assert_eq!(v_late.received, v_on_time.received + 1);
+    assert_eq!(v_late.dropped, 0);
+    let (on_time, late) = (on_time.estimate.unwrap(), late_state.estimate.unwrap());
+    let d = ((on_time.pose.x_m - late.pose.x_m).powi(2)
+        + (on_time.pose.y_m - late.pose.y_m).powi(2))
+    .sqrt();
+    println!(
+        "on time ({:.5}, {:.5}), C2 late by 200 ms at trigger 10 ({:.5}, {:.5}): {:.4} mm apart",
+        on_time.pose.x_m,
+        on_time.pose.y_m,
+        late.pose.x_m,
+        late.pose.y_m,
+        d * 1e3
+    );
+    assert!(d < 1e-3, "the late observation moved the estimate by {d} m");
+}
