@@ -21,7 +21,6 @@
 //! The pure steps [`odometry_step`] and [`vision_update`] are public for tests and tools.
 
 use std::collections::VecDeque;
-use std::f64::consts::PI;
 
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3};
 use schemas::messages::{LocalizationMode, Odometry, Pose2, PoseCov};
@@ -336,11 +335,8 @@ pub struct OdometryOutcome {
     pub replayed: usize,
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI { w + 2.0 * PI } else { w }
-}
+/// Wraps an angle to (−π, π] (the scenario's, re-exported where the filter's users look).
+pub use schemas::scenario::wrap_angle;
 
 fn check_covariance(m: &Matrix3<f64>, what: &'static str) -> Result<(), EkfError> {
     if !m.iter().all(|v| v.is_finite()) {
@@ -866,6 +862,7 @@ fn apply_vision(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     #[test]
     fn wraps_angles_into_half_open_interval() {

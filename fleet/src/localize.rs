@@ -428,12 +428,8 @@ fn ray_direction_jacobian(
     Ok((d, rt * lift * dn_dpix))
 }
 
-/// Wrap an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    use std::f64::consts::PI;
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI { w + 2.0 * PI } else { w }
-}
+/// Wrap an angle to (−π, π] (the scenario's, re-exported where localization's users look).
+pub use schemas::scenario::wrap_angle;
 
 #[cfg(test)]
 pub(crate) mod testkit {
