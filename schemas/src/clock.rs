@@ -6,9 +6,14 @@
 //!   pattern). Between two announcements it runs on from the last one at the announced time
 //!   scale, and it never runs backwards.
 //! - [`SimClockSource`]: what the simulator itself runs: sim time = start + wall elapsed × scale.
+//!
+//! Both sim clocks are a [`ScaledClock`] (the pure wall → sim map) read against the host's
+//! monotonic clock.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use crate::simclock::ScaledClock;
 
 /// A source of the current time in nanoseconds.
 pub trait Clock: Send + Sync + std::fmt::Debug {
@@ -33,49 +38,61 @@ impl Clock for HostClock {
     }
 }
 
+/// A time scale as [`ScaledClock`] takes it: not finite → 1 (real time), negative → 0 (paused).
+fn sanitized(time_scale: f64) -> f64 {
+    if time_scale.is_finite() {
+        time_scale.max(0.0)
+    } else {
+        1.0
+    }
+}
+
+/// The affine map of host time since `at` to sim time, starting at `sim_ns`.
+fn scaled_clock(sim_ns: u64, time_scale: f64) -> ScaledClock {
+    let scale = sanitized(time_scale);
+    ScaledClock::new(0, sim_ns, scale).unwrap_or_else(|_| ScaledClock::paused(sim_ns))
+}
+
+fn elapsed_ns(since: Instant) -> u64 {
+    u64::try_from(since.elapsed().as_nanos()).unwrap_or(u64::MAX)
+}
+
 /// The simulator's own clock: starts at `start_ns` and runs `time_scale` times faster than the
-/// host (0 = paused).
+/// host (0 = paused): a [`ScaledClock`] over the host time elapsed since its creation.
 #[derive(Debug)]
 pub struct SimClockSource {
-    start_ns: u64,
-    time_scale: f64,
+    clock: ScaledClock,
     origin: Instant,
 }
 
 impl SimClockSource {
     pub fn new(start_ns: u64, time_scale: f64) -> Self {
         SimClockSource {
-            start_ns,
-            time_scale: if time_scale.is_finite() {
-                time_scale.max(0.0)
-            } else {
-                1.0
-            },
+            clock: scaled_clock(start_ns, time_scale),
             origin: Instant::now(),
         }
     }
 
     pub fn time_scale(&self) -> f64 {
-        self.time_scale
+        self.clock.time_scale()
     }
 }
 
 impl Clock for SimClockSource {
     fn now_ns(&self) -> u64 {
-        let wall = self.origin.elapsed().as_nanos() as f64;
-        self.start_ns + (wall * self.time_scale) as u64
+        self.clock.sim_at(elapsed_ns(self.origin))
     }
 
     fn wall_duration(&self, ns: u64) -> Duration {
-        scaled(ns, self.time_scale)
+        scaled(ns, self.clock.time_scale())
     }
 }
 
 #[derive(Debug, Clone, Copy)]
 struct Anchor {
-    sim_ns: u64,
+    /// Sim time from the host time elapsed since `at`.
+    clock: ScaledClock,
     at: Instant,
-    time_scale: f64,
     last_read_ns: u64,
 }
 
@@ -92,18 +109,12 @@ impl SimTime {
 
     /// Take an announcement (`SimClock { stamp_ns, time_scale }`) received now.
     pub fn announce(&self, stamp_ns: u64, time_scale: f64) {
-        let scale = if time_scale.is_finite() {
-            time_scale.max(0.0)
-        } else {
-            1.0
-        };
         if let Ok(mut a) = self.anchor.lock() {
-            let last = a.map(|a| a.last_read_ns).unwrap_or(0);
+            let from = stamp_ns.max(a.map(|a| a.last_read_ns).unwrap_or(0));
             *a = Some(Anchor {
-                sim_ns: stamp_ns.max(last),
+                clock: scaled_clock(from, time_scale),
                 at: Instant::now(),
-                time_scale: scale,
-                last_read_ns: stamp_ns.max(last),
+                last_read_ns: from,
             });
         }
     }
@@ -122,8 +133,7 @@ impl Clock for SimTime {
         match guard.as_mut() {
             None => 0,
             Some(a) => {
-                let run = (a.at.elapsed().as_nanos() as f64 * a.time_scale) as u64;
-                let now = (a.sim_ns + run).max(a.last_read_ns);
+                let now = a.clock.sim_at(elapsed_ns(a.at)).max(a.last_read_ns);
                 a.last_read_ns = now;
                 now
             }
@@ -135,7 +145,7 @@ impl Clock for SimTime {
             .anchor
             .lock()
             .ok()
-            .and_then(|a| a.map(|a| a.time_scale))
+            .and_then(|a| a.map(|a| a.clock.time_scale()))
             .unwrap_or(1.0);
         scaled(ns, scale)
     }

@@ -35,6 +35,15 @@ impl ScaledClock {
         })
     }
 
+    /// A clock stopped at `sim_ns`.
+    pub fn paused(sim_ns: u64) -> Self {
+        ScaledClock {
+            wall_origin_ns: 0,
+            sim_origin_ns: sim_ns,
+            time_scale: 0.0,
+        }
+    }
+
     pub fn time_scale(&self) -> f64 {
         self.time_scale
     }
