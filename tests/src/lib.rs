@@ -23,12 +23,23 @@ pub fn free_endpoint() -> String {
 /// on a 2-core machine and blur the timing each of them measures.
 pub static WORLD_LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
-/// A Zenoh client of the system listening at `endpoint`.
+/// A Zenoh client of the system listening at `endpoint`. A client fails at once when nothing
+/// listens yet (a role spawned just before may still be opening its session): it retries for
+/// up to 10 s.
 pub async fn client(endpoint: &str) -> zenoh::Session {
-    NetOptions::client_of(vec![endpoint.to_string()])
-        .open()
-        .await
-        .unwrap()
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        match NetOptions::client_of(vec![endpoint.to_string()])
+            .open()
+            .await
+        {
+            Ok(session) => return session,
+            Err(e) if std::time::Instant::now() >= deadline => {
+                panic!("no Zenoh session at {endpoint} within 10 s: {e}")
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    }
 }
 
 /// The fleet's state of one robot, if it answers within a second.
