@@ -27,8 +27,23 @@ use crate::source::{DirSource, SimFrameRenderer, TruthSample, truth_at};
 
 /// Truth samples kept per robot (≥ 1 s at 200 Hz).
 const TRUTH_HISTORY: usize = 400;
-/// How long a simulated capture waits for every robot's truth to pass the trigger instant.
+/// How long a simulated capture waits, at most, for a robot's truth to be fresh enough
+/// ([`TRUTH_EXTRAPOLATE_NS`]).
 const TRUTH_WAIT: Duration = Duration::from_millis(200);
+/// A robot whose latest truth sample is at most this much older than the trigger (sim ns) is
+/// rendered at once, its pose carried along its arc at the sample's wheel speeds to the trigger
+/// instant, instead of waiting for the first sample after the trigger (which, at a 400 Hz
+/// physics rate, arrives up to 2.5 ms later plus the robot agent's own delay: measured, that
+/// wait was the largest part of the capture-to-observation latency: 3.7 ms at the median).
+/// The cost is the speed change over the gap, measured on the demo's simulated robot at its
+/// acceleration limit (0.5 m/s²) while turning and slipping (`tests/tests/truth_extrapolation.rs`):
+/// at most 4.8 µm for one 2.5 ms physics step, the usual gap, and 24 µm and 2.3e-4 rad at
+/// 7.5 ms, near this bound; the localization's own error is 0.15 mm. A sample older than this
+/// is waited for as before.
+pub const TRUTH_EXTRAPOLATE_NS: u64 = 8_000_000;
+/// The trigger is approached with the runtime's timer (1 ms resolution: it woke the capture
+/// 1 ms late on average) until this close, then with a precise thread sleep.
+const PRECISE_WAKE: Duration = Duration::from_millis(2);
 /// A robot whose truth stream is this far behind the trigger is gone (its agent stopped): it
 /// is neither waited for nor rendered.
 const TRUTH_STALE_NS: u64 = 500_000_000;
@@ -270,9 +285,14 @@ async fn serve(
         let stamp = k * period_ns;
         let now = clock.now_ns();
         if now < stamp {
-            tokio::select! {
-                _ = &mut shutdown => break,
-                _ = tokio::time::sleep(clock.wall_duration(stamp - now)) => {}
+            let left = clock.wall_duration(stamp - now);
+            if left > PRECISE_WAKE {
+                tokio::select! {
+                    _ = &mut shutdown => break,
+                    _ = tokio::time::sleep(left - PRECISE_WAKE) => {}
+                }
+            } else {
+                tokio::task::block_in_place(|| std::thread::sleep(left));
             }
             continue;
         }
@@ -347,8 +367,8 @@ async fn serve(
     Ok(())
 }
 
-/// Every known robot's truth at `stamp_ns`, waiting (bounded) until the robots' truth streams
-/// have passed it. `None` when shut down while waiting.
+/// Every known robot's truth at `stamp_ns`, waiting (bounded) only while a robot's latest truth
+/// is more than [`TRUTH_EXTRAPOLATE_NS`] older than it. `None` when shut down while waiting.
 async fn wait_for_truth(
     shared: &Arc<Mutex<Shared>>,
     stamp_ns: u64,
@@ -360,7 +380,8 @@ async fn wait_for_truth(
         let ready = shared.lock().ok().is_some_and(|sh| {
             sh.truth.values().all(|v| {
                 v.last().is_some_and(|l| {
-                    l.stamp_ns >= stamp_ns || l.stamp_ns + TRUTH_STALE_NS < stamp_ns
+                    l.stamp_ns + TRUTH_EXTRAPOLATE_NS >= stamp_ns
+                        || l.stamp_ns + TRUTH_STALE_NS < stamp_ns
                 })
             })
         });
