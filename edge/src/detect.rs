@@ -312,8 +312,10 @@ pub fn segment<T: Sample>(
                     let edge = b.touches_frame_edge || b.touches_window_edge;
                     let disc = config.is_disc(&b);
                     if !edge && (!disc || b.moment_eccentricity > SPLIT_TRY_ECCENTRICITY) {
-                        let parts = blobs::split_blob(frame, &b, w, background, &config.blobs);
-                        if parts.len() >= if disc { 2 } else { 1 } {
+                        let min_parts = if disc { 2 } else { 1 };
+                        let parts =
+                            blobs::split_blob(frame, &b, w, background, &config.blobs, min_parts);
+                        if parts.len() >= min_parts {
                             all.extend(parts);
                             continue;
                         }

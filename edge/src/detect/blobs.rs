@@ -539,19 +539,23 @@ pub(crate) fn measure<T: Sample>(
     let mut ring: Vec<(i64, i64, i64)> = Vec::with_capacity(
         ((bx1 - bx0 + by1 - by0 + 4 * RING_WIDTH_PX) * 2 * RING_WIDTH_PX) as usize,
     );
-    for k in 1..=RING_WIDTH_PX {
-        for u in bx0 - k..bx1 + k {
-            for v in [by0 - k, by1 + k - 1] {
-                if let Some(s) = frame.get(u, v) {
-                    ring.push((u, v, s as i64));
-                }
-            }
-        }
-        for v in by0 - k + 1..by1 + k - 1 {
-            for u in [bx0 - k, bx1 + k - 1] {
-                if let Some(s) = frame.get(u, v) {
-                    ring.push((u, v, s as i64));
-                }
+    let w = RING_WIDTH_PX;
+    let clip_u = |a: i64, b: i64| {
+        (
+            a.clamp(0, fw as i64) as usize,
+            b.clamp(0, fw as i64) as usize,
+        )
+    };
+    for v in (by0 - w).max(0)..(by1 + w).min(fh as i64) {
+        let row = frame.row(v as u32);
+        let spans = if v < by0 || v >= by1 {
+            [clip_u(bx0 - w, bx1 + w), (0, 0)]
+        } else {
+            [clip_u(bx0 - w, bx0), clip_u(bx1, bx1 + w)]
+        };
+        for (a, b) in spans {
+            for (u, sample) in row.iter().enumerate().take(b).skip(a) {
+                ring.push((u as i64, v, sample.value() as i64));
             }
         }
     }
@@ -581,7 +585,9 @@ pub(crate) fn measure<T: Sample>(
     let mut s_n = [0.0f64; 6];
     let mut s_w = [0.0f64; 3];
     let mut s_p = [0.0f64; 6];
-    let mut s_v = [0.0f64; 6];
+    // Each pixel's noise variance, with its coordinates, for the second pass (one pass with
+    // all 21 sums runs out of registers).
+    let mut noisy: Vec<(f64, f64, f64)> = Vec::with_capacity(((cx1 - cx0) * (cy1 - cy0)) as usize);
     let mut saturated_px = 0u32;
     for v in cy0..cy1 {
         let row = frame.row(v);
@@ -619,13 +625,17 @@ pub(crate) fn measure<T: Sample>(
             } else {
                 var0 + gain * (value as f64 - ctx.background.level).max(0.0)
             };
-            s_v[0] += var;
-            s_v[1] += var * x;
-            s_v[2] += var * y;
-            s_v[3] += var * xx;
-            s_v[4] += var * xy;
-            s_v[5] += var * yy;
+            noisy.push((x, y, var));
         }
+    }
+    let mut s_v = [0.0f64; 6];
+    for &(x, y, var) in &noisy {
+        s_v[0] += var;
+        s_v[1] += var * x;
+        s_v[2] += var * y;
+        s_v[3] += var * x * x;
+        s_v[4] += var * x * y;
+        s_v[5] += var * y * y;
     }
     let sw = s_w[0];
     if sw <= 0.0 {
@@ -715,7 +725,7 @@ pub(crate) fn measure<T: Sample>(
 /// level (the scenarios'), 0.12–0.16 at 10 ×, 0.17–0.24 at 20 × (brighter discs than the
 /// scenarios' are therefore underrated). The localization benchmark
 /// (`tests/tests/localize_accuracy.rs`) checks the whole covariance against the errors of noisy
-/// frames: mean centroid NEES 2.02 for 2 dof (BENCHMARKS.md).
+/// frames: mean centroid NEES 1.96 for 2 dof (BENCHMARKS.md).
 pub const PIXEL_LOCKING_PX2: f64 = 0.03;
 /// See [`PIXEL_LOCKING_PX2`].
 pub const PIXEL_LOCKING_CLIPPED_PX2: f64 = 0.10;
@@ -770,71 +780,88 @@ fn fit_background_plane(
     fallback_level: f64,
 ) -> BackgroundPlane {
     let var = noise_sigma * noise_sigma;
-    let values: Vec<i64> = ring.iter().map(|r| r.2).collect();
-    let Some(med) = (if values.iter().all(|&v| (0..=255).contains(&v)) {
-        histogram_median(&values)
-    } else {
-        median(&mut values.clone())
-    }) else {
+    let Some(med) = ring_median(ring) else {
         return BackgroundPlane {
             theta: nalgebra::Vector3::new(fallback_level, 0.0, 0.0),
             cov: nalgebra::Matrix3::from_diagonal_element(var),
         };
     };
-    let flat = |n: usize| BackgroundPlane {
-        theta: nalgebra::Vector3::new(med as f64, 0.0, 0.0),
-        cov: nalgebra::Matrix3::new(
-            std::f64::consts::FRAC_PI_2 * var / n.max(1) as f64,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        ),
+    let flat = |n: usize| {
+        let mut cov = nalgebra::Matrix3::zeros();
+        cov[(0, 0)] = std::f64::consts::FRAC_PI_2 * var / n.max(1) as f64;
+        BackgroundPlane {
+            theta: nalgebra::Vector3::new(med as f64, 0.0, 0.0),
+            cov,
+        }
     };
     let cut = RING_OUTLIER_SIGMAS * noise_sigma;
-    let mut keep: Vec<bool> = ring.iter().map(|r| (r.2 - med) as f64 <= cut).collect();
-    let mut fit = None;
+    // Samples in the blob's frame; the first pass keeps those not far above the median, the
+    // second those near the first plane.
+    let mut plane: Option<BackgroundPlane> = None;
+    let mut n = 0;
     for _ in 0..2 {
-        let mut ata = nalgebra::Matrix3::<f64>::zeros();
-        let mut atb = nalgebra::Vector3::<f64>::zeros();
-        let mut n = 0;
-        for (r, &k) in ring.iter().zip(&keep) {
-            if !k {
+        // Sums of the normal equations: [1, x, y]ᵀ[1, x, y] and [1, x, y]ᵀ·level.
+        let (mut s1, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut sv, mut sxv, mut syv) = (0.0, 0.0, 0.0);
+        for &(u, v, value) in ring {
+            let (x, y, z) = (u as f64 - own.x, v as f64 - own.y, value as f64);
+            let keep = match &plane {
+                None => z - med as f64 <= cut,
+                Some(p) => (z - p.level_at(x, y)).abs() <= cut,
+            };
+            if !keep {
                 continue;
             }
-            let phi = nalgebra::Vector3::new(1.0, r.0 as f64 - own.x, r.1 as f64 - own.y);
-            ata += phi * phi.transpose();
-            atb += phi * r.2 as f64;
-            n += 1;
+            s1 += 1.0;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            sxy += x * y;
+            syy += y * y;
+            sv += z;
+            sxv += x * z;
+            syv += y * z;
         }
+        n = s1 as usize;
         if n < MIN_RING_FOR_PLANE {
             return flat(n);
         }
+        let ata = nalgebra::Matrix3::new(s1, sx, sy, sx, sxx, sxy, sy, sxy, syy);
         let Some(inv) = ata.try_inverse() else {
             return flat(n);
         };
-        let plane = BackgroundPlane {
-            theta: inv * atb,
+        let fitted = BackgroundPlane {
+            theta: inv * nalgebra::Vector3::new(sv, sxv, syv),
             cov: inv * var,
         };
-        for (r, k) in ring.iter().zip(keep.iter_mut()) {
-            let res = r.2 as f64 - plane.level_at(r.0 as f64 - own.x, r.1 as f64 - own.y);
-            *k = res.abs() <= cut;
+        // A slope far from significant after the first pass stays so: flat, without the
+        // second pass (most discs, on a dark background).
+        if slope_chi2(&fitted) < SLOPE_CHI2 / 4.0 {
+            return flat(n);
         }
-        fit = Some((plane, n));
+        plane = Some(fitted);
     }
-    let Some((plane, n)) = fit else {
-        return flat(ring.len());
-    };
-    let slopes = nalgebra::Vector2::new(plane.theta.y, plane.theta.z);
-    let slope_cov = plane.cov.fixed_view::<2, 2>(1, 1).into_owned();
-    match slope_cov.try_inverse() {
-        Some(inv) if slopes.dot(&(inv * slopes)) >= SLOPE_CHI2 => plane,
+    match plane {
+        Some(p) if slope_chi2(&p) >= SLOPE_CHI2 => p,
         _ => flat(n),
+    }
+}
+
+/// χ² of a plane's two slopes against their covariance (0 if that is singular).
+fn slope_chi2(plane: &BackgroundPlane) -> f64 {
+    let slopes = nalgebra::Vector2::new(plane.theta.y, plane.theta.z);
+    let cov = plane.cov.fixed_view::<2, 2>(1, 1).into_owned();
+    cov.try_inverse()
+        .map_or(0.0, |inv| slopes.dot(&(inv * slopes)))
+}
+
+/// Median grey level of ring samples (by counting for 8-bit values).
+fn ring_median(ring: &[(i64, i64, i64)]) -> Option<i64> {
+    let mut values: Vec<i64> = ring.iter().map(|r| r.2).collect();
+    if values.iter().all(|v| (0..=255).contains(v)) {
+        histogram_median(&values)
+    } else {
+        median(&mut values)
     }
 }
 
@@ -990,21 +1017,23 @@ pub const SPLIT_LEVEL_FRACTION: f64 = 0.5;
 
 /// Threshold `blob`'s box again at [`SPLIT_LEVEL_FRACTION`] of its height and measure the parts
 /// (each knowing its neighbours, edges judged against `window`): several discs merged by blur,
-/// or one disc cut off the bright patch it stands on. Empty if that gives the blob back.
+/// or one disc cut off the bright patch it stands on. Empty if that gives the blob back or
+/// fewer than `min_parts` pieces (before they are measured).
 pub fn split_blob<T: Sample>(
     frame: &FrameView<'_, T>,
     blob: &BlobStats,
     window: &PixelWindow,
     background: Background,
     config: &BlobConfig,
+    min_parts: usize,
 ) -> Vec<BlobStats> {
     let level = blob.background + SPLIT_LEVEL_FRACTION * (blob.peak - blob.background);
     let level = level.floor().clamp(0.0, T::MAX as f64) as u32;
     let runs = threshold_runs(frame, &blob.bbox, level);
     let comps = components(&runs);
-    // One part that is the whole blob again: nothing to split. One smaller part: a disc
-    // standing on a bright patch, cut off the patch.
-    if comps.is_empty() || (comps.len() == 1 && area_of(&comps[0]) >= blob.area_px) {
+    // Fewer parts than asked for, or one part that is the whole blob again: nothing to split.
+    // One smaller part: a disc standing on a bright patch, cut off the patch.
+    if comps.len() < min_parts.max(1) || (comps.len() == 1 && area_of(&comps[0]) >= blob.area_px) {
         return Vec::new();
     }
     let ctx = MeasureContext {
