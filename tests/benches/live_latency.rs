@@ -1,9 +1,8 @@
 //! Capture-to-estimate latency of the live system on loopback (issue 6): the demo building with
 //! 4 cameras at 30 Hz and 3 robots, every role with its own Zenoh session, in real time; the
 //! fleet's own latency window (publish time − capture stamp) read from `lps/fleet/state`.
-//! Rendering the frames is part of the load on the machine, not of the latency (a capture is
-//! stamped when the trigger fires, before rendering; the latency counts from the stamp, so the
-//! render time is included: it is what a camera's readout would take).
+//! A capture is stamped at the trigger (mid-exposure), before it is rendered; the latency counts
+//! from the stamp, so the render time is included: it is the simulated camera's readout.
 //!
 //! `cargo bench -p lps-tests --bench live_latency` (about 30 s; `LPS_LATENCY_SECONDS` changes
 //! the measuring time).
