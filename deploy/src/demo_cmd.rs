@@ -10,12 +10,11 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use deploy::demo::{RunOptions, run};
 use deploy::report::write_picture;
-use schemas::scenario::Scenario;
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// The scenario to run.
-    #[arg(long, default_value = "deploy/scenarios/demo.toml")]
+    /// The scenario to run (default: the built-in demo when the file is not there).
+    #[arg(long, default_value = deploy::DEFAULT_SCENARIO)]
     pub scenario: PathBuf,
     /// Where to write report.json and trajectories.png.
     #[arg(long, default_value = "lps-demo-out")]
@@ -29,7 +28,7 @@ pub struct DemoArgs {
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
-    let mut scenario = Scenario::load(&args.scenario)?;
+    let mut scenario = deploy::load_scenario(&args.scenario)?;
     if let Some(x) = args.time_scale {
         if !(x.is_finite() && x > 0.0 && x <= 100.0) {
             bail!("--time-scale must be in (0, 100], not {x}");

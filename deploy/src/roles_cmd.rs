@@ -144,8 +144,8 @@ pub struct RobotArgs {
 
 #[derive(Debug, Args)]
 pub struct UpArgs {
-    /// The scenario to run.
-    #[arg(long, default_value = "deploy/scenarios/demo.toml")]
+    /// The scenario to run (default: the built-in demo when the file is not there).
+    #[arg(long, default_value = deploy::DEFAULT_SCENARIO)]
     pub scenario: PathBuf,
     /// Where the embedded system listens for outside Zenoh clients.
     #[arg(long, default_value = DEFAULT_LISTEN)]
@@ -159,7 +159,7 @@ pub struct UpArgs {
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
-    Ok(Scenario::load(path)?)
+    Ok(deploy::load_scenario(path)?)
 }
 
 async fn ctrl_c() {
