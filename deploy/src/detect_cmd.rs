@@ -25,6 +25,29 @@ pub enum MethodArg {
     Paper,
 }
 
+/// The camera sensor's noise, for the centroids' covariances.
+#[derive(Debug, Clone, Args)]
+pub struct SensorArgs {
+    /// The sensor's shot-noise gain, grey levels per photo-electron: a pixel w grey levels
+    /// above the background has noise variance σ² + gain·w. Measure it from a flat field
+    /// (variance against mean); 0 = uniform noise. Default: the simulated camera's 0.25.
+    #[arg(long, value_name = "GAIN")]
+    pub shot_noise_gain: Option<f64>,
+}
+
+impl SensorArgs {
+    /// `config` with the sensor's gain, if one was given.
+    pub fn apply(&self, mut config: DetectConfig) -> Result<DetectConfig> {
+        if let Some(g) = self.shot_noise_gain {
+            if !(g.is_finite() && g >= 0.0) {
+                bail!("--shot-noise-gain must be a finite number ≥ 0, not {g}");
+            }
+            config.blobs.shot_noise_gain = g;
+        }
+        Ok(config)
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct DetectArgs {
     /// The beacon registry (JSON).
@@ -39,6 +62,8 @@ pub struct DetectArgs {
     /// One JSON object per image, one per line.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    sensor: SensorArgs,
     /// Grey images (PNG or PGM, 8 or 16 bits).
     #[arg(required = true)]
     images: Vec<PathBuf>,
@@ -50,10 +75,10 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
         Some(p) => Some(Camera::load(p)?),
         None => None,
     };
-    let config = match args.method {
+    let config = args.sensor.apply(match args.method {
         MethodArg::Default => DetectConfig::default(),
         MethodArg::Paper => DetectConfig::paper(),
-    };
+    })?;
     let mut failed = 0;
     for path in &args.images {
         match detect_file(path, &registry, camera.as_ref(), &config) {

@@ -35,6 +35,8 @@ pub struct LocateArgs {
     /// Detection pipeline: `default` or the paper's (§3).
     #[arg(long, value_enum, default_value_t = DetectMethod::Default)]
     detect: DetectMethod,
+    #[command(flatten)]
+    pub sensor: crate::detect_cmd::SensorArgs,
     /// Print JSON instead of a human summary.
     #[arg(long)]
     json: bool,
@@ -75,10 +77,10 @@ pub fn run(args: LocateArgs) -> Result<ExitCode> {
         }
         loaded.push(view);
     }
-    let config = match args.detect {
+    let config = args.sensor.apply(match args.detect {
         DetectMethod::Default => DetectConfig::default(),
         DetectMethod::Paper => DetectConfig::paper(),
-    };
+    })?;
     let method = match args.method {
         FusionMethod::Default => Method::Default,
         FusionMethod::Paper => Method::Paper,

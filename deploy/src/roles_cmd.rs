@@ -121,6 +121,9 @@ pub struct EdgeArgs {
     /// A whole-frame scan every N frames, to find robots nobody predicted.
     #[arg(long, default_value_t = edge::agent::DEFAULT_FULL_SCAN_EVERY)]
     pub full_scan_every: u64,
+    /// The camera's noise (a simulated camera takes its scenario's sensor unless told).
+    #[command(flatten)]
+    pub sensor: crate::detect_cmd::SensorArgs,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -237,6 +240,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
             looping: args.r#loop,
         }
     };
+    let detect = args.sensor.apply(detect)?;
     let opts = edge::transport::EdgeOptions {
         camera,
         registry,

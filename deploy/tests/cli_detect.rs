@@ -281,3 +281,38 @@ fn a_bad_registry_is_named() {
         "{err}"
     );
 }
+
+#[test]
+fn the_sensor_gain_sets_the_centroid_uncertainty_and_a_bad_one_is_refused() {
+    let f = fixture();
+    let sigma_c = |gain: &str| {
+        let (ok, out, err) = lps(&[
+            "detect",
+            "--beacons",
+            s(&f.beacons),
+            "--camera",
+            s(&f.camera),
+            "--shot-noise-gain",
+            gain,
+            "--json",
+            s(&f.image),
+        ]);
+        assert!(ok, "{err}");
+        let line: Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
+        let b = &line["beacons"][0];
+        b["elements"]["C"]["sigma_px"].as_f64().unwrap()
+    };
+    // Shot noise on the discs' lit pixels makes their centroids less certain than uniform
+    // noise does.
+    let (uniform, shot) = (sigma_c("0"), sigma_c("1.0"));
+    assert!(shot > uniform, "gain 1: {shot} px, gain 0: {uniform} px");
+    let (ok, _, err) = lps(&[
+        "detect",
+        "--beacons",
+        s(&f.beacons),
+        "--shot-noise-gain=-1",
+        s(&f.image),
+    ]);
+    assert!(!ok);
+    assert!(err.contains("--shot-noise-gain"), "{err}");
+}
