@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 
 use image::{DynamicImage, GrayImage};
 use schemas::messages::Pose2;
-use schemas::scenario::wrap_angle;
 
 /// A captured 8-bit frame.
 #[derive(Debug, Clone)]
@@ -163,15 +162,10 @@ pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Op
             } else {
                 0.0
             };
-            let dyaw = wrap_angle(b.pose.yaw_rad - a.pose.yaw_rad);
             Some(TruthSample {
                 robot: a.robot.clone(),
                 stamp_ns,
-                pose: Pose2 {
-                    x_m: a.pose.x_m + f * (b.pose.x_m - a.pose.x_m),
-                    y_m: a.pose.y_m + f * (b.pose.y_m - a.pose.y_m),
-                    yaw_rad: wrap_angle(a.pose.yaw_rad + f * dyaw),
-                },
+                pose: a.pose.lerp(&b.pose, f),
                 v_left_mps: a.v_left_mps + f * (b.v_left_mps - a.v_left_mps),
                 v_right_mps: a.v_right_mps + f * (b.v_right_mps - a.v_right_mps),
             })
@@ -181,15 +175,10 @@ pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Op
             let dt = (stamp_ns - last.stamp_ns) as f64 * 1e-9;
             let v = 0.5 * (last.v_left_mps + last.v_right_mps);
             let w = (last.v_right_mps - last.v_left_mps) / wheel_base_m.max(1e-3);
-            let yaw = last.pose.yaw_rad + 0.5 * w * dt;
             Some(TruthSample {
                 robot: last.robot.clone(),
                 stamp_ns,
-                pose: Pose2 {
-                    x_m: last.pose.x_m + v * dt * yaw.cos(),
-                    y_m: last.pose.y_m + v * dt * yaw.sin(),
-                    yaw_rad: wrap_angle(last.pose.yaw_rad + w * dt),
-                },
+                pose: last.pose.along_arc(v * dt, w * dt),
                 v_left_mps: last.v_left_mps,
                 v_right_mps: last.v_right_mps,
             })

@@ -202,6 +202,33 @@ pub struct Pose2 {
 }
 
 impl Pose2 {
+    /// The pose a fraction `f` of the way from `self` to `other`, the heading turning the short
+    /// way round; yaw wrapped to (−π, π].
+    pub fn lerp(&self, other: &Pose2, f: f64) -> Pose2 {
+        let dyaw = crate::scenario::wrap_angle(other.yaw_rad - self.yaw_rad);
+        Pose2 {
+            x_m: self.x_m + f * (other.x_m - self.x_m),
+            y_m: self.y_m + f * (other.y_m - self.y_m),
+            yaw_rad: crate::scenario::wrap_angle(self.yaw_rad + f * dyaw),
+        }
+    }
+
+    /// Where a robot at `self` ends up after rolling `ds` metres forward while turning by
+    /// `dtheta` radians at constant rates: the exact arc (its chord at the mid heading).
+    pub fn along_arc(&self, ds: f64, dtheta: f64) -> Pose2 {
+        let half = dtheta / 2.0;
+        let chord = if half.abs() < 1e-9 {
+            ds
+        } else {
+            ds * half.sin() / half
+        };
+        Pose2 {
+            x_m: self.x_m + chord * (self.yaw_rad + half).cos(),
+            y_m: self.y_m + chord * (self.yaw_rad + half).sin(),
+            yaw_rad: crate::scenario::wrap_angle(self.yaw_rad + dtheta),
+        }
+    }
+
     /// Checks that the pose is finite and its yaw normalized to [−π, π].
     pub fn validate(&self) -> Check {
         finite("x_m", self.x_m)?;
@@ -993,6 +1020,29 @@ impl BeaconAdvert {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn poses_interpolate_the_short_way_round_and_move_along_exact_arcs() {
+        use std::f64::consts::FRAC_PI_2;
+        let p = |x_m, y_m, yaw_rad| Pose2 { x_m, y_m, yaw_rad };
+        // From just below +π to just above −π is 0.2 rad, not 2π − 0.2.
+        let m = p(0.0, 0.0, PI - 0.1).lerp(&p(2.0, 4.0, -PI + 0.1), 0.25);
+        assert!((m.x_m - 0.5).abs() < 1e-12 && (m.y_m - 1.0).abs() < 1e-12);
+        assert!((m.yaw_rad - (PI - 0.05)).abs() < 1e-12, "{m:?}");
+        // A quarter circle of radius 1 from the origin heading +x ends at (1, 1) heading +y.
+        let q = p(0.0, 0.0, 0.0).along_arc(FRAC_PI_2, FRAC_PI_2);
+        assert!(
+            (q.x_m - 1.0).abs() < 1e-12 && (q.y_m - 1.0).abs() < 1e-12,
+            "{q:?}"
+        );
+        assert!((q.yaw_rad - FRAC_PI_2).abs() < 1e-12);
+        // No turn: straight ahead.
+        let s = p(1.0, 2.0, FRAC_PI_2).along_arc(0.5, 0.0);
+        assert!(
+            (s.x_m - 1.0).abs() < 1e-12 && (s.y_m - 2.5).abs() < 1e-12,
+            "{s:?}"
+        );
+    }
 
     #[test]
     fn names_the_bad_field_with_its_path() {

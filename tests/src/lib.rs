@@ -106,17 +106,7 @@ impl TruthLog {
         }
         let (a, b) = (&v[i - 1], &v[i]);
         let f = (stamp_ns - a.stamp_ns) as f64 / (b.stamp_ns - a.stamp_ns) as f64;
-        let mut dyaw = b.pose.yaw_rad - a.pose.yaw_rad;
-        if dyaw > std::f64::consts::PI {
-            dyaw -= 2.0 * std::f64::consts::PI;
-        } else if dyaw < -std::f64::consts::PI {
-            dyaw += 2.0 * std::f64::consts::PI;
-        }
-        Some(Pose2 {
-            x_m: a.pose.x_m + f * (b.pose.x_m - a.pose.x_m),
-            y_m: a.pose.y_m + f * (b.pose.y_m - a.pose.y_m),
-            yaw_rad: a.pose.yaw_rad + f * dyaw,
-        })
+        Some(a.pose.lerp(&b.pose, f))
     }
 }
 

@@ -293,20 +293,7 @@ impl TruthBoard {
             if dt.abs() > MAX_TRUTH_AGE_S {
                 continue;
             }
-            let yaw = view.pose.yaw_rad;
-            let dtheta = view.omega_rad_s * dt;
-            let ds = view.v_mps * dt;
-            let half = dtheta / 2.0;
-            let chord = if half.abs() < 1e-9 {
-                ds
-            } else {
-                ds * half.sin() / half
-            };
-            let pose = Pose2 {
-                x_m: view.pose.x_m + chord * (yaw + half).cos(),
-                y_m: view.pose.y_m + chord * (yaw + half).sin(),
-                yaw_rad: schemas::scenario::wrap_angle(yaw + dtheta),
-            };
+            let pose = view.pose.along_arc(view.v_mps * dt, view.omega_rad_s * dt);
             out.push((id.clone(), RobotView { pose, ..view }));
         }
         Ok(out)
