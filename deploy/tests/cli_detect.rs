@@ -126,24 +126,34 @@ fn check_beacons(line: &Value, truth: &[(String, Point2<f64>)], tol: f64) {
     }
 }
 
-#[test]
-fn json_names_every_robot_with_its_four_elements() {
-    let f = fixture();
-    let (ok, out, err) = lps(&[
+/// `lps detect --json` of the fixture's image through its camera, with `extra` options: the
+/// JSON lines printed.
+fn detect_json(f: &Fixture, extra: &[&str]) -> Vec<Value> {
+    let mut args = vec![
         "detect",
         "--beacons",
         s(&f.beacons),
         "--camera",
         s(&f.camera),
         "--json",
-        s(&f.image),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    args.push(s(&f.image));
+    let (ok, out, err) = lps(&args);
     assert!(ok, "{err}");
-    let lines: Vec<&str> = out.lines().collect();
+    out.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn json_names_every_robot_with_its_four_elements() {
+    let f = fixture();
+    let lines = detect_json(&f, &[]);
     assert_eq!(lines.len(), 1);
-    let line: Value = serde_json::from_str(lines[0]).unwrap();
+    let line = &lines[0];
     assert_eq!(line["image"], s(&f.image));
-    check_beacons(&line, &f.truth, 0.15);
+    check_beacons(line, &f.truth, 0.15);
     assert!(line["blobs"].is_array());
 }
 
@@ -286,21 +296,10 @@ fn a_bad_registry_is_named() {
 fn the_sensor_gain_sets_the_centroid_uncertainty_and_a_bad_one_is_refused() {
     let f = fixture();
     let sigma_c = |gain: &str| {
-        let (ok, out, err) = lps(&[
-            "detect",
-            "--beacons",
-            s(&f.beacons),
-            "--camera",
-            s(&f.camera),
-            "--shot-noise-gain",
-            gain,
-            "--json",
-            s(&f.image),
-        ]);
-        assert!(ok, "{err}");
-        let line: Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
-        let b = &line["beacons"][0];
-        b["elements"]["C"]["sigma_px"].as_f64().unwrap()
+        let lines = detect_json(&f, &["--shot-noise-gain", gain]);
+        lines[0]["beacons"][0]["elements"]["C"]["sigma_px"]
+            .as_f64()
+            .unwrap()
     };
     // Shot noise on the discs' lit pixels makes their centroids less certain than uniform
     // noise does.

@@ -71,7 +71,11 @@ fn render_settings(s: &Scenario) -> RenderSettings {
 /// Whether camera `k` has all four discs at `pose` in view (range, walls, field of view,
 /// margin).
 fn in_view(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
-    beacon_discs(design, pose, 0.0, 0.0, 1.0).iter().all(|d| {
+    discs_in_view(s, k, &beacon_discs(design, pose, 0.0, 0.0, 1.0))
+}
+
+fn discs_in_view(s: &Scenario, k: usize, discs: &[edge::sim::Disc]) -> bool {
+    discs.iter().all(|d| {
         camera_sees(
             &s.cameras[k],
             &s.map,
@@ -85,8 +89,8 @@ fn in_view(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool 
 /// Whether camera `k` sees the T at `pose`: all four discs in view, and resolved (every two
 /// discs' images at least [`MIN_GAP_PX`] apart rim to rim).
 fn sees(s: &Scenario, k: usize, design: &BeaconDesign, pose: &Pose2) -> bool {
-    in_view(s, k, design, pose)
-        && resolves(&s.cameras[k], &beacon_discs(design, pose, 0.0, 0.0, 1.0))
+    let discs = beacon_discs(design, pose, 0.0, 0.0, 1.0);
+    discs_in_view(s, k, &discs) && resolves(&s.cameras[k], &discs)
 }
 
 /// Two discs whose images are closer than this, px, rim to rim (diameters from the range),

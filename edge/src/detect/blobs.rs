@@ -293,7 +293,7 @@ pub struct BlobStats {
 impl BlobStats {
     /// Diameter of the disc of the same area, px.
     pub fn equivalent_diameter_px(&self) -> f64 {
-        2.0 * (self.area_px as f64 / std::f64::consts::PI).sqrt()
+        equivalent_diameter_px(self.area_px)
     }
 
     /// Standard deviation of the centroid along its worst direction, px.
@@ -304,6 +304,11 @@ impl BlobStats {
         let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
         (tr / 2.0 + disc).max(0.0).sqrt()
     }
+}
+
+/// Diameter of the disc of `area_px` pixels, px.
+fn equivalent_diameter_px(area_px: u32) -> f64 {
+    2.0 * (area_px as f64 / std::f64::consts::PI).sqrt()
 }
 
 /// A blob whose bounding box is more than this many times the largest blob area is a streak
@@ -454,22 +459,8 @@ pub(crate) fn measure<T: Sample>(
     config: &BlobConfig,
     others: &[Point2<f64>],
 ) -> Option<BlobStats> {
-    let first = runs.first()?;
-    let (mut u0, mut u1, mut v0, mut v1) = (first.u0, first.u1, first.v, first.v + 1);
-    let mut area = 0u32;
-    for r in runs {
-        u0 = u0.min(r.u0);
-        u1 = u1.max(r.u1);
-        v0 = v0.min(r.v);
-        v1 = v1.max(r.v + 1);
-        area += r.u1 - r.u0;
-    }
-    let bbox = PixelWindow {
-        u_min_px: u0,
-        v_min_px: v0,
-        u_max_px: u1,
-        v_max_px: v1,
-    };
+    let (bbox, area) = extent(runs)?;
+    let (u0, v0, u1, v1) = (bbox.u_min_px, bbox.v_min_px, bbox.u_max_px, bbox.v_max_px);
     let (fw, fh) = (frame.width(), frame.height());
     let touches_frame_edge = u0 == 0 || v0 == 0 || u1 == fw || v1 == fh;
     let w = ctx.window;
@@ -666,8 +657,7 @@ pub(crate) fn measure<T: Sample>(
     let from_background = d * plane.cov * d.transpose();
     // Sampling: the centroid of a pixelated disc depends on its sub-pixel phase ("pixel
     // locking"), and far more once clipping has flattened its top and sharpened its rim.
-    let diameter = 2.0 * (area as f64 / std::f64::consts::PI).sqrt();
-    let locking = pixel_locking_sigma_px(diameter, saturated_px > 0);
+    let locking = pixel_locking_sigma_px(equivalent_diameter_px(area), saturated_px > 0);
     let cov = (Matrix2::new(vuu, vuv, vuv, vvv) + from_background) / (sw * sw)
         + Matrix2::identity() * (locking * locking);
     let moment_eccentricity = if mw > 0.0 {
@@ -877,18 +867,8 @@ pub(crate) fn measure_components<T: Sample>(
     let boxes: Vec<(u32, [u32; 4], Point2<f64>)> = comps
         .iter()
         .filter_map(|c| {
-            let first = c.first()?;
-            let mut b = [first.u0, first.v, first.u1, first.v + 1];
-            let mut area = 0;
-            for r in c {
-                b = [
-                    b[0].min(r.u0),
-                    b[1].min(r.v),
-                    b[2].max(r.u1),
-                    b[3].max(r.v + 1),
-                ];
-                area += r.u1 - r.u0;
-            }
+            let (e, area) = extent(c)?;
+            let b = [e.u_min_px, e.v_min_px, e.u_max_px, e.v_max_px];
             let centre = Point2::new(
                 (b[0] + b[2]) as f64 / 2.0 - 0.5,
                 (b[1] + b[3]) as f64 / 2.0 - 0.5,
@@ -966,10 +946,18 @@ pub fn extract_blobs_with<T: Sample>(
     let mut out = measure_components(frame, &comps, &ctx, config);
     // A component too large to be a disc (a lit window, a lamp's glare) may hold discs in
     // front of it: they stand out above it at half the component's height.
-    for c in comps.iter().filter(|c| area_of(c) > config.max_area_px) {
-        let (bbox, peak) = extent_and_peak(frame, c);
-        let half = background.level + SPLIT_LEVEL_FRACTION * (peak as f64 - background.level);
-        let half = half.floor().clamp(0.0, T::MAX as f64) as u32;
+    for c in &comps {
+        let Some((bbox, area)) = extent(c) else {
+            continue;
+        };
+        if area <= config.max_area_px {
+            continue;
+        }
+        let peak = c
+            .iter()
+            .flat_map(|r| &frame.row(r.v)[r.u0 as usize..r.u1 as usize])
+            .fold(0, |m, s| m.max(s.value()));
+        let half = half_height_level::<T>(background.level, peak as f64);
         if half <= level {
             continue;
         }
@@ -988,26 +976,28 @@ fn area_of(runs: &[Run]) -> u32 {
     runs.iter().map(|r| r.u1 - r.u0).sum()
 }
 
-/// The bounding box (half-open) of a component's runs and its brightest sample.
-fn extent_and_peak<T: Sample>(frame: &FrameView<'_, T>, runs: &[Run]) -> (PixelWindow, u32) {
+/// The bounding box (half-open) of a component's runs and its area, px; `None` for no runs.
+fn extent(runs: &[Run]) -> Option<(PixelWindow, u32)> {
+    let first = runs.first()?;
     let mut b = PixelWindow {
-        u_min_px: u32::MAX,
-        v_min_px: u32::MAX,
-        u_max_px: 0,
-        v_max_px: 0,
+        u_min_px: first.u0,
+        v_min_px: first.v,
+        u_max_px: first.u1,
+        v_max_px: first.v + 1,
     };
-    let mut peak = 0;
     for r in runs {
         b.u_min_px = b.u_min_px.min(r.u0);
         b.u_max_px = b.u_max_px.max(r.u1);
         b.v_min_px = b.v_min_px.min(r.v);
         b.v_max_px = b.v_max_px.max(r.v + 1);
-        let row = frame.row(r.v);
-        for s in &row[r.u0 as usize..r.u1 as usize] {
-            peak = peak.max(s.value());
-        }
     }
-    (b, peak)
+    Some((b, area_of(runs)))
+}
+
+/// The grey level [`SPLIT_LEVEL_FRACTION`] of the way from `background` to `peak`.
+fn half_height_level<T: Sample>(background: f64, peak: f64) -> u32 {
+    let level = background + SPLIT_LEVEL_FRACTION * (peak - background);
+    level.floor().clamp(0.0, T::MAX as f64) as u32
 }
 
 /// Fraction of the way from a blob's local background to its peak at which a blob that is not
@@ -1027,8 +1017,7 @@ pub fn split_blob<T: Sample>(
     config: &BlobConfig,
     min_parts: usize,
 ) -> Vec<BlobStats> {
-    let level = blob.background + SPLIT_LEVEL_FRACTION * (blob.peak - blob.background);
-    let level = level.floor().clamp(0.0, T::MAX as f64) as u32;
+    let level = half_height_level::<T>(blob.background, blob.peak);
     let runs = threshold_runs(frame, &blob.bbox, level);
     let comps = components(&runs);
     // Fewer parts than asked for, or one part that is the whole blob again: nothing to split.
