@@ -551,8 +551,6 @@ pub(crate) fn measure<T: Sample>(
         }
     }
     // The blob's own frame: coordinates about `own` (x, y).
-    // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
-    // tails of two close discs overlap; each keeps its side of the bisector).
     let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
     let noise_sigma = ctx.background.noise_sigma;
     let plane = fit_background_plane(&ring, own, noise_sigma, ctx.background.level);
@@ -561,6 +559,8 @@ pub(crate) fn measure<T: Sample>(
     // Intensity-weighted centroid on background-subtracted samples over the grown box.
     let (cx0, cy0) = (bx0.max(0) as u32, by0.max(0) as u32);
     let (cx1, cy1) = (bx1.min(fw as i64) as u32, by1.min(fh as i64) as u32);
+    // A pixel nearer to another blob's centre than to this one's belongs to that blob (the
+    // tails of two close discs overlap; each keeps its side of the bisector).
     let mine = |u: usize, v: u32| {
         let p = Point2::new(u as f64, v as f64);
         let d = (p - own).norm_squared();
@@ -569,10 +569,10 @@ pub(crate) fn measure<T: Sample>(
     let saturated = config.saturation.unwrap_or(T::MAX).min(T::MAX);
     let var0 = noise_sigma * noise_sigma;
     let gain = config.shot_noise_gain.max(0.0);
-    // One pass of sums in coordinates about `own`, from which the centroid, its covariance
-    // and the second moments follow exactly: S = [n, Σx, Σy, Σx², Σxy, Σy²] unweighted,
-    // W = the same weighted by w, P = weighted by max(w, 0), V = weighted by each pixel's
-    // noise variance.
+    // Sums in coordinates about `own`, from which the centroid, its covariance and the second
+    // moments follow exactly: S = [n, Σx, Σy, Σx², Σxy, Σy²] unweighted, W = the same weighted
+    // by w, P = weighted by max(w, 0) (first pass), V = weighted by each pixel's noise
+    // variance (second pass).
     let mut s_n = [0.0f64; 6];
     let mut s_w = [0.0f64; 3];
     let mut s_p = [0.0f64; 6];
