@@ -454,7 +454,7 @@ pub fn write_picture(
             if !map
                 .free_space
                 .iter()
-                .any(|r| schemas::scenario::point_in_polygon(&p, &r.polygon))
+                .any(|r| schemas::geometry::point_in_polygon(&p, &r.polygon))
             {
                 continue;
             }

@@ -17,8 +17,8 @@ use clap::{Args, Subcommand};
 use edge::sim::{RobotView, SimWorld};
 use image::{Rgb, RgbImage};
 use nalgebra::{Point2, Point3, Vector3};
-use schemas::messages::Pose2;
-use schemas::scenario::{Scenario, camera_sees, wrap_angle};
+use schemas::geometry::{Pose2, wrap_angle};
+use schemas::scenario::{Scenario, camera_sees};
 
 /// A beacon's centre must project this far inside the image to count as seen: the T's arms
 /// (10 cm at ≥ 2.5 m with f ≈ 750 px) reach ~30 px from its centre C.
@@ -229,11 +229,11 @@ fn coverage(args: CoverageArgs) -> Result<ExitCode> {
             let in_obstacle = map
                 .obstacles
                 .iter()
-                .any(|o| schemas::scenario::point_in_polygon(&p, &o.region.polygon));
+                .any(|o| schemas::geometry::point_in_polygon(&p, &o.region.polygon));
             let free = map
                 .free_space
                 .iter()
-                .any(|r| schemas::scenario::point_in_polygon(&p, &r.polygon));
+                .any(|r| schemas::geometry::point_in_polygon(&p, &r.polygon));
             if !free {
                 continue;
             }

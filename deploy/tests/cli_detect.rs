@@ -9,7 +9,7 @@ use edge::sim::{RenderSettings, SimCamera, beacon_discs};
 use nalgebra::{Point2, Point3, Vector3};
 use schemas::beacon::{BeaconRegistry, t_design};
 use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 use serde_json::Value;
 
 fn lps(args: &[&str]) -> (bool, String, String) {

@@ -24,7 +24,7 @@ use std::path::Path;
 use criterion::{Criterion, criterion_group};
 use edge::sim::render::quantise;
 use edge::sim::{RobotView, SimWorld};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 use schemas::scenario::Scenario;
 
 fn demo() -> Scenario {

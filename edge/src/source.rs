@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use image::{DynamicImage, GrayImage};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 
 /// A captured 8-bit frame.
 #[derive(Debug, Clone)]

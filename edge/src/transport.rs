@@ -163,13 +163,13 @@ async fn serve(
             keys::all_beacons(),
             "beacons",
             &intake,
-            move |key, a: BeaconAdvert| match BeaconDesign::from_advert(&a) {
+            move |key, a: BeaconAdvert| match a.to_design() {
                 Ok(d) => {
                     if let Ok(mut sh) = shared.lock() {
                         sh.designs.push(d);
                     }
                 }
-                Err(why) => counters.refuse("beacons", key, &why),
+                Err(why) => counters.refuse("beacons", key, &why.to_string()),
             },
         )
         .await?
@@ -245,7 +245,7 @@ async fn serve(
                 if let Ok(sample) = reply.result()
                     && let Ok(a) =
                         schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes())
-                    && let Ok(d) = BeaconDesign::from_advert(&a)
+                    && let Ok(d) = a.to_design()
                     && let Ok(mut sh) = shared.lock()
                 {
                     sh.designs.push(d);

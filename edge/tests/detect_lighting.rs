@@ -9,7 +9,7 @@ use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
 use nalgebra::{Point3, Vector3};
 use schemas::beacon::{BeaconRegistry, t_design};
 use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 
 fn registry() -> BeaconRegistry {
     BeaconRegistry {

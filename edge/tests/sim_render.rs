@@ -10,7 +10,7 @@ use edge::sim::{
 use nalgebra::{IsometryMatrix3, Point2, Point3, Rotation3, Translation3, Vector3};
 use schemas::beacon::t_design;
 use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 use schemas::target::Pattern;
 
 /// An XC-ST70CE-like camera (768×576, 8.5 mm lens on 8.6 × 8.3 µm cells) with a moderate

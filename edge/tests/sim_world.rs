@@ -7,7 +7,8 @@ use std::path::Path;
 use edge::sim::{RobotView, SimWorld};
 use image::GrayImage;
 use nalgebra::Point3;
-use schemas::messages::{Pose2, SimTruth};
+use schemas::geometry::Pose2;
+use schemas::messages::SimTruth;
 use schemas::scenario::Scenario;
 
 fn paper(name: &str) -> Scenario {

@@ -23,7 +23,8 @@
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3};
-use schemas::messages::{LocalizationMode, Odometry, Pose2, PoseCov};
+use schemas::geometry::{Pose2, wrap_angle};
+use schemas::messages::{LocalizationMode, Odometry, PoseCov};
 
 /// Mahalanobis gate for a 3-dof pose innovation: the 99.9 % quantile of χ²(3), from
 /// `scipy.stats.chi2.ppf(0.999, 3)`. A correct measurement is rejected once in a thousand.
@@ -334,9 +335,6 @@ pub struct OdometryOutcome {
     /// Events re-applied after it because it arrived late.
     pub replayed: usize,
 }
-
-/// Wraps an angle to (−π, π] (the scenario's, re-exported where the filter's users look).
-pub use schemas::scenario::wrap_angle;
 
 fn check_covariance(m: &Matrix3<f64>, what: &'static str) -> Result<(), EkfError> {
     if !m.iter().all(|v| v.is_finite()) {

@@ -25,7 +25,8 @@
 use nalgebra::{Matrix2, Matrix3, Point2, Point3};
 use schemas::beacon::{BeaconDesign, Element};
 use schemas::camera::{Camera, CameraError};
-use schemas::messages::{BeaconObservation, Pose2, PoseCov};
+use schemas::geometry::{Pose2, wrap_angle};
+use schemas::messages::{BeaconObservation, PoseCov};
 
 mod paper;
 mod plane;
@@ -427,9 +428,6 @@ fn ray_direction_jacobian(
     let lift = nalgebra::Matrix3x2::new(1.0, 0.0, 0.0, 1.0, 0.0, 0.0);
     Ok((d, rt * lift * dn_dpix))
 }
-
-/// Wrap an angle to (−π, π] (the scenario's, re-exported where localization's users look).
-pub use schemas::scenario::wrap_angle;
 
 #[cfg(test)]
 pub(crate) mod testkit {

@@ -28,6 +28,7 @@ use std::f64::consts::PI;
 use std::fmt;
 
 use nalgebra::{Point2, Vector3};
+use schemas::geometry::wrap_angle;
 use schemas::messages::Mission;
 
 pub use guide::{Guidance, GuidanceConfig, GuidanceOutput};
@@ -40,12 +41,6 @@ pub use traffic::{TrafficRobot, WaitFor, must_wait};
 /// Most waypoints the planner adds to pull spline sections off obstacles before it gives up
 /// (each halves a section; a handful per corner is typical).
 pub const MAX_SPLINE_REFINEMENTS: usize = 64;
-
-/// Wraps an angle to (−π, π].
-pub(crate) fn wrap(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w <= -PI { w + 2.0 * PI } else { w }
-}
 
 /// Why a mission (or a point of it) was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -258,7 +253,7 @@ pub fn plan_path(
         let d = raw[kept[1.min(kept.len() - 1)]] - p0;
         d.y.atan2(d.x)
     };
-    let start_heading = if wrap(start.z - first_dir).abs() <= 0.5 * PI {
+    let start_heading = if wrap_angle(start.z - first_dir).abs() <= 0.5 * PI {
         start.z
     } else {
         first_dir

@@ -423,13 +423,10 @@ async fn send_setpoint(
 }
 
 fn add_robot(tracker: &mut Tracker, a: BeaconAdvert) {
-    let design = match BeaconDesign::from_advert(&a) {
+    let design = match a.to_design() {
         Ok(d) => d,
-        Err(reason) => {
-            tracing::warn!(
-                "robot {} advertises a beacon that is not a valid T: {reason}",
-                a.robot
-            );
+        Err(e) => {
+            tracing::warn!("{e}");
             return;
         }
     };

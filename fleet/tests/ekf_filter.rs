@@ -8,12 +8,13 @@ use std::f64::consts::PI;
 
 use fleet::ekf::{
     EkfConfig, EkfError, OdometryReading, OdometryStatus, PoseEstimate, RobotEkf, VisionPose,
-    VisionStatus, wrap_angle,
+    VisionStatus,
 };
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use schemas::geometry::wrap_angle;
 use schemas::messages::LocalizationMode;
 
 const WHEEL_BASE_M: f64 = 0.3;

@@ -4,13 +4,14 @@
 //! Gaussian noise of the stated σ, so this tests the fusion alone (no image, no detector).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use fleet::localize::{BeaconView, Centroid, Method, locate, wrap_angle};
+use fleet::localize::{BeaconView, Centroid, Method, locate};
 use nalgebra::{Point2, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use schemas::beacon::{BeaconDesign, t_design};
 use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::geometry::wrap_angle;
 
 /// Cameras C1–C3 of the paper's §6 (positions), 768×576, ≈ 740 px focal length, aimed at the
 /// middle of the room.

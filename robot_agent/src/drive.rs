@@ -5,7 +5,7 @@
 //! Units: wheel speeds m/s at the wheel rim, distances metres (cumulative since start), times ns
 //! on the agent's clock.
 
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 
 /// Errors a drive reports.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -17,12 +17,12 @@
 //! Frames and units: world frame of DESIGN.md (metres, yaw from +X counter-clockwise in
 //! (−π, π]); speeds m/s; time `u64` ns of sim time.
 
-use nalgebra::Vector2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use schemas::messages::{Odometry, Pose2, SimTruth};
-use schemas::scenario::{OdometryErrorModel, RobotSpec, wrap_angle};
+use schemas::geometry::Pose2;
+use schemas::messages::{Odometry, SimTruth};
+use schemas::scenario::{OdometryErrorModel, RobotSpec};
 
 /// The slowest physics rate accepted (issue 4: the robot integrates at ≥ 200 Hz).
 pub const MIN_PHYSICS_RATE_HZ: f64 = 200.0;
@@ -200,7 +200,9 @@ impl SimRobot {
             self.travel_m[side] += self.ground_mps[side] * dt;
         }
         let [vl, vr] = self.ground_mps;
-        self.pose = arc_step(&self.pose, vl * dt, vr * dt, self.true_base_m);
+        self.pose = self
+            .pose
+            .after_wheel_travel(vl * dt, vr * dt, self.true_base_m);
     }
 
     /// The encoders' cumulative distances (left, right), metres: whole ticks of the true
@@ -262,51 +264,4 @@ pub fn robots_from_scenario(
             SimRobot::new(spec, scenario.sim.physics_rate_hz, 0, seed)
         })
         .collect()
-}
-
-/// Move a differential-drive pose by wheel travels `dl`, `dr` (metres) with wheel base `b`,
-/// along the exact arc (eq. 38–39 integrated at constant speeds over the step).
-pub fn arc_step(pose: &Pose2, dl: f64, dr: f64, base_m: f64) -> Pose2 {
-    let ds = (dl + dr) / 2.0;
-    let dtheta = (dr - dl) / base_m;
-    // Chord of the arc: length ds·sinc(dθ/2), direction θ + dθ/2.
-    let half = dtheta / 2.0;
-    let chord = if half.abs() < 1e-9 {
-        ds * (1.0 - half * half / 6.0)
-    } else {
-        ds * half.sin() / half
-    };
-    let heading = pose.yaw_rad + half;
-    let d = Vector2::new(heading.cos(), heading.sin()) * chord;
-    Pose2 {
-        x_m: pose.x_m + d.x,
-        y_m: pose.y_m + d.y,
-        yaw_rad: wrap_angle(pose.yaw_rad + dtheta),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
-    use super::*;
-
-    #[test]
-    fn arc_step_of_a_quarter_turn_lands_on_the_circle() {
-        // Turning on a circle of radius 1 m: dl, dr for a quarter circle with b = 0.5.
-        let b = 0.5;
-        let quarter = std::f64::consts::FRAC_PI_2;
-        let (dl, dr) = ((1.0 - b / 2.0) * quarter, (1.0 + b / 2.0) * quarter);
-        let p = arc_step(
-            &Pose2 {
-                x_m: 0.0,
-                y_m: 0.0,
-                yaw_rad: 0.0,
-            },
-            dl,
-            dr,
-            b,
-        );
-        assert!((p.x_m - 1.0).abs() < 1e-12 && (p.y_m - 1.0).abs() < 1e-12);
-        assert!((p.yaw_rad - quarter).abs() < 1e-12);
-    }
 }

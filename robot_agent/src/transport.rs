@@ -13,7 +13,7 @@ use schemas::beacon::BeaconDesign;
 use schemas::clock::Clock;
 use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
 use schemas::keys::{self, Role};
-use schemas::messages::{Odometry, Setpoint, SimTruth};
+use schemas::messages::{BeaconAdvert, Odometry, Setpoint, SimTruth};
 use schemas::net::{Intake, NetError, NetOptions};
 use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
@@ -128,12 +128,11 @@ async fn serve(
     };
 
     let advert_json =
-        schemas::codec::encode_json(&beacon.to_advert(Some(wheel_base_m))).map_err(|e| {
-            RobotError::Setup {
+        schemas::codec::encode_json(&BeaconAdvert::from_design(&beacon, Some(wheel_base_m)))
+            .map_err(|e| RobotError::Setup {
                 id: id.clone(),
                 reason: e.to_string(),
-            }
-        })?;
+            })?;
     let _beacon_q = {
         let (key, payload) = (keys::beacon(&id), advert_json.clone());
         session

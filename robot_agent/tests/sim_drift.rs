@@ -2,9 +2,9 @@
 //! and wheel base errors give the predicted systematic drift, slip the predicted random one.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use robot_agent::sim::{SimRobot, SimRobotError, arc_step};
+use robot_agent::sim::{SimRobot, SimRobotError};
 use schemas::beacon::t_design;
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 use schemas::scenario::{OdometryErrorModel, RobotSpec};
 
 const S: u64 = 1_000_000_000;
@@ -36,7 +36,7 @@ fn dead_reckon(robot: &mut SimRobot, until_ns: u64, period_ns: u64, base_m: f64)
         t += period_ns;
         robot.advance_to(t);
         let (l, r) = robot.read_encoders();
-        pose = arc_step(&pose, l - l0, r - r0, base_m);
+        pose = pose.after_wheel_travel(l - l0, r - r0, base_m);
         (l0, r0) = (l, r);
     }
     pose

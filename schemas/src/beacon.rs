@@ -224,33 +224,6 @@ impl BeaconDesign {
     }
 }
 
-impl BeaconDesign {
-    /// The advert a robot puts on `lps/robots/{id}/beacon`, with its wheel base.
-    pub fn to_advert(&self, wheel_base_m: Option<f64>) -> crate::messages::BeaconAdvert {
-        let p = |e: Element| {
-            let v = self.element(e);
-            [v.x, v.y, v.z]
-        };
-        crate::messages::BeaconAdvert {
-            robot: self.robot.clone(),
-            element_diameter: self.element_diameter_m,
-            elements: crate::messages::BeaconElements::from_array(Element::ALL.map(p)),
-            wheel_base_m,
-        }
-    }
-
-    /// The design an advert describes, refused (with the reason) unless it is a real T.
-    pub fn from_advert(a: &crate::messages::BeaconAdvert) -> Result<BeaconDesign, String> {
-        let design = BeaconDesign {
-            robot: a.robot.clone(),
-            element_diameter_m: a.element_diameter,
-            elements: a.elements.to_array().map(|p| Point3::new(p[0], p[1], p[2])),
-        };
-        design.validate()?;
-        Ok(design)
-    }
-}
-
 /// The beacon registry: every robot's design.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct BeaconRegistry {

@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use schemas::codec::{DecodeError, WireMessage};
+use schemas::geometry::Pose2;
 use schemas::messages::*;
 use schemas::{decode, encode};
 
@@ -432,7 +433,7 @@ fn rejects_a_nan_or_infinite_pose() {
                 source,
             }) => {
                 assert_eq!(source.field, "pose.x_m");
-                assert!(matches!(source.problem, Problem::NotFinite(_)));
+                assert!(matches!(source.reason, InvalidReason::NotFinite(_)));
             }
             other => panic!("expected Invalid, got {other:?}"),
         }
@@ -464,7 +465,7 @@ fn rejects_an_id_that_is_not_a_key_chunk() {
         match decode::<Odometry>(&bytes) {
             Err(DecodeError::Invalid { source, .. }) => {
                 assert_eq!(source.field, "robot");
-                assert!(matches!(source.problem, Problem::BadId(_)));
+                assert!(matches!(source.reason, InvalidReason::BadId(_)));
             }
             other => panic!("{bad:?}: expected Invalid, got {other:?}"),
         }
@@ -743,7 +744,7 @@ fn robot_state_json_reads_as_documented() {
 
 #[test]
 fn beacon_advert_json_is_a_registry_entry() {
-    let json = br#"{ "robot": "r1", "element_diameter": 0.02,
+    let json = br#"{ "robot": "r1", "element_diameter_m": 0.02,
         "elements": { "A": [0.10, 0.0, 0.30], "B": [0.0, 0.06, 0.30], "C": [0.0, 0.0, 0.30], "D": [0.0, -0.06, 0.30] } }"#;
     let advert: BeaconAdvert = decode_json(json).unwrap();
     assert_eq!(advert.elements.a, [0.10, 0.0, 0.30]);
@@ -751,13 +752,23 @@ fn beacon_advert_json_is_a_registry_entry() {
     let back = encode_json(&advert).unwrap();
     let v: serde_json::Value = serde_json::from_slice(&back).unwrap();
     assert_eq!(v["elements"]["B"][1], 0.06);
+    assert_eq!(v["element_diameter_m"], 0.02);
+    assert!(v.get("element_diameter").is_none());
     assert!(decode_json::<BeaconAdvert>(&back).is_ok());
-    let bad = br#"{ "robot": "r1", "element_diameter": 0,
+    let bad = br#"{ "robot": "r1", "element_diameter_m": 0,
         "elements": { "A": [0.1, 0, 0.3], "B": [0, 0.06, 0.3], "C": [0, 0, 0.3], "D": [0, -0.06, 0.3] } }"#;
     assert!(matches!(
         decode_json::<BeaconAdvert>(bad),
         Err(DecodeError::Invalid { .. })
     ));
+}
+
+#[test]
+fn beacon_advert_of_the_older_key_still_decodes() {
+    let json = br#"{ "robot": "r1", "element_diameter": 0.02,
+        "elements": { "A": [0.10, 0.0, 0.30], "B": [0.0, 0.06, 0.30], "C": [0.0, 0.0, 0.30], "D": [0.0, -0.06, 0.30] } }"#;
+    let advert: BeaconAdvert = decode_json(json).unwrap();
+    assert_eq!(advert.element_diameter_m, 0.02);
 }
 
 #[test]

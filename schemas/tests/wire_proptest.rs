@@ -9,6 +9,7 @@ use proptest::collection::{btree_map, vec};
 use proptest::option;
 use proptest::prelude::*;
 use schemas::codec::{JsonMessage, WireMessage, decode_json, encode_json};
+use schemas::geometry::Pose2;
 use schemas::messages::*;
 use schemas::{decode, encode};
 
@@ -360,12 +361,14 @@ fn beacon_advert() -> impl Strategy<Value = BeaconAdvert> {
         [p(), p(), p(), p()],
         proptest::option::of(0.05..2.0f64),
     )
-        .prop_map(|(robot, element_diameter, e, wheel_base_m)| BeaconAdvert {
-            robot,
-            element_diameter,
-            elements: BeaconElements::from_array(e),
-            wheel_base_m,
-        })
+        .prop_map(
+            |(robot, element_diameter_m, e, wheel_base_m)| BeaconAdvert {
+                robot,
+                element_diameter_m,
+                elements: BeaconElements::from_array(e),
+                wheel_base_m,
+            },
+        )
 }
 
 fn round_trips<T: WireMessage + PartialEq + std::fmt::Debug>(msg: &T) -> Result<(), TestCaseError> {

@@ -7,8 +7,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use schemas::codec::decode_json;
+use schemas::geometry::Pose2;
 use schemas::keys;
-use schemas::messages::{Pose2, RobotState, SimTruth};
+use schemas::messages::{RobotState, SimTruth};
 use schemas::net::NetOptions;
 
 /// A free TCP endpoint on loopback (bind port 0, read it, let it go).

@@ -15,8 +15,8 @@ use edge::sim::{RenderSettings, SimCamera, beacon_discs, target_discs};
 use fleet::localize::{BeaconView, Centroid, Method, locate};
 use nalgebra::{IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Translation3, Vector3};
 use schemas::camera::Camera;
-use schemas::messages::Pose2;
-use schemas::scenario::{Scenario, camera_sees, point_in_polygon};
+use schemas::geometry::{Pose2, point_in_polygon};
+use schemas::scenario::{Scenario, camera_sees};
 use schemas::target::Pattern;
 
 const SCENARIO: &str = concat!(

@@ -7,8 +7,9 @@ use std::time::{Duration, Instant};
 
 use deploy::world::World;
 use lps_tests::{TruthLog, WORLD_LOCK, client, free_endpoint, robot_state, scenario};
+use schemas::geometry::Pose2;
 use schemas::keys;
-use schemas::messages::{LocalizationMode, Pose2, Setpoint};
+use schemas::messages::{LocalizationMode, Setpoint};
 use schemas::scenario::Scenario;
 
 /// A start pose seen by both C1 and C2 (checked with `lps sim render` + `lps detect`).

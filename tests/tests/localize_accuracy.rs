@@ -11,13 +11,13 @@
 
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
 use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
-use fleet::localize::{BeaconView, Centroid, Method, RobotPose, locate, wrap_angle};
+use fleet::localize::{BeaconView, Centroid, Method, RobotPose, locate};
 use std::path::Path;
 
 use nalgebra::{Point2, Point3, Vector3};
 use schemas::beacon::BeaconDesign;
-use schemas::messages::Pose2;
-use schemas::scenario::{Scenario, camera_sees, point_in_polygon};
+use schemas::geometry::{Pose2, point_in_polygon, wrap_angle};
+use schemas::scenario::{Scenario, camera_sees};
 
 /// The paper's building, cameras, robot and lighting (issue 4's scenario of §6 test 2).
 const SCENARIO: &str = concat!(

@@ -55,7 +55,7 @@ fn a_truth_sample_carried_to_the_trigger_is_within_microns_of_the_simulated_robo
             let e = (carried.pose.x_m - later.pose.x_m).hypot(carried.pose.y_m - later.pose.y_m);
             *w = w.max(e);
             if gap == max_gap_steps {
-                let dyaw = schemas::scenario::wrap_angle(carried.pose.yaw_rad - later.pose.yaw_rad);
+                let dyaw = schemas::geometry::wrap_angle(carried.pose.yaw_rad - later.pose.yaw_rad);
                 worst_yaw = worst_yaw.max(dyaw.abs());
             }
         }

@@ -55,7 +55,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use schemas::beacon::BeaconDesign;
 use schemas::camera::{Camera, CameraError};
-use schemas::messages::Pose2;
+use schemas::geometry::Pose2;
 use schemas::target::Pattern;
 
 /// A disc moves at most this far (pixels) between two motion-blur instants: the optical blur

@@ -11,7 +11,8 @@
 use std::collections::BTreeMap;
 
 use image::GrayImage;
-use schemas::messages::{Pose2, SimTruth};
+use schemas::geometry::Pose2;
+use schemas::messages::SimTruth;
 use schemas::scenario::Scenario;
 
 use super::render::{Disc, RenderSettings, SimCamera, SimError, Spot, beacon_discs};

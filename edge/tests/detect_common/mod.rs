@@ -366,7 +366,7 @@ pub type Truth = Vec<(String, [Point2<f64>; 4])>;
 pub fn bench_scene() -> (Camera, image::GrayImage, Truth) {
     use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
     use schemas::camera::{Distortion, Intrinsics, look_at};
-    use schemas::messages::Pose2;
+    use schemas::geometry::Pose2;
     let intr = Intrinsics {
         fx: 740.0,
         fy: 740.0,

@@ -7,6 +7,7 @@
 //! World metres, radians, m/s, m/s², curvature in 1/m (positive turning left).
 
 use nalgebra::Point2;
+use schemas::geometry::wrap_angle;
 
 use super::spline::Spline;
 
@@ -234,11 +235,11 @@ impl Path {
         } else {
             0.0
         };
-        let dh = super::wrap(b.heading_rad - a.heading_rad);
+        let dh = wrap_angle(b.heading_rad - a.heading_rad);
         Some(PathSample {
             s_m: a.s_m + t * span,
             point: a.point + (b.point - a.point) * t,
-            heading_rad: super::wrap(a.heading_rad + t * dh),
+            heading_rad: wrap_angle(a.heading_rad + t * dh),
             curvature_per_m: a.curvature_per_m + t * (b.curvature_per_m - a.curvature_per_m),
             speed_mps: a.speed_mps + t * (b.speed_mps - a.speed_mps),
         })

@@ -22,9 +22,9 @@
 use std::f64::consts::PI;
 
 use nalgebra::{Point2, Vector3};
+use schemas::geometry::wrap_angle;
 
 use super::profile::Path;
-use super::wrap;
 
 /// Kanayama's gains, from the paper cited above (§5: K_x = 10 s⁻¹, K_y = 64 m⁻², K_θ = 16 m⁻¹
 /// is their example; K_θ = 2√K_y is critically damped). K_x is lowered to 2 s⁻¹: at a 20 Hz
@@ -133,7 +133,7 @@ pub fn wheel_speeds_for_step(
     t_m_s: f64,
     wheel_base_m: f64,
 ) -> (f64, f64) {
-    let dth = wrap(to.z - from.z);
+    let dth = wrap_angle(to.z - from.z);
     let mid = from.z + 0.5 * dth;
     let dd = (to.x - from.x) * mid.cos() + (to.y - from.y) * mid.sin();
     let a = dd / t_m_s;
@@ -267,14 +267,14 @@ impl Tracker {
         let (dx, dy) = (r.point.x - pose.x, r.point.y - pose.y);
         let e_x = co * dx + s * dy;
         let e_y = -s * dx + co * dy;
-        let e_th = wrap(r.heading_rad - pose.z);
+        let e_th = wrap_angle(r.heading_rad - pose.z);
         let at_end = remaining_m < 1e-9;
         let needs_replan = off_path_m > c.replan_distance_m;
 
         let (v, w) = match self.phase {
             TrackPhase::Arrived => (0.0, 0.0),
             TrackPhase::FinalTurn => {
-                let err = wrap(self.path.final_heading_rad.unwrap_or(pose.z) - pose.z);
+                let err = wrap_angle(self.path.final_heading_rad.unwrap_or(pose.z) - pose.z);
                 if err.abs() <= c.heading_tolerance_rad {
                     self.phase = TrackPhase::Arrived;
                     self.last = (0.0, 0.0);
@@ -288,7 +288,7 @@ impl Tracker {
                     let wants_turn = self
                         .path
                         .final_heading_rad
-                        .is_some_and(|h| wrap(h - pose.z).abs() > c.heading_tolerance_rad);
+                        .is_some_and(|h| wrap_angle(h - pose.z).abs() > c.heading_tolerance_rad);
                     self.phase = if wants_turn {
                         TrackPhase::FinalTurn
                     } else {

@@ -1,0 +1,271 @@
+//! The monitoring replies (JSON): `lps/robots/{id}/state` and `lps/fleet/state`, with their
+//! parts (mission progress, latency, counters, camera status).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::validate::{Check, Invalid, InvalidReason, at_least, id, ids, point2};
+use super::values::PoseCov;
+use crate::geometry::Pose2;
+
+/// Where a robot's estimate comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LocalizationMode {
+    /// Never localized yet: no pose.
+    Uninitialized,
+    /// Updated from cameras recently.
+    Vision,
+    /// No camera sees it: dead reckoning from odometry only (paper §6, test 3).
+    OdometryOnly,
+}
+
+/// State of a robot's mission.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionStatus {
+    /// No mission.
+    Idle,
+    /// Driving towards the goal.
+    Active,
+    /// Holding still until another robot clears the way.
+    Waiting,
+    /// Goal reached (and final heading, if one was asked).
+    Reached,
+    /// Given up on the way (see the reason).
+    Aborted,
+    /// Refused before starting: goal off the map, in an obstacle, unreachable (see the reason).
+    Refused,
+}
+
+/// Progress of a robot's current (or last) mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionProgress {
+    /// Status.
+    pub status: MissionStatus,
+    /// The mission's [`Mission::id`], if it had one.
+    #[serde(default)]
+    pub id: Option<String>,
+    /// The mission's goal (x, y), metres.
+    #[serde(default)]
+    pub goal: Option<[f64; 2]>,
+    /// Path length left to the goal, metres.
+    #[serde(default)]
+    pub remaining_m: Option<f64>,
+    /// Why it was refused or aborted, for people.
+    #[serde(default)]
+    pub reason: Option<String>,
+}
+
+impl MissionProgress {
+    /// No mission.
+    pub fn idle() -> Self {
+        Self {
+            status: MissionStatus::Idle,
+            id: None,
+            goal: None,
+            remaining_m: None,
+            reason: None,
+        }
+    }
+
+    /// Finite goal, non-negative remaining distance.
+    pub fn validate(&self) -> Check {
+        if let Some(g) = &self.goal {
+            point2("goal", g)?;
+        }
+        if let Some(r) = self.remaining_m {
+            at_least("remaining_m", r, 0.0)?;
+        }
+        Ok(())
+    }
+}
+
+impl Default for MissionProgress {
+    fn default() -> Self {
+        Self::idle()
+    }
+}
+
+/// Latency percentiles over a recent window of samples, ns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LatencyStats {
+    /// Median, ns.
+    pub p50_ns: u64,
+    /// 99th percentile, ns.
+    pub p99_ns: u64,
+    /// Largest, ns.
+    pub max_ns: u64,
+    /// Number of samples the figures come from.
+    pub samples: u64,
+}
+
+/// Counts of messages on one stream since the service started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MessageCounters {
+    /// Payloads received.
+    pub received: u64,
+    /// Payloads that did not decode or validate.
+    pub malformed: u64,
+    /// Well-formed messages not used: stale, out of order, gated as outliers, too late.
+    pub dropped: u64,
+}
+
+/// A pose estimate with its time and covariance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseEstimate {
+    /// Time the estimate is for, ns.
+    pub stamp_ns: u64,
+    /// Estimated pose.
+    pub pose: Pose2,
+    /// Its covariance.
+    pub cov: PoseCov,
+}
+
+impl PoseEstimate {
+    /// Valid pose and covariance.
+    pub fn validate(&self) -> Check {
+        self.pose.validate().map_err(|e| e.within("pose"))?;
+        self.cov.validate().map_err(|e| e.within("cov"))
+    }
+}
+
+/// `lps/robots/{id}/state` (queryable reply): everything the fleet knows about one robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Robot id.
+    pub robot: String,
+    /// Latest estimate; `None` while [`LocalizationMode::Uninitialized`].
+    #[serde(default)]
+    pub estimate: Option<PoseEstimate>,
+    /// Where the estimate comes from.
+    pub mode: LocalizationMode,
+    /// Cameras whose observations went into the latest vision update.
+    #[serde(default)]
+    pub cameras: Vec<String>,
+    /// Capture time of the latest vision update, ns.
+    #[serde(default)]
+    pub last_vision_stamp_ns: Option<u64>,
+    /// Age of the latest update (vision or odometry) when this reply was made, ns.
+    #[serde(default)]
+    pub last_update_age_ns: Option<u64>,
+    /// Mission progress.
+    #[serde(default)]
+    pub mission: MissionProgress,
+    /// Pipeline latency for this robot, capture to estimate published.
+    #[serde(default)]
+    pub latency: Option<LatencyStats>,
+    /// Message counters by stream (`"odometry"`, `"observations"`, `"mission"`, ...).
+    #[serde(default)]
+    pub counters: BTreeMap<String, MessageCounters>,
+}
+
+impl RobotState {
+    /// Valid ids, estimate and mission; an estimate unless uninitialized.
+    pub fn validate(&self) -> Check {
+        id("robot", &self.robot)?;
+        match (&self.estimate, self.mode) {
+            (Some(e), _) => e.validate().map_err(|err| err.within("estimate"))?,
+            (None, LocalizationMode::Uninitialized) => {}
+            (None, _) => {
+                return Err(Invalid::new(
+                    "estimate",
+                    InvalidReason::Inconsistent("is missing although the robot is localized"),
+                ));
+            }
+        }
+        ids("cameras", &self.cameras)?;
+        self.mission.validate().map_err(|e| e.within("mission"))
+    }
+}
+
+/// One camera as the fleet sees it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraStatus {
+    /// Camera id.
+    pub camera: String,
+    /// Whether its edge agent's liveliness token is up.
+    pub online: bool,
+    /// Capture time of its latest observation, ns.
+    #[serde(default)]
+    pub last_stamp_ns: Option<u64>,
+    /// Observations received per second, recently, Hz.
+    #[serde(default)]
+    pub rate_hz: f64,
+    /// Robots it saw in its latest observation.
+    #[serde(default)]
+    pub robots: Vec<String>,
+}
+
+impl CameraStatus {
+    /// Valid ids, non-negative rate.
+    pub fn validate(&self) -> Check {
+        id("camera", &self.camera)?;
+        at_least("rate_hz", self.rate_hz, 0.0)?;
+        ids("robots", &self.robots)
+    }
+}
+
+/// `lps/fleet/state` (queryable reply): the whole fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetState {
+    /// Time the reply was made, ns.
+    pub stamp_ns: u64,
+    /// Every known robot.
+    #[serde(default)]
+    pub robots: Vec<RobotState>,
+    /// Every known camera.
+    #[serde(default)]
+    pub cameras: Vec<CameraStatus>,
+    /// Message rates by stream (`"observations"`, `"odometry"`, `"setpoints"`, ...), Hz.
+    #[serde(default)]
+    pub rates_hz: BTreeMap<String, f64>,
+    /// Message counters by stream, summed over robots and cameras.
+    #[serde(default)]
+    pub counters: BTreeMap<String, MessageCounters>,
+    /// Pipeline latency over all robots, capture to estimate published.
+    #[serde(default)]
+    pub latency: Option<LatencyStats>,
+}
+
+impl FleetState {
+    /// Every robot and camera valid, rates finite and non-negative.
+    pub fn validate(&self) -> Check {
+        for (i, r) in self.robots.iter().enumerate() {
+            r.validate()
+                .map_err(|e| e.within(format_args!("robots[{i}]")))?;
+        }
+        for (i, c) in self.cameras.iter().enumerate() {
+            c.validate()
+                .map_err(|e| e.within(format_args!("cameras[{i}]")))?;
+        }
+        for (name, rate) in &self.rates_hz {
+            at_least(&format!("rates_hz[{name:?}]"), *rate, 0.0)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn localized_state_needs_an_estimate() {
+        let mut s = RobotState {
+            robot: "r1".into(),
+            estimate: None,
+            mode: LocalizationMode::Uninitialized,
+            cameras: Vec::new(),
+            last_vision_stamp_ns: None,
+            last_update_age_ns: None,
+            mission: MissionProgress::idle(),
+            latency: None,
+            counters: BTreeMap::new(),
+        };
+        assert_eq!(s.validate(), Ok(()));
+        s.mode = LocalizationMode::OdometryOnly;
+        assert!(s.validate().is_err());
+    }
+}

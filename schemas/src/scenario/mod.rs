@@ -1,0 +1,124 @@
+//! Scenario files (`deploy/scenarios/*.toml`): the simulated world every part reads. The fleet
+//! reads its map and missions, edges their cameras, lighting and sensor settings, robot agents
+//! their robots. `deploy/scenarios/README.md` documents every field.
+//!
+//! Frames and units: world frame of DESIGN.md (metres, Z up, yaw from +X counter-clockwise).
+//! Angles in files are degrees (`*_deg`), converted to radians here; times in seconds.
+//!
+//! Errors name the file, the line and the field (`robots[1].wheel_base_m`): syntax and type
+//! errors come from `toml` with their span and path; checks after parsing (a negative wheel
+//! base, a mission for an unknown robot) look their field's line up in the text.
+//!
+//! Modules by subject: `settings`, `map`, `robots` and `visibility` hold the validated world;
+//! the file as written (`raw`), its text (`source`) and the validation steps (`build`,
+//! `cameras`, `checks`) turn a file into it. Their items are re-exported here.
+
+use std::path::{Path, PathBuf};
+
+use crate::beacon::BeaconRegistry;
+use crate::camera::Camera;
+
+mod build;
+mod cameras;
+mod checks;
+mod map;
+mod raw;
+mod robots;
+mod settings;
+mod source;
+mod visibility;
+
+pub use cameras::pose_from_angles;
+pub use map::{Map, Obstacle, Region};
+pub use robots::{MissionSpec, OdometryErrorModel, RobotSpec};
+pub use settings::{LightSpot, Lighting, SensorSettings, SimSettings, SpotKind};
+pub use visibility::camera_sees;
+
+/// The paper's limit on the camera-to-beacon distance for the four-element T (§2.1: "the
+/// maximum permissible distance between the cameras and the robot is 8 meters").
+pub const PAPER_MAX_RANGE_M: f64 = 8.0;
+
+/// An error in a scenario file: the file, the line (1-based) when known, the field, the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{path}: cannot read the scenario: {reason}")]
+    Read { path: PathBuf, reason: String },
+    #[error("{}:{}: field `{field}` {reason}", path.display(), line.map(|l| l.to_string()).unwrap_or_else(|| "?".into()))]
+    Field {
+        path: PathBuf,
+        line: Option<usize>,
+        field: String,
+        reason: String,
+    },
+}
+
+impl ScenarioError {
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            ScenarioError::Field { field, .. } => Some(field),
+            ScenarioError::Read { .. } => None,
+        }
+    }
+
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            ScenarioError::Field { line, .. } => *line,
+            ScenarioError::Read { .. } => None,
+        }
+    }
+}
+
+/// A loaded, validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub sim: SimSettings,
+    pub sensor: SensorSettings,
+    pub lighting: Lighting,
+    pub map: Map,
+    /// Placed cameras (each has extrinsics).
+    pub cameras: Vec<Camera>,
+    pub robots: Vec<RobotSpec>,
+    pub missions: Vec<MissionSpec>,
+}
+
+impl Scenario {
+    /// Load and validate a scenario file. Camera files it names are read relative to it.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Read {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        Scenario::from_toml_str(path, &text)
+    }
+
+    /// Parse and validate a scenario's text; `path` names it in errors and anchors relative
+    /// camera file paths.
+    pub fn from_toml_str(path: &Path, text: &str) -> Result<Scenario, ScenarioError> {
+        let source = source::ScenarioText { path, text };
+        build::scenario(&source, source.parse()?)
+    }
+
+    pub fn robot(&self, id: &str) -> Option<&RobotSpec> {
+        self.robots.iter().find(|r| r.id == id)
+    }
+
+    pub fn camera(&self, name: &str) -> Option<&Camera> {
+        self.cameras
+            .iter()
+            .find(|c| c.name.eq_ignore_ascii_case(name))
+    }
+
+    /// The beacon registry of the scenario's robots.
+    pub fn beacon_registry(&self) -> BeaconRegistry {
+        BeaconRegistry {
+            designs: self.robots.iter().map(|r| r.beacon.clone()).collect(),
+        }
+    }
+
+    /// The camera trigger period, nanoseconds.
+    pub fn frame_period_ns(&self) -> u64 {
+        (1e9 / self.sim.frame_rate_hz).round() as u64
+    }
+}
