@@ -339,7 +339,7 @@ pub fn plan_mission(
         start_speed_mps,
         &via,
         &goal,
-        mission.heading_rad.map(wrap),
+        mission.heading_rad.map(wrap_angle),
         &cfg,
     )
 }

@@ -9,6 +9,7 @@
 use std::sync::Arc;
 
 use nalgebra::{Point2, Vector3};
+use schemas::geometry::wrap_angle;
 use schemas::messages::{Mission, MissionProgress, MissionStatus};
 
 use super::track::{TrackPhase, Tracker, TrackerConfig};
@@ -303,7 +304,7 @@ impl Guidance {
             speed,
             &via,
             &goal,
-            heading.map(super::wrap),
+            heading.map(wrap_angle),
             &cfg,
         ) {
             Ok(plan) => {
