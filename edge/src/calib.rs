@@ -21,7 +21,6 @@ pub mod extrinsics;
 pub mod geometry;
 pub mod grid;
 pub mod intrinsics;
-pub mod lm;
 pub mod target;
 
 pub use extrinsics::{

@@ -7,7 +7,8 @@
 //! `[active intrinsics of the free camera][6 per free pose: δω (rad), δt (m)]`; poses are
 //! updated by left perturbation (`R ← exp([δω]×)·R`, `t ← t + δt`). Jacobians are analytic.
 
-use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Vector2};
+use lsq::{Normal, Problem, Settings};
+use nalgebra::{DMatrix, DVector, Dyn, IsometryMatrix3, Matrix3, Point2, Point3, Vector2};
 use schemas::camera::Intrinsics;
 
 use super::CalibError;
@@ -15,7 +16,6 @@ use super::geometry::{
     N_INTRINSICS, intrinsics_from_array, intrinsics_to_array, project_with_jacobians, retract_pose,
     skew,
 };
-use super::lm::{Normal, Problem};
 
 /// One transform of an observation's chain.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,6 +39,9 @@ pub struct Observation {
     pub image: usize,
 }
 
+/// A bundle at its minimum, with the linearisation there.
+pub type Solution = lsq::Solution<Bundle>;
+
 #[derive(Debug, Clone)]
 pub struct Bundle {
     pub cameras: Vec<Intrinsics>,
@@ -52,6 +55,26 @@ pub struct Bundle {
 }
 
 impl Bundle {
+    /// Minimise the reprojection error from the current estimate (Levenberg–Marquardt).
+    pub fn solve(self, max_iterations: usize) -> Result<Solution, CalibError> {
+        // Zhang's closed form and the homography pose are good starts.
+        let settings = Settings {
+            max_iterations,
+            ..Settings::MARQUARDT
+        };
+        let solution = lsq::solve(self, &settings)?;
+        if !solution.normal.cost.is_finite() {
+            return Err(CalibError::NotConverged {
+                what: "the cost is not finite".into(),
+            });
+        }
+        Ok(solution)
+    }
+
+    fn dim(&self) -> usize {
+        self.n_intrinsics() + 6 * self.poses.len()
+    }
+
     fn n_intrinsics(&self) -> usize {
         if self.free_camera.is_some() {
             self.active.len()
@@ -119,12 +142,36 @@ impl Bundle {
     }
 }
 
-impl Problem for Bundle {
-    fn dim(&self) -> usize {
-        self.n_intrinsics() + 6 * self.poses.len()
-    }
+/// The parameter covariance `(JᵀJ)⁻¹·σ²`, with σ² = Σr² / (m − n) the residual variance.
+pub fn covariance(solution: &Solution) -> Result<DMatrix<f64>, CalibError> {
+    let sigma2 = solution
+        .residual_variance()
+        .ok_or_else(|| CalibError::Degenerate {
+            what: format!(
+                "{} residuals for {} parameters: no redundancy to estimate the uncertainty",
+                solution.normal.residuals,
+                solution.normal.jtj.nrows()
+            ),
+        })?;
+    let inv = solution
+        .inverse_information()
+        .ok_or_else(|| CalibError::Degenerate {
+            what: "the normal matrix is singular: some parameter is not observable".into(),
+        })?;
+    Ok(inv * sigma2)
+}
 
-    fn normal_equations(&self) -> Result<Normal, CalibError> {
+/// σ per scalar residual (pixels): √(Σr² / (m − n)), or √(Σr²) without redundancy.
+pub fn sigma_px(solution: &Solution) -> f64 {
+    let dof = solution.redundancy().max(1);
+    (solution.normal.cost / dof as f64).sqrt()
+}
+
+impl Problem for Bundle {
+    type Dim = Dyn;
+    type Error = CalibError;
+
+    fn linearize(&self) -> Result<Normal<Dyn>, CalibError> {
         let n = self.dim();
         let ni = self.n_intrinsics();
         let mut jtj = DMatrix::<f64>::zeros(n, n);
@@ -308,7 +355,7 @@ mod tests {
             j.set_column(c, &((plus - minus) / (2.0 * h)));
         }
         let r = res(&b);
-        let normal = b.normal_equations().unwrap();
+        let normal = b.linearize().unwrap();
         let jtj = j.transpose() * &j;
         let jtr = j.transpose() * &r;
         let rel = |a: &DMatrix<f64>, e: &DMatrix<f64>| (a - e).abs().max() / e.abs().max();

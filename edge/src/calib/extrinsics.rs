@@ -19,9 +19,8 @@ use schemas::camera::{Camera, Intrinsics};
 use schemas::target::Pattern;
 
 use super::CalibError;
-use super::bundle::{Bundle, Link, Observation};
+use super::bundle::{Bundle, Link, Observation, Solution, covariance};
 use super::geometry::{centre_covariance, homography, pose_from_homography};
-use super::lm;
 
 /// Pose refinements converge in a handful of iterations from the homography start.
 const POSE_MAX_ITERATIONS: usize = 100;
@@ -137,8 +136,8 @@ pub fn estimate_target_pose(
         fixed: vec![],
         observations: observations(pattern, pixels, 0, vec![Link::Free(0)], 0),
     };
-    let solution = lm::solve(bundle, POSE_MAX_ITERATIONS)?;
-    let covariance = to6(&solution.covariance()?, 0);
+    let solution = bundle.solve(POSE_MAX_ITERATIONS)?;
+    let covariance = to6(&covariance(&solution)?, 0);
     let (rms_px, _) = solution.problem.rms_px(1);
     Ok(PoseEstimate {
         camera_from_target: solution.problem.poses[0],
@@ -186,11 +185,11 @@ pub fn place_camera(
         fixed: vec![*world_from_target],
         observations: observations(pattern, pixels, 0, vec![Link::Free(0), Link::Fixed(0)], 0),
     };
-    placement(lm::solve(bundle, POSE_MAX_ITERATIONS)?, 1)
+    placement(bundle.solve(POSE_MAX_ITERATIONS)?, 1)
 }
 
-fn placement(solution: lm::Solution<Bundle>, images: usize) -> Result<Placement, CalibError> {
-    let covariance = solution.covariance()?;
+fn placement(solution: Solution, images: usize) -> Result<Placement, CalibError> {
+    let covariance = covariance(&solution)?;
     let b = &solution.problem;
     let camera_from_world = b.poses[0];
     let (rms_px, per_image_rms_px) = b.rms_px(images);
@@ -265,5 +264,5 @@ pub fn chain_camera(
         fixed: vec![reference_from_world],
         observations: obs,
     };
-    placement(lm::solve(bundle, POSE_MAX_ITERATIONS)?, 2 * pairs.len())
+    placement(bundle.solve(POSE_MAX_ITERATIONS)?, 2 * pairs.len())
 }

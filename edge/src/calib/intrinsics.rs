@@ -10,12 +10,11 @@ use schemas::camera::Intrinsics;
 use schemas::target::Pattern;
 
 use super::CalibError;
-use super::bundle::{Bundle, Link, Observation};
+use super::bundle::{Bundle, Link, Observation, covariance, sigma_px};
 use super::geometry::{
     self, CX, CY, FX, FY, K1, K2, K3, N_INTRINSICS, P1, P2, homography, pose_from_homography,
     zhang_intrinsics,
 };
-use super::lm;
 
 /// Views needed. Each homography gives two constraints on the five unknowns of Zhang's B (up to
 /// scale): three views in general, two with zero skew imposed (Zhang 2000, §3.1). Three leave
@@ -138,8 +137,8 @@ pub fn calibrate_intrinsics(
         fixed: vec![],
         observations,
     };
-    let solution = lm::solve(bundle, options.max_iterations)?;
-    let covariance = solution.covariance()?;
+    let solution = bundle.solve(options.max_iterations)?;
+    let covariance = covariance(&solution)?;
     let b = &solution.problem;
     let intrinsics = *b.cameras.first().ok_or_else(|| CalibError::NotConverged {
         what: "no camera".into(),
@@ -162,7 +161,7 @@ pub fn calibrate_intrinsics(
         intrinsics,
         rms_px,
         std_dev,
-        sigma_px: solution.sigma(),
+        sigma_px: sigma_px(&solution),
         camera_from_target: b.poses.clone(),
         outlier_views,
         iterations: solution.iterations,

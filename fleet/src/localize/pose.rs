@@ -5,21 +5,30 @@
 //! the yaw. With triangulated discs ([`fit_t_3d`]) the parameters are (x, y, z, θ) of c and the
 //! residuals are 3D; on the beacon plane ([`fit_t_plane`]) they are (x, y, θ) and 2D, z being the
 //! design's height of C. Weighted least squares, each disc weighted by the inverse of its
-//! covariance (m⁻²): Gauss-Newton from a Procrustes start. The covariance of (x, y, θ) is the
+//! covariance (m⁻²): Gauss-Newton (`lsq`) from a Procrustes start. The covariance of (x, y, θ) is the
 //! corresponding block of the inverse information matrix; the minimum χ² (12 − 4 = 8 or
 //! 8 − 3 = 5 degrees of freedom) tests the shape: above [`super::shape_gate_chi2`] the four
 //! discs are not this robot's T (a misdetection), and the fit is refused.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector2};
+use lsq::{Normal, Problem, Settings};
+use nalgebra::{DMatrix, DVector, Dyn, Matrix3, Point3, Vector2};
 use schemas::beacon::{BeaconDesign, Element};
 
 use super::{LocalizeError, PlanePoint, PointEstimate, shape_gate_chi2, wrap_angle};
 
-/// Iteration cap: the model is linear in the position and nearly so in θ for sub-degree
-/// starts; it converges in 2–3 steps.
-const MAX_ITERATIONS: usize = 20;
-/// Stop when a step changes the parameters by less than this (metres, radians).
-const STEP_TOLERANCE: f64 = 1e-12;
+/// Gauss-Newton as long as its steps lower the cost: the model is linear in the position and
+/// nearly so in θ for sub-degree starts, and converges in 2–3 steps.
+const SETTINGS: Settings = Settings {
+    max_iterations: 20,
+    initial_damping: 0.0,
+    accept_factor: 0.1,
+    reject_factor: 10.0,
+    min_damping: 1e-12,
+    max_damping: 1e12,
+    // Metres and radians.
+    step_tolerance: 1e-12,
+    relative_cost_tolerance: 0.0,
+};
 
 /// The fitted pose of a T.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,7 +106,90 @@ struct Fit {
     dof: usize,
 }
 
-/// Shared Gauss-Newton: `dim` = 3 (x, y, z, θ) or 2 (x, y, θ).
+/// The design's discs placed at (x, y, [z,] θ) against the measured ones, each residual
+/// weighted by the inverse of its disc's covariance; `measured[k].len()` = 3 (x, y, z, θ) or 2
+/// (x, y, θ).
+struct ShapeFit<'a> {
+    /// Each disc minus C in the design, horizontal and vertical, metres.
+    arms: &'a [Vector2<f64>],
+    arm_z: &'a [f64],
+    measured: &'a [DVector<f64>],
+    weights: &'a [DMatrix<f64>],
+    /// (x, y, [z,] θ)
+    params: DVector<f64>,
+}
+
+impl ShapeFit<'_> {
+    fn dim(&self) -> usize {
+        self.params.len() - 1
+    }
+
+    /// Model minus measurement for disc `k`, with the yaw's (sin, cos).
+    fn residual(&self, k: usize, (s, c): (f64, f64)) -> DVector<f64> {
+        let dim = self.dim();
+        let a = self.arms[k];
+        let mut model = DVector::zeros(dim);
+        model[0] = self.params[0] + c * a.x - s * a.y;
+        model[1] = self.params[1] + s * a.x + c * a.y;
+        if dim == 3 {
+            model[2] = self.params[2] + self.arm_z[k];
+        }
+        model - &self.measured[k]
+    }
+}
+
+impl Problem for ShapeFit<'_> {
+    type Dim = Dyn;
+    type Error = LocalizeError;
+
+    fn linearize(&self) -> Result<Normal<Dyn>, LocalizeError> {
+        let dim = self.dim();
+        let n_params = dim + 1;
+        let (s, c) = self.params[dim].sin_cos();
+        let mut h = DMatrix::zeros(n_params, n_params);
+        let mut g = DVector::zeros(n_params);
+        let mut chi2 = 0.0;
+        for (k, (a, w)) in self.arms.iter().zip(self.weights).enumerate() {
+            let r = self.residual(k, (s, c));
+            let mut j = DMatrix::zeros(dim, n_params);
+            for i in 0..dim {
+                j[(i, i)] = 1.0;
+            }
+            j[(0, dim)] = -s * a.x - c * a.y;
+            j[(1, dim)] = c * a.x - s * a.y;
+            let wj = w * &j;
+            chi2 += r.dot(&(w * &r));
+            h += j.transpose() * &wj;
+            g += wj.transpose() * &r;
+        }
+        Ok(Normal {
+            jtj: h,
+            jtr: g,
+            cost: chi2,
+            residuals: dim * self.arms.len(),
+        })
+    }
+
+    fn cost(&self) -> Option<f64> {
+        let yaw = self.params[self.dim()].sin_cos();
+        let chi2: f64 = (0..self.arms.len())
+            .map(|k| {
+                let r = self.residual(k, yaw);
+                r.dot(&(&self.weights[k] * &r))
+            })
+            .sum();
+        Some(chi2)
+    }
+
+    fn retract(&self, delta: &DVector<f64>) -> Self {
+        ShapeFit {
+            params: &self.params + delta,
+            ..*self
+        }
+    }
+}
+
+/// Shared fit: `dim` = 3 (x, y, z, θ) or 2 (x, y, θ).
 fn fit(
     design: &BeaconDesign,
     measured: &[DVector<f64>],
@@ -154,45 +246,19 @@ fn fit(
     }
     params[dim] = yaw0;
 
-    let evaluate = |params: &DVector<f64>| {
-        let (s, c) = params[dim].sin_cos();
-        let mut h = DMatrix::zeros(n_params, n_params);
-        let mut g = DVector::zeros(n_params);
-        let mut chi2 = 0.0;
-        for k in 0..4 {
-            let a = arms[k];
-            let mut model = DVector::zeros(dim);
-            model[0] = params[0] + c * a.x - s * a.y;
-            model[1] = params[1] + s * a.x + c * a.y;
-            if dim == 3 {
-                model[2] = params[2] + arm_z[k];
-            }
-            let r = &model - &measured[k];
-            let mut j = DMatrix::zeros(dim, n_params);
-            for i in 0..dim {
-                j[(i, i)] = 1.0;
-            }
-            j[(0, dim)] = -s * a.x - c * a.y;
-            j[(1, dim)] = c * a.x - s * a.y;
-            let wj = &weights[k] * &j;
-            chi2 += r.dot(&(&weights[k] * &r));
-            h += j.transpose() * &wj;
-            g += wj.transpose() * &r;
-        }
-        (chi2, h, g)
-    };
-
-    for _ in 0..MAX_ITERATIONS {
-        let (_, h, g) = evaluate(&params);
-        let step = h.cholesky().ok_or(singular.clone())?.solve(&(-g));
-        params += &step;
-        if step.amax() < STEP_TOLERANCE {
-            break;
-        }
-    }
-    let (chi2, h, _) = evaluate(&params);
-    let cov = h.try_inverse().ok_or(singular)?;
-    let cov = (&cov + cov.transpose()) * 0.5;
+    let solution = lsq::solve(
+        ShapeFit {
+            arms: &arms,
+            arm_z: &arm_z,
+            measured,
+            weights: &weights,
+            params,
+        },
+        &SETTINGS,
+    )?;
+    let cov = solution.inverse_information().ok_or(singular)?;
+    let chi2 = solution.normal.cost;
+    let params = solution.problem.params;
     let dof = 4 * dim - n_params;
     let gate = shape_gate_chi2(dof);
     if chi2.is_nan() || chi2 > gate {

@@ -5,22 +5,66 @@
 //! with z_k the raw pixel centroid and Σ_k its 2×2 covariance (px²): the reprojection error in
 //! the raw image, where the covariances are given, through the full camera model (distortion
 //! included). Start: the point nearest all rays in the least-squares sense (linear); then
-//! Gauss-Newton with Levenberg–Marquardt damping. Covariance: the inverse of the information
+//! Levenberg–Marquardt (`lsq`). Covariance: the inverse of the information
 //! matrix Σ_k J_kᵀ Σ_k⁻¹ J_k at the solution (m²).
 
-use nalgebra::{Matrix3, Point3, Vector3};
+use lsq::{Normal, Problem, Settings};
+use nalgebra::{Matrix3, Point3, U3, Vector3};
 
 use super::{LocalizeError, MIN_DEPTH_M, MIN_PARALLAX_RAD, PointEstimate, PointView, information};
 
-/// Gauss-Newton stops when a step moves the point by less than this (metres): far below any
-/// centroid noise (0.05 px at 8 m ≈ 0.4 mm).
-const STEP_TOLERANCE_M: f64 = 1e-13;
-/// Iteration cap; from the linear start the solver converges in 3–5 steps.
-const MAX_ITERATIONS: usize = 50;
+/// Levenberg–Marquardt from the linear start, which is within a fraction of a pixel: little
+/// damping, converged in 3–5 steps.
+const SETTINGS: Settings = Settings {
+    max_iterations: 50,
+    initial_damping: 1e-6,
+    accept_factor: 0.1,
+    reject_factor: 10.0,
+    min_damping: 1e-12,
+    max_damping: 1e12,
+    // Metres: far below any centroid noise (0.05 px at 8 m ≈ 0.4 mm).
+    step_tolerance: 1e-13,
+    relative_cost_tolerance: 0.0,
+};
 
 struct Prepared<'a> {
     view: &'a PointView<'a>,
     info: nalgebra::Matrix2<f64>,
+}
+
+/// The reprojection error of one world point in every view, as a least-squares problem.
+struct Triangulation<'p, 'v> {
+    prepared: &'p [Prepared<'v>],
+    point: Point3<f64>,
+}
+
+impl Problem for Triangulation<'_, '_> {
+    type Dim = U3;
+    type Error = LocalizeError;
+
+    fn linearize(&self) -> Result<Normal<U3>, LocalizeError> {
+        let (chi2, h, g) = cost_at(self.prepared, &self.point)?;
+        Ok(Normal {
+            jtj: h,
+            jtr: g,
+            cost: chi2,
+            residuals: 2 * self.prepared.len(),
+        })
+    }
+
+    fn cost(&self) -> Option<f64> {
+        self.prepared.iter().try_fold(0.0, |chi2, p| {
+            let r = p.view.camera.project(&self.point).ok()? - p.view.centroid.pixel;
+            Some(chi2 + r.dot(&(p.info * r)))
+        })
+    }
+
+    fn retract(&self, delta: &Vector3<f64>) -> Self {
+        Triangulation {
+            prepared: self.prepared,
+            point: self.point + delta,
+        }
+    }
 }
 
 /// The point seen by every view, with its covariance. Errors: fewer than two views, a bad
@@ -82,47 +126,24 @@ pub fn triangulate(views: &[PointView]) -> Result<PointEstimate, LocalizeError> 
             })?;
     check_depths(&prepared, &start)?;
 
-    let mut x = start;
-    let mut cost = cost_at(&prepared, &x)?.0;
-    let mut lambda = 1e-6;
-    for _ in 0..MAX_ITERATIONS {
-        let (_, h, g) = cost_at(&prepared, &x)?;
-        let mut damped = h;
-        for i in 0..3 {
-            damped[(i, i)] *= 1.0 + lambda;
-        }
-        let Some(step) = damped.cholesky().map(|c| -c.solve(&g)) else {
-            return Err(LocalizeError::Singular {
-                what: "triangulation",
-            });
-        };
-        let candidate = x + step;
-        let accepted = match cost_at(&prepared, &candidate) {
-            Ok((c, _, _)) if c <= cost => {
-                x = candidate;
-                cost = c;
-                lambda = (lambda * 0.1).max(1e-12);
-                true
-            }
-            _ => {
-                lambda *= 10.0;
-                false
-            }
-        };
-        // A step this small is below rounding whether or not it lowered the cost: converged.
-        if step.norm() < STEP_TOLERANCE_M || (!accepted && lambda > 1e12) {
-            break;
-        }
-    }
-    check_depths(&prepared, &x)?;
-    let (chi2, h, _) = cost_at(&prepared, &x)?;
-    let cov_m2 = h.try_inverse().ok_or(LocalizeError::Singular {
-        what: "triangulation",
-    })?;
+    let solution = lsq::solve(
+        Triangulation {
+            prepared: &prepared,
+            point: start,
+        },
+        &SETTINGS,
+    )?;
+    let point = solution.problem.point;
+    check_depths(&prepared, &point)?;
+    let cov_m2 = solution
+        .inverse_information()
+        .ok_or(LocalizeError::Singular {
+            what: "triangulation",
+        })?;
     Ok(PointEstimate {
-        point: x,
-        cov_m2: 0.5 * (cov_m2 + cov_m2.transpose()),
-        chi2,
+        point,
+        cov_m2,
+        chi2: solution.normal.cost,
         dof: 2 * views.len() - 3,
     })
 }
