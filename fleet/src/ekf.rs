@@ -865,6 +865,15 @@ mod tests {
     use std::f64::consts::PI;
 
     #[test]
+    fn gate_is_the_chi2_quantile() {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        let Ok(chi2) = ChiSquared::new(3.0) else {
+            panic!("χ²(3) is a distribution");
+        };
+        assert!((chi2.inverse_cdf(0.999) / CHI2_3DOF_P999 - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
     fn wraps_angles_into_half_open_interval() {
         assert!((wrap_angle(3.0 * PI) - PI).abs() < 1e-12);
         assert!((wrap_angle(-PI) - PI).abs() < 1e-12);

@@ -8,8 +8,8 @@
 //!
 //! Steps, each a pure function:
 //! - one disc from several cameras: [`triangulate`] (the default: maximum-likelihood
-//!   triangulation over every camera, weighted by each centroid's covariance, Gauss-Newton with
-//!   Levenberg damping from a linear start, covariance from the information matrix), or
+//!   triangulation over every camera, weighted by each centroid's covariance, Levenberg–Marquardt
+//!   from a linear start, covariance from the information matrix), or
 //!   [`triangulate_paper`] (the paper's two-camera method, eq. 20–33);
 //! - one disc from one camera: [`intersect_plane`] (§4.2: the ray meets the horizontal plane of
 //!   the disc, at the design's height above the floor, not the floor itself), [`fuse_plane`]
@@ -22,10 +22,13 @@
 //! Degenerate geometry (nearly parallel rays, a point behind a camera, a ray that does not meet
 //! the plane in front of its camera) is an error, never a guess.
 
+use std::sync::OnceLock;
+
 use nalgebra::{Matrix2, Matrix3, Point2, Point3};
 use schemas::beacon::{BeaconDesign, Element};
 use schemas::camera::{Camera, CameraError};
 use schemas::messages::{BeaconObservation, Pose2, PoseCov};
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 mod paper;
 mod plane;
@@ -53,53 +56,23 @@ pub const MIN_DEPTH_M: f64 = 0.05;
 /// 3 of 7 200 synthetic frames beyond the 1e-4 quantile), are not thrown away.
 pub const SHAPE_GATE_TAIL: f64 = 1e-6;
 
-/// `scipy.stats.chi2.isf(1e-6, k)` for k = 1..=30, from `tools/localize_chi2_gate.py`.
-#[rustfmt::skip]
-const SHAPE_GATE_TABLE: [f64; 30] = [
-    23.928126976934827, // 1
-    27.631021115928547, // 2
-    30.664849706213598, // 3
-    33.37684158171984, // 4
-    35.888186879672865, // 5
-    38.25833637720969, // 6
-    40.521831234179864, // 7
-    42.700913926544274, // 8
-    44.81093787068782, // 9
-    46.863046846784385, // 10
-    48.86564276320364, // 11
-    50.825252138874454, // 12
-    52.747068114203024, // 13
-    54.63530553003881, // 14
-    56.49344249977338, // 15
-    58.3243900143889, // 16
-    60.13061423598011, // 17
-    61.914226716255804, // 18
-    63.677052285677995, // 19
-    65.42068103504783, // 20
-    67.14650873247304, // 21
-    68.85576868072236, // 22
-    70.54955713688595, // 23
-    72.22885382014432, // 24
-    73.8945386228681, // 25
-    75.54740535230464, // 26
-    77.18817312479231, // 27
-    78.81749588585303, // 28
-    80.43597042049245, // 29
-    82.04414313704284, // 30
-];
+/// Degrees of freedom whose gate is computed once and kept: the T fits have 5 or 8.
+const CACHED_GATE_DOF: usize = 30;
 
-/// The standard normal quantile of 1 − [`SHAPE_GATE_TAIL`] (`scipy.stats.norm.isf(1e-6)`).
-const SHAPE_GATE_Z: f64 = 4.753_424_308_822_899;
-
-/// The χ² value exceeded with probability [`SHAPE_GATE_TAIL`] for `dof` degrees of freedom:
-/// scipy's table up to 30, the Wilson–Hilferty cube-root approximation beyond (within 1 % there).
+/// The χ² value exceeded with probability [`SHAPE_GATE_TAIL`] for `dof` degrees of freedom
+/// (statrs' quantile, kept per dof up to [`CACHED_GATE_DOF`]: every T fit asks for it).
 pub fn shape_gate_chi2(dof: usize) -> f64 {
-    if let Some(&g) = dof.checked_sub(1).and_then(|i| SHAPE_GATE_TABLE.get(i)) {
-        return g;
+    static GATES: OnceLock<[f64; CACHED_GATE_DOF]> = OnceLock::new();
+    let quantile = |dof: usize| {
+        ChiSquared::new(dof.max(1) as f64).map_or(f64::INFINITY, |chi2| {
+            chi2.inverse_cdf(1.0 - SHAPE_GATE_TAIL)
+        })
+    };
+    let gates = GATES.get_or_init(|| std::array::from_fn(|i| quantile(i + 1)));
+    match dof.checked_sub(1).and_then(|i| gates.get(i)) {
+        Some(&gate) => gate,
+        None => quantile(dof),
     }
-    let k = dof.max(1) as f64;
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + SHAPE_GATE_Z * a.sqrt()).powi(3)
 }
 
 /// Errors of localization. Each names the camera, the disc or the robot it is about.

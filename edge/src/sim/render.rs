@@ -57,6 +57,7 @@ use schemas::beacon::BeaconDesign;
 use schemas::camera::{Camera, CameraError};
 use schemas::messages::Pose2;
 use schemas::target::Pattern;
+use statrs::function::erf::erf;
 
 /// A disc moves at most this far (pixels) between two motion-blur instants: the optical blur
 /// (σ ≈ 0.6 px) smooths half-pixel steps into a continuous smear.
@@ -898,18 +899,6 @@ impl PixelResponse {
         }
         (out, ow, oh)
     }
-}
-
-/// The error function (Abramowitz & Stegun 7.1.26, |error| ≤ 1.5e-7), for the PSF's
-/// pixel integrals.
-fn erf(x: f64) -> f64 {
-    let t = 1.0 / (1.0 + 0.327_591_1 * x.abs());
-    let y = 1.0
-        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t
-            + 0.254_829_592)
-            * t
-            * (-x * x).exp();
-    if x >= 0.0 { y } else { -y }
 }
 
 /// Samples in the noise buffer.

@@ -7,6 +7,7 @@
 use nalgebra::{Matrix2, Point2, Point3};
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
+use statrs::function::erf::erf;
 
 /// Samples per pixel along each axis for the coverage.
 pub const SUPERSAMPLE: usize = 8;
@@ -336,25 +337,6 @@ pub fn random_spots(rng: &mut Rng, width: u32, height: u32, count: usize) -> Vec
         }
     }
     out
-}
-
-fn erf(x: f64) -> f64 {
-    // Abramowitz & Stegun 7.1.26 is too coarse for exact blur; use a series/continued fraction
-    // via the complementary error function of Numerical Recipes (erfc, rel. error < 1.2e-7).
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
-    if x >= 0.0 { 1.0 - r } else { r - 1.0 }
 }
 
 /// Each robot's id and the true image centres of its A, B, C, D.
