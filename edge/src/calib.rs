@@ -24,7 +24,7 @@ pub mod intrinsics;
 pub mod target;
 
 pub use extrinsics::{
-    Placement, PoseEstimate, chain_camera, compose_extrinsics, estimate_target_pose, place_camera,
+    Placement, TargetPoseFit, chain_camera, compose_extrinsics, estimate_target_pose, place_camera,
     relative_pose,
 };
 pub use grid::{GridError, order_grid};

@@ -14,8 +14,8 @@ use schemas::messages::{Mission, MissionProgress, MissionStatus, Setpoint};
 
 use crate::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_TRAFFIC_HORIZON_M};
 use crate::plan::{
-    GridMap, Guidance, GuidanceConfig, Knots, Map, MapError, PlannerConfig, Region, RegionKind,
-    SpeedLimits, TrackerConfig, TrafficRobot,
+    GridMap, Guidance, GuidanceConfig, Knots, Map, MapError, PathFollowerConfig, PlannerConfig,
+    Region, RegionKind, SpeedLimits, TrafficRobot,
 };
 
 /// Default control rate, Hz (the issue's; the paper's period was 0.6 s).
@@ -229,7 +229,7 @@ impl Guide {
                     wheel_base_m: limits.wheel_base_m,
                 },
             },
-            tracker: TrackerConfig::new(
+            follower: PathFollowerConfig::new(
                 limits.wheel_base_m,
                 limits.max_speed_mps,
                 limits.max_accel_mps2,

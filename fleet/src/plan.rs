@@ -25,7 +25,6 @@ pub mod track;
 pub mod traffic;
 
 use std::f64::consts::PI;
-use std::fmt;
 
 use nalgebra::{Point2, Vector3};
 use schemas::messages::Mission;
@@ -34,7 +33,7 @@ pub use guide::{Guidance, GuidanceConfig, GuidanceOutput};
 pub use map::{GridMap, Layer, Map, MapError, Region, RegionKind};
 pub use profile::{Path, PathSample, SpeedLimits};
 pub use spline::{Knots, Spline, SplineError};
-pub use track::{TrackCommand, TrackPhase, Tracker, TrackerConfig};
+pub use track::{PathFollower, PathFollowerConfig, TrackCommand, TrackPhase};
 pub use traffic::{TrafficRobot, WaitFor, must_wait};
 
 /// Most waypoints the planner adds to pull spline sections off obstacles before it gives up
@@ -57,80 +56,65 @@ pub enum Refusal {
         what: String,
     },
     /// Outside the map's extent.
-    #[error("{what} {point} is off the map")]
+    #[error("{what} ({:.3}, {:.3}) is off the map", .point.x, .point.y)]
     OffMap {
         /// Which point.
         what: String,
         /// The point.
-        point: Pt,
+        point: Point2<f64>,
     },
     /// Inside an obstacle.
-    #[error("{what} {point} is inside an obstacle")]
+    #[error("{what} ({:.3}, {:.3}) is inside an obstacle", .point.x, .point.y)]
     InObstacle {
         /// Which point.
         what: String,
         /// The point.
-        point: Pt,
+        point: Point2<f64>,
     },
     /// In a wall (on the map's extent but not on free floor).
-    #[error("{what} {point} is in a wall")]
+    #[error("{what} ({:.3}, {:.3}) is in a wall", .point.x, .point.y)]
     InWall {
         /// Which point.
         what: String,
         /// The point.
-        point: Pt,
+        point: Point2<f64>,
     },
     /// On free floor but closer to a wall or obstacle than the robot's radius.
     #[error(
-        "{what} {point} is closer than the robot's radius ({radius_m} m) to a wall or obstacle"
+        "{what} ({:.3}, {:.3}) is closer than the robot's radius ({radius_m} m) to a wall or obstacle",
+        .point.x, .point.y
     )]
     TooClose {
         /// Which point.
         what: String,
         /// The point.
-        point: Pt,
+        point: Point2<f64>,
         /// The robot's radius.
         radius_m: f64,
     },
     /// No path between two points.
-    #[error("no path from {from} to {to}")]
+    #[error("no path from ({:.3}, {:.3}) to ({:.3}, {:.3})", .from.x, .from.y, .to.x, .to.y)]
     Unreachable {
         /// Start of the leg.
-        from: Pt,
+        from: Point2<f64>,
         /// End of the leg.
-        to: Pt,
+        to: Point2<f64>,
     },
     /// The start pose is inside a wall or obstacle.
-    #[error("the robot's position {point} is not on free floor")]
+    #[error("the robot's position ({:.3}, {:.3}) is not on free floor", .point.x, .point.y)]
     StartNotFree {
         /// The start.
-        point: Pt,
+        point: Point2<f64>,
     },
     /// A spline that could not be kept off the obstacles.
-    #[error("could not fit a spline clear of obstacles near {near}")]
+    #[error("could not fit a spline clear of obstacles near ({:.3}, {:.3})", .near.x, .near.y)]
     SplineBlocked {
         /// Where it kept colliding.
-        near: Pt,
+        near: Point2<f64>,
     },
     /// A bad spline input (should not happen after validation).
     #[error("spline: {0}")]
     Spline(#[from] SplineError),
-}
-
-/// A point for messages, printed as `(x, y)` in metres.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pt(pub f64, pub f64);
-
-impl fmt::Display for Pt {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "({:.3}, {:.3})", self.0, self.1)
-    }
-}
-
-impl From<Point2<f64>> for Pt {
-    fn from(p: Point2<f64>) -> Self {
-        Self(p.x, p.y)
-    }
 }
 
 /// Checks that the robot's centre may stand at `p` (`what` names it in the refusal).
@@ -139,7 +123,7 @@ pub fn validate_point(grid: &GridMap, p: &Point2<f64>, what: &str) -> Result<(),
     if !p.x.is_finite() || !p.y.is_finite() {
         return Err(Refusal::NotFinite { what });
     }
-    let point = Pt::from(*p);
+    let point = *p;
     let m = grid.map();
     if !m.within_bounds(p) {
         return Err(Refusal::OffMap { what, point });
@@ -217,9 +201,7 @@ pub fn plan_path(
         });
     }
     if grid.is_occupied(&p0) {
-        return Err(Refusal::StartNotFree {
-            point: Pt::from(p0),
-        });
+        return Err(Refusal::StartNotFree { point: p0 });
     }
     for (i, v) in via.iter().enumerate() {
         validate_point(grid, v, &format!("via point {i}"))?;
@@ -237,10 +219,8 @@ pub fn plan_path(
         let (leg, layer) = match search::astar(grid, &from, to, Layer::Preferred) {
             Some(leg) => (leg, Layer::Preferred),
             None => (
-                search::astar(grid, &from, to, Layer::Robot).ok_or(Refusal::Unreachable {
-                    from: Pt::from(from),
-                    to: Pt::from(*to),
-                })?,
+                search::astar(grid, &from, to, Layer::Robot)
+                    .ok_or(Refusal::Unreachable { from, to: *to })?,
                 Layer::Robot,
             ),
         };
@@ -253,7 +233,7 @@ pub fn plan_path(
     }
 
     // Start heading: the robot's, unless it faces away from the first section (then the
-    // tracker turns in place first and the curve leaves along the section).
+    // follower turns in place first and the curve leaves along the section).
     let first_dir = {
         let d = raw[kept[1.min(kept.len() - 1)]] - p0;
         d.y.atan2(d.x)
@@ -282,7 +262,7 @@ pub fn plan_path(
             Some((section, at)) => {
                 let (a, b) = (kept[section], kept[section + 1]);
                 if refinements >= MAX_SPLINE_REFINEMENTS || b - a < 2 {
-                    return Err(Refusal::SplineBlocked { near: Pt::from(at) });
+                    return Err(Refusal::SplineBlocked { near: at });
                 }
                 kept.insert(section + 1, (a + b) / 2);
                 refinements += 1;

@@ -8,8 +8,8 @@ use std::sync::Arc;
 
 use fleet::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_SAFETY_RADIUS_M, DEFAULT_TRAFFIC_HORIZON_M};
 use fleet::plan::{
-    GridMap, Guidance, GuidanceConfig, Knots, Map, PlannerConfig, Region, RegionKind, SpeedLimits,
-    TrackerConfig,
+    GridMap, Guidance, GuidanceConfig, Knots, Map, PathFollowerConfig, PlannerConfig, Region,
+    RegionKind, SpeedLimits,
 };
 use nalgebra::{Point2, Vector3};
 use schemas::messages::{Mission, MissionStatus};
@@ -43,7 +43,7 @@ fn config() -> GuidanceConfig {
                 wheel_base_m: B,
             },
         },
-        tracker: TrackerConfig::new(B, 0.5, 0.5),
+        follower: PathFollowerConfig::new(B, 0.5, 0.5),
         safety_radius_m: DEFAULT_SAFETY_RADIUS_M,
         traffic_horizon_m: DEFAULT_TRAFFIC_HORIZON_M,
         max_replans: DEFAULT_MAX_REPLANS,

@@ -1,5 +1,5 @@
 //! Closed-loop tracking (`fleet::plan::track`) on a kinematic differential drive simulated here:
-//! the tracker's wheel speeds are held for each 50 ms control period (20 Hz, the issue's
+//! the path follower's wheel speeds are held for each 50 ms control period (20 Hz, the issue's
 //! default) and integrated exactly; the pose fed back is the true pose.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -8,8 +8,8 @@ use std::f64::consts::PI;
 
 use fleet::plan::track::{wheel_speeds, wheel_speeds_for_step};
 use fleet::plan::{
-    GridMap, Knots, Map, PlannerConfig, Region, RegionKind, SpeedLimits, TrackPhase, Tracker,
-    TrackerConfig, TrafficRobot, must_wait, plan_path,
+    GridMap, Knots, Map, PathFollower, PathFollowerConfig, PlannerConfig, Region, RegionKind,
+    SpeedLimits, TrackPhase, TrafficRobot, must_wait, plan_path,
 };
 use nalgebra::{Point2, Vector3};
 
@@ -68,7 +68,7 @@ struct Run {
     phases: Vec<TrackPhase>,
 }
 
-/// Runs the tracker from `actual_start` on a path planned from `planned_start`.
+/// Runs the path follower from `actual_start` on a path planned from `planned_start`.
 fn run(
     planned_start: Vector3<f64>,
     actual_start: Vector3<f64>,
@@ -77,8 +77,8 @@ fn run(
 ) -> Run {
     let g = grid();
     let plan = plan_path(&g, &planned_start, 0.0, &[], &goal, heading, &planner()).unwrap();
-    let mut tracker = Tracker::new(
-        TrackerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2),
+    let mut follower = PathFollower::new(
+        PathFollowerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2),
         plan.path.clone(),
         (0.0, 0.0),
     );
@@ -88,7 +88,7 @@ fn run(
     let mut max_off: f64 = 0.0;
     let mut phases = Vec::new();
     for step in 0..4000 {
-        let cmd = tracker.step(&pose, DT_S);
+        let cmd = follower.step(&pose, DT_S);
         if phases.last() != Some(&cmd.phase) {
             phases.push(cmd.phase);
         }
@@ -250,25 +250,25 @@ fn pushed_off_the_path_asks_for_a_new_plan_and_still_arrives() {
     let goal = p(5.0, 0.8);
     let start = Vector3::new(1.0, 0.8, 0.0);
     let plan = plan_path(&g, &start, 0.0, &[], &goal, None, &planner()).unwrap();
-    let cfg = TrackerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
-    let mut tracker = Tracker::new(cfg, plan.path, (0.0, 0.0));
+    let cfg = PathFollowerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
+    let mut follower = PathFollower::new(cfg, plan.path, (0.0, 0.0));
     let mut pose = start;
     let mut wheels = (0.0, 0.0);
     for _ in 0..100 {
-        let cmd = tracker.step(&pose, DT_S);
+        let cmd = follower.step(&pose, DT_S);
         assert!(!cmd.needs_replan);
         wheels = (cmd.v_left_mps, cmd.v_right_mps);
         pose = drive(&pose, cmd.v_left_mps, cmd.v_right_mps, DT_S);
     }
     // Pushed 40 cm to the side.
     pose.y += 0.4;
-    let cmd = tracker.step(&pose, DT_S);
+    let cmd = follower.step(&pose, DT_S);
     assert!(cmd.needs_replan, "{} m off", cmd.off_path_m);
     let v = 0.5 * (wheels.0 + wheels.1);
     let replanned = plan_path(&g, &pose, v, &[], &goal, None, &planner()).unwrap();
-    let mut tracker = Tracker::new(cfg, replanned.path, wheels);
+    let mut follower = PathFollower::new(cfg, replanned.path, wheels);
     for _ in 0..4000 {
-        let cmd = tracker.step(&pose, DT_S);
+        let cmd = follower.step(&pose, DT_S);
         if cmd.phase == TrackPhase::Arrived {
             assert!((pose.xy() - goal.coords).norm() < 0.003);
             return;
@@ -290,8 +290,8 @@ fn tracking_on_a_noisy_pose_estimate_still_stops_within_a_few_mm() {
     let goal = p(5.0, 3.0);
     let start = Vector3::new(1.0, 1.0, 0.0);
     let plan = plan_path(&g, &start, 0.0, &[], &goal, None, &planner()).unwrap();
-    let cfg = TrackerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
-    let mut tracker = Tracker::new(cfg, plan.path.clone(), (0.0, 0.0));
+    let cfg = PathFollowerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
+    let mut follower = PathFollower::new(cfg, plan.path.clone(), (0.0, 0.0));
     let mut truth = start;
     let mut worst_off: f64 = 0.0;
     for _ in 0..4000 {
@@ -301,7 +301,7 @@ fn tracking_on_a_noisy_pose_estimate_still_stops_within_a_few_mm() {
                 pos.sample(&mut rng),
                 yaw.sample(&mut rng),
             );
-        let cmd = tracker.step(&est, DT_S);
+        let cmd = follower.step(&est, DT_S);
         if cmd.phase == TrackPhase::Arrived {
             let err = (truth.xy() - goal.coords).norm();
             assert!(err < 0.005, "stopped {err} m from the goal");

@@ -27,7 +27,7 @@ const POSE_MAX_ITERATIONS: usize = 100;
 
 /// The target's pose in one view.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PoseEstimate {
+pub struct TargetPoseFit {
     pub camera_from_target: IsometryMatrix3<f64>,
     pub rms_px: f64,
     /// Covariance of `camera_from_target`, tangent `[δω, δt]`.
@@ -125,7 +125,7 @@ pub fn estimate_target_pose(
     intrinsics: &Intrinsics,
     pattern: &Pattern,
     pixels: &[Point2<f64>],
-) -> Result<PoseEstimate, CalibError> {
+) -> Result<TargetPoseFit, CalibError> {
     check(pattern, pixels, 0)?;
     let start = initial_target_pose(intrinsics, pattern, pixels)?;
     let bundle = Bundle {
@@ -139,7 +139,7 @@ pub fn estimate_target_pose(
     let solution = bundle.solve(POSE_MAX_ITERATIONS)?;
     let covariance = to6(&covariance(&solution)?, 0);
     let (rms_px, _) = solution.problem.rms_px(1);
-    Ok(PoseEstimate {
+    Ok(TargetPoseFit {
         camera_from_target: solution.problem.poses[0],
         rms_px,
         covariance,

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use nalgebra::{Point2, Vector3};
 use schemas::messages::{Mission, MissionProgress, MissionStatus};
 
-use super::track::{TrackPhase, Tracker, TrackerConfig};
+use super::track::{PathFollower, PathFollowerConfig, TrackPhase};
 use super::traffic::{TrafficRobot, must_wait};
 use super::{GridMap, PlannerConfig, Refusal, plan_mission, plan_path};
 
@@ -35,7 +35,7 @@ pub struct GuidanceConfig {
     /// Path planning.
     pub planner: PlannerConfig,
     /// Path tracking.
-    pub tracker: TrackerConfig,
+    pub follower: PathFollowerConfig,
     /// Closest allowed approach of two robot centres, metres.
     pub safety_radius_m: f64,
     /// Path ahead that must be clear, metres.
@@ -59,7 +59,7 @@ pub struct GuidanceOutput {
 enum State {
     Idle,
     Active {
-        tracker: Box<Tracker>,
+        follower: Box<PathFollower>,
         /// Arc length of each remaining via point along the current path.
         via_s: Vec<f64>,
         waiting_for: Option<String>,
@@ -105,7 +105,7 @@ impl Guidance {
         cfg.limits.cruise_mps = cfg
             .limits
             .cruise_mps
-            .min(self.config.tracker.max_wheel_speed_mps);
+            .min(self.config.follower.max_wheel_speed_mps);
         self.replans = 0;
         let planned = plan_mission(&self.grid, pose, speed.max(0.0), &mission, &cfg);
         self.mission = Some(mission);
@@ -113,7 +113,11 @@ impl Guidance {
             Ok(plan) => {
                 let via_s = self.via_positions(&plan.path);
                 self.state = State::Active {
-                    tracker: Box::new(Tracker::new(self.config.tracker, plan.path, wheels_mps)),
+                    follower: Box::new(PathFollower::new(
+                        self.config.follower,
+                        plan.path,
+                        wheels_mps,
+                    )),
                     via_s,
                     waiting_for: None,
                 };
@@ -166,7 +170,7 @@ impl Guidance {
         match &self.state {
             State::Idle => MissionProgress::idle(),
             State::Active {
-                tracker,
+                follower,
                 waiting_for,
                 ..
             } => MissionProgress {
@@ -177,7 +181,7 @@ impl Guidance {
                 },
                 id,
                 goal,
-                remaining_m: Some((tracker.path().length_m() - tracker.progress_m()).max(0.0)),
+                remaining_m: Some((follower.path().length_m() - follower.progress_m()).max(0.0)),
                 reason: waiting_for.as_ref().map(|o| format!("waiting for {o}")),
             },
             State::Done { status, reason } => MissionProgress {
@@ -194,12 +198,12 @@ impl Guidance {
     pub fn traffic(&self, id: &str, pose: &Vector3<f64>) -> TrafficRobot {
         let (upcoming, waiting) = match &self.state {
             State::Active {
-                tracker,
+                follower,
                 waiting_for,
                 ..
             } => (
-                tracker.path().upcoming(
-                    tracker.progress_m(),
+                follower.path().upcoming(
+                    follower.progress_m(),
                     self.config.traffic_horizon_m,
                     TRAFFIC_STEP_M,
                 ),
@@ -229,17 +233,17 @@ impl Guidance {
         let mut finished = false;
         let wheels = match &mut self.state {
             State::Active {
-                tracker,
+                follower,
                 via_s,
                 waiting_for,
             } => {
                 let blocked = must_wait(&mine, others, self.config.safety_radius_m);
                 *waiting_for = blocked.map(|w| w.other);
                 if waiting_for.is_some() {
-                    tracker.hold(dt_s)
+                    follower.hold(dt_s)
                 } else {
-                    let cmd = tracker.step(pose, dt_s);
-                    let reached = tracker.progress_m();
+                    let cmd = follower.step(pose, dt_s);
+                    let reached = follower.progress_m();
                     via_s.retain(|s| *s > reached + 1e-6);
                     if cmd.needs_replan {
                         replan = true;
@@ -310,7 +314,7 @@ impl Guidance {
                 let via_s = self.via_positions(&plan.path);
                 let via_s = via_s[skip.min(via_s.len())..].to_vec();
                 self.state = State::Active {
-                    tracker: Box::new(Tracker::new(self.config.tracker, plan.path, wheels)),
+                    follower: Box::new(PathFollower::new(self.config.follower, plan.path, wheels)),
                     via_s,
                     waiting_for: None,
                 };

@@ -13,8 +13,8 @@
 //! then (v, ω) → (V_L, V_R) by eq. 40 with ΔD = v·t_m, Δθ = ω·t_m; both wheels are scaled
 //! together to the speed limit (keeping the curvature) and each is rate-limited by the
 //! acceleration limit. The robot turns in place first when it faces away from the path
-//! (|e_θ| > [`TrackerConfig::turn_in_place_rad`]), stops on the goal within
-//! [`TrackerConfig::goal_tolerance_m`] along its heading, then turns in place to the final
+//! (|e_θ| > [`PathFollowerConfig::turn_in_place_rad`]), stops on the goal within
+//! [`PathFollowerConfig::goal_tolerance_m`] along its heading, then turns in place to the final
 //! heading if the mission asked for one.
 //!
 //! Units: metres, radians, m/s, rad/s, seconds; world frame (DESIGN.md).
@@ -56,7 +56,7 @@ pub const DEFAULT_TURN_GAIN_PER_S: f64 = 2.0;
 /// heading tolerance).
 pub const DEFAULT_MIN_TURN_RATE_RADPS: f64 = 0.1;
 
-/// Default distance from the path beyond which the tracker asks for a new plan, metres.
+/// Default distance from the path beyond which the path follower asks for a new plan, metres.
 pub const DEFAULT_REPLAN_DISTANCE_M: f64 = 0.25;
 
 /// How far ahead of the last progress point the nearest-point search looks, metres.
@@ -64,9 +64,9 @@ const SEARCH_AHEAD_M: f64 = 1.0;
 /// How far behind it looks, metres.
 const SEARCH_BEHIND_M: f64 = 0.1;
 
-/// Limits and gains of the tracker.
+/// Limits and gains of the path follower.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrackerConfig {
+pub struct PathFollowerConfig {
     /// Distance between the wheels B, metres.
     pub wheel_base_m: f64,
     /// Largest wheel ground speed, m/s.
@@ -95,7 +95,7 @@ pub struct TrackerConfig {
     pub replan_distance_m: f64,
 }
 
-impl TrackerConfig {
+impl PathFollowerConfig {
     /// Defaults for a robot's wheel base and limits.
     pub fn new(wheel_base_m: f64, max_wheel_speed_mps: f64, max_wheel_accel_mps2: f64) -> Self {
         Self {
@@ -141,7 +141,7 @@ pub fn wheel_speeds_for_step(
     (a - b, a + b)
 }
 
-/// What the tracker is doing.
+/// What the path follower is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TrackPhase {
     /// Turning in place to face along the path.
@@ -161,7 +161,7 @@ pub struct TrackCommand {
     pub v_left_mps: f64,
     /// Right wheel speed V_R, m/s.
     pub v_right_mps: f64,
-    /// What the tracker is doing.
+    /// What the path follower is doing.
     pub phase: TrackPhase,
     /// Distance from the path (nearest point), metres.
     pub off_path_m: f64,
@@ -171,23 +171,23 @@ pub struct TrackCommand {
     pub heading_error_rad: f64,
     /// Arc length from the nearest point to the goal, metres.
     pub remaining_m: f64,
-    /// The robot is further than [`TrackerConfig::replan_distance_m`] from the path.
+    /// The robot is further than [`PathFollowerConfig::replan_distance_m`] from the path.
     pub needs_replan: bool,
 }
 
 /// Follows one path. See the module docs.
 #[derive(Debug, Clone)]
-pub struct Tracker {
-    config: TrackerConfig,
+pub struct PathFollower {
+    config: PathFollowerConfig,
     path: Path,
     progress: usize,
     last: (f64, f64),
     phase: TrackPhase,
 }
 
-impl Tracker {
-    /// A tracker on `path`, the wheels currently at `current_wheels_mps` (V_L, V_R).
-    pub fn new(config: TrackerConfig, path: Path, current_wheels_mps: (f64, f64)) -> Self {
+impl PathFollower {
+    /// A path follower on `path`, the wheels currently at `current_wheels_mps` (V_L, V_R).
+    pub fn new(config: PathFollowerConfig, path: Path, current_wheels_mps: (f64, f64)) -> Self {
         Self {
             config,
             path,
