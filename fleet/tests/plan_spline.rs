@@ -75,18 +75,21 @@ fn start_and_final_headings_are_the_ones_asked() {
 
 #[test]
 fn two_points_give_one_section_with_both_headings() {
-    let s = Spline::fit(
-        &[Point2::new(0.0, 0.0), Point2::new(3.2, 0.0)],
-        0.0,
-        Some(0.0),
-        Knots::ChordLength,
-    )
-    .unwrap();
+    let (a, b) = (Point2::new(0.0, 0.0), Point2::new(3.2, 0.0));
+    let s = Spline::fit(&[a, b], 0.0, Some(0.0), Knots::ChordLength).unwrap();
     assert_eq!(s.sections.len(), 1);
     // Straight: every point on the X axis.
     for k in 0..=10 {
         assert!(s.sections[0].point(k as f64 / 10.0).y.abs() < 1e-12);
     }
+    // Headings off the chord: the one section leaves and arrives as asked, through both points.
+    let (start_rad, end_rad) = (0.6, -0.9);
+    let s = Spline::fit(&[a, b], start_rad, Some(end_rad), Knots::ChordLength).unwrap();
+    assert_eq!(s.sections.len(), 1);
+    assert!((s.start_heading_rad() - start_rad).abs() < 1e-12);
+    assert!((s.end_heading_rad() - end_rad).abs() < 1e-12);
+    assert!((s.sections[0].point(0.0) - a).norm() < 1e-12);
+    assert!((s.sections[0].point(1.0) - b).norm() < 1e-12);
 }
 
 /// Largest distance from the spline to the polyline through its waypoints.
