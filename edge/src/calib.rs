@@ -21,11 +21,10 @@ pub mod extrinsics;
 pub mod geometry;
 pub mod grid;
 pub mod intrinsics;
-pub mod lm;
 pub mod target;
 
 pub use extrinsics::{
-    Placement, PoseEstimate, chain_camera, compose_extrinsics, estimate_target_pose, place_camera,
+    Placement, TargetPoseFit, chain_camera, compose_extrinsics, estimate_target_pose, place_camera,
     relative_pose,
 };
 pub use grid::{GridError, order_grid};

@@ -19,16 +19,15 @@ use schemas::camera::{Camera, Intrinsics};
 use schemas::target::Pattern;
 
 use super::CalibError;
-use super::bundle::{Bundle, Link, Observation};
+use super::bundle::{Bundle, Link, Observation, Solution, covariance};
 use super::geometry::{centre_covariance, homography, pose_from_homography};
-use super::lm;
 
 /// Pose refinements converge in a handful of iterations from the homography start.
 const POSE_MAX_ITERATIONS: usize = 100;
 
 /// The target's pose in one view.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PoseEstimate {
+pub struct TargetPoseFit {
     pub camera_from_target: IsometryMatrix3<f64>,
     pub rms_px: f64,
     /// Covariance of `camera_from_target`, tangent `[δω, δt]`.
@@ -126,7 +125,7 @@ pub fn estimate_target_pose(
     intrinsics: &Intrinsics,
     pattern: &Pattern,
     pixels: &[Point2<f64>],
-) -> Result<PoseEstimate, CalibError> {
+) -> Result<TargetPoseFit, CalibError> {
     check(pattern, pixels, 0)?;
     let start = initial_target_pose(intrinsics, pattern, pixels)?;
     let bundle = Bundle {
@@ -137,10 +136,10 @@ pub fn estimate_target_pose(
         fixed: vec![],
         observations: observations(pattern, pixels, 0, vec![Link::Free(0)], 0),
     };
-    let solution = lm::solve(bundle, POSE_MAX_ITERATIONS)?;
-    let covariance = to6(&solution.covariance()?, 0);
+    let solution = bundle.solve(POSE_MAX_ITERATIONS)?;
+    let covariance = to6(&covariance(&solution)?, 0);
     let (rms_px, _) = solution.problem.rms_px(1);
-    Ok(PoseEstimate {
+    Ok(TargetPoseFit {
         camera_from_target: solution.problem.poses[0],
         rms_px,
         covariance,
@@ -186,11 +185,11 @@ pub fn place_camera(
         fixed: vec![*world_from_target],
         observations: observations(pattern, pixels, 0, vec![Link::Free(0), Link::Fixed(0)], 0),
     };
-    placement(lm::solve(bundle, POSE_MAX_ITERATIONS)?, 1)
+    placement(bundle.solve(POSE_MAX_ITERATIONS)?, 1)
 }
 
-fn placement(solution: lm::Solution<Bundle>, images: usize) -> Result<Placement, CalibError> {
-    let covariance = solution.covariance()?;
+fn placement(solution: Solution, images: usize) -> Result<Placement, CalibError> {
+    let covariance = covariance(&solution)?;
     let b = &solution.problem;
     let camera_from_world = b.poses[0];
     let (rms_px, per_image_rms_px) = b.rms_px(images);
@@ -265,5 +264,5 @@ pub fn chain_camera(
         fixed: vec![reference_from_world],
         observations: obs,
     };
-    placement(lm::solve(bundle, POSE_MAX_ITERATIONS)?, 2 * pairs.len())
+    placement(bundle.solve(POSE_MAX_ITERATIONS)?, 2 * pairs.len())
 }
