@@ -175,10 +175,10 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let mut cameras: Vec<Camera> = Vec::new();
     let mut robots: Vec<(BeaconDesign, f64)> = Vec::new();
     let mut frame_period_ns = (1e9 / args.frame_rate.max(0.1)) as u64;
-    let mut guidance = fleet::guide::GuideOptions::default();
+    let mut missions = fleet::missions::MissionOptions::default();
     if let Some(path) = &args.scenario {
         let sc = load_scenario(path)?;
-        guidance = fleet::guide::GuideOptions::from_scenario(&sc)
+        missions = fleet::missions::MissionOptions::from_scenario(&sc)
             .with_context(|| format!("{}: the map", path.display()))?;
         cameras.extend(sc.cameras.iter().cloned());
         robots.extend(sc.robots.iter().map(|r| (r.beacon.clone(), r.wheel_base_m)));
@@ -189,12 +189,12 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     }
     if let Some(path) = &args.beacons {
         for d in BeaconRegistry::load(path)?.designs {
-            robots.push((d, fleet::transport::DEFAULT_WHEEL_BASE_M));
+            robots.push((d, fleet::service::DEFAULT_WHEEL_BASE_M));
         }
     }
     let opts = fleet::transport::FleetOptions {
         net: args.net.options(),
-        tracker: fleet::tracker::TrackerConfig {
+        estimator: fleet::estimator::EstimatorConfig {
             method: args.method.method(),
             frame_period_ns,
             ..Default::default()
@@ -202,7 +202,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         cameras,
         robots,
         clock: Arc::new(HostClock),
-        guidance,
+        missions,
     };
     fleet::transport::run(opts, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)

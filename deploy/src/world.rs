@@ -45,7 +45,7 @@ pub fn sim_source(
         .robots
         .first()
         .map(|r| r.wheel_base_m)
-        .unwrap_or(fleet::transport::DEFAULT_WHEEL_BASE_M);
+        .unwrap_or(fleet::service::DEFAULT_WHEEL_BASE_M);
     Ok(edge::transport::SourceSpec::Sim {
         renderer: Box::new(renderer),
         frame_period_ns: scenario.frame_period_ns(),
@@ -160,7 +160,7 @@ impl World {
 
         let fleet_opts = fleet::transport::FleetOptions {
             net: peer(),
-            tracker: fleet::tracker::TrackerConfig {
+            estimator: fleet::estimator::EstimatorConfig {
                 frame_period_ns: scenario.frame_period_ns(),
                 ..Default::default()
             },
@@ -171,7 +171,7 @@ impl World {
                 .map(|r| (r.beacon.clone(), r.wheel_base_m))
                 .collect(),
             clock: clock.clone(),
-            guidance: fleet::guide::GuideOptions::from_scenario(scenario)
+            missions: fleet::missions::MissionOptions::from_scenario(scenario)
                 .with_context(|| format!("scenario {}: the map", scenario.name))?,
         };
         let stopped = stopper(&stop_rx);

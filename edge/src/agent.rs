@@ -24,6 +24,14 @@ pub const DEFAULT_FULL_SCAN_EVERY: u64 = 30;
 /// A prediction further than this from the frame's capture time is not used (3 frames at 30 Hz).
 pub const PREDICTION_MAX_AGE_NS: u64 = 100_000_000;
 
+/// A design the edge cannot use: with it the registry would tell robots apart no more.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("beacon design of robot {robot} not used: {reason}")]
+pub struct DesignRefused {
+    pub robot: String,
+    pub reason: String,
+}
+
 /// The edge's state between frames.
 #[derive(Debug, Clone)]
 pub struct EdgeCore {
@@ -64,11 +72,13 @@ impl EdgeCore {
 
     /// Learn (or update) a robot's design. A design that would make the registry ambiguous is
     /// refused with the reason.
-    pub fn add_design(&mut self, design: BeaconDesign) -> Result<(), String> {
+    pub fn add_design(&mut self, design: BeaconDesign) -> Result<(), DesignRefused> {
+        let robot = design.robot.clone();
         let mut next = self.registry.clone();
         next.designs.retain(|d| d.robot != design.robot);
         next.designs.push(design);
-        next.validate()?;
+        next.validate()
+            .map_err(|reason| DesignRefused { robot, reason })?;
         self.registry = next;
         Ok(())
     }

@@ -19,4 +19,7 @@ pub use render::{
     Disc, RenderSettings, Signal, SimCamera, SimError, Spot, beacon_discs, render_frame,
     render_signal, target_discs,
 };
-pub use world::{RobotView, SimWorld, TruthBoard, WorldError, render_settings};
+pub use world::{
+    RobotView, SimWorld, TRUTH_EXTRAPOLATE_NS, TRUTH_STALE_NS, TruthBoard, WorldError,
+    render_settings, truth_at,
+};

@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use image::{DynamicImage, GrayImage};
-use schemas::messages::Pose2;
+use schemas::messages::SimTruth;
 
 /// A captured 8-bit frame.
 #[derive(Debug, Clone)]
@@ -133,96 +133,15 @@ impl DirSource {
     }
 }
 
-/// The ground truth of one robot at one instant, as the simulated robot publishes it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TruthSample {
-    pub robot: String,
-    pub stamp_ns: u64,
-    pub pose: Pose2,
-    pub v_left_mps: f64,
-    pub v_right_mps: f64,
-}
-
 /// Renders what a simulated camera captures at an instant, given every robot's truth then.
 pub trait SimFrameRenderer: Send + std::fmt::Debug {
-    fn render(&mut self, stamp_ns: u64, truth: &[TruthSample]) -> Result<GrayImage, SourceError>;
-}
-
-/// The truth of a robot at `stamp_ns`, interpolated between the two samples around it (or
-/// extrapolated from the last one with its wheel speeds when none is later yet).
-pub fn truth_at(samples: &[TruthSample], stamp_ns: u64, wheel_base_m: f64) -> Option<TruthSample> {
-    let after = samples.iter().position(|s| s.stamp_ns >= stamp_ns);
-    match after {
-        Some(0) => samples.first().cloned(),
-        Some(i) => {
-            let (a, b) = (&samples[i - 1], &samples[i]);
-            let span = (b.stamp_ns - a.stamp_ns) as f64;
-            let f = if span > 0.0 {
-                (stamp_ns - a.stamp_ns) as f64 / span
-            } else {
-                0.0
-            };
-            Some(TruthSample {
-                robot: a.robot.clone(),
-                stamp_ns,
-                pose: a.pose.lerp(&b.pose, f),
-                v_left_mps: a.v_left_mps + f * (b.v_left_mps - a.v_left_mps),
-                v_right_mps: a.v_right_mps + f * (b.v_right_mps - a.v_right_mps),
-            })
-        }
-        None => {
-            let last = samples.last()?;
-            let dt = (stamp_ns - last.stamp_ns) as f64 * 1e-9;
-            let v = 0.5 * (last.v_left_mps + last.v_right_mps);
-            let w = (last.v_right_mps - last.v_left_mps) / wheel_base_m.max(1e-3);
-            Some(TruthSample {
-                robot: last.robot.clone(),
-                stamp_ns,
-                pose: last.pose.along_arc(v * dt, w * dt),
-                v_left_mps: last.v_left_mps,
-                v_right_mps: last.v_right_mps,
-            })
-        }
-    }
+    fn render(&mut self, stamp_ns: u64, truth: &[SimTruth]) -> Result<GrayImage, SourceError>;
 }
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-
-    fn s(t: u64, x: f64, yaw: f64) -> TruthSample {
-        TruthSample {
-            robot: "r1".into(),
-            stamp_ns: t,
-            pose: Pose2 {
-                x_m: x,
-                y_m: 0.0,
-                yaw_rad: yaw,
-            },
-            v_left_mps: 0.3,
-            v_right_mps: 0.3,
-        }
-    }
-
-    #[test]
-    fn interpolates_between_samples_and_across_the_angle_wrap() {
-        let v = [s(0, 0.0, 3.1), s(10, 1.0, -3.1)];
-        let m = truth_at(&v, 5, 0.35).unwrap();
-        assert!((m.pose.x_m - 0.5).abs() < 1e-12);
-        assert!(
-            m.pose.yaw_rad.abs() > 3.1,
-            "went the short way round: {}",
-            m.pose.yaw_rad
-        );
-    }
-
-    #[test]
-    fn extrapolates_with_the_wheel_speeds() {
-        let v = [s(0, 0.0, 0.0)];
-        let m = truth_at(&v, 1_000_000_000, 0.35).unwrap();
-        assert!((m.pose.x_m - 0.3).abs() < 1e-9);
-    }
 
     #[test]
     fn refuses_a_directory_without_images() {
@@ -255,17 +174,10 @@ impl ScenarioCamera {
 }
 
 impl SimFrameRenderer for ScenarioCamera {
-    fn render(&mut self, stamp_ns: u64, truth: &[TruthSample]) -> Result<GrayImage, SourceError> {
+    fn render(&mut self, stamp_ns: u64, truth: &[SimTruth]) -> Result<GrayImage, SourceError> {
         let mut robots = Vec::with_capacity(truth.len());
         for t in truth {
-            let msg = schemas::messages::SimTruth {
-                robot: t.robot.clone(),
-                stamp_ns: t.stamp_ns,
-                pose: t.pose,
-                v_left_mps: t.v_left_mps,
-                v_right_mps: t.v_right_mps,
-            };
-            match self.world.view_from_truth(&msg) {
+            match self.world.view_from_truth(t) {
                 Ok(v) => robots.push((t.robot.clone(), v)),
                 // A robot the scenario does not know cannot be drawn: it has no beacon here.
                 Err(e) => tracing::debug!("not rendered: {e}"),

@@ -6,47 +6,31 @@
 //! answers `lps/cameras/{cam}/info` with the camera file, learns robots' beacon designs from
 //! `lps/robots/*/beacon`, and holds the liveliness token `lps/alive/edge/{cam}`.
 
-use std::collections::BTreeMap;
 use std::future::Future;
 use std::path::PathBuf;
+use std::pin::Pin;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use image::GrayImage;
 use schemas::beacon::{BeaconDesign, BeaconRegistry};
 use schemas::camera::Camera;
 use schemas::clock::Clock;
-use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
 use schemas::keys::{self, Role};
 use schemas::messages::{BeaconAdvert, Prediction, SimTruth};
-use schemas::net::{Intake, NetError, NetOptions};
-use zenoh::bytes::Encoding;
+use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 
 use crate::agent::EdgeCore;
 use crate::detect::{DetectConfig, FrameView};
-use crate::source::{DirSource, SimFrameRenderer, TruthSample, truth_at};
+use crate::sim::TruthBoard;
+use crate::source::{DirSource, SimFrameRenderer};
 
-/// Truth samples kept per robot (≥ 1 s at 200 Hz).
-const TRUTH_HISTORY: usize = 400;
-/// How long a simulated capture waits, at most, for a robot's truth to be fresh enough
-/// ([`TRUTH_EXTRAPOLATE_NS`]).
-const TRUTH_WAIT: Duration = Duration::from_millis(200);
-/// A robot whose latest truth sample is at most this much older than the trigger (sim ns) is
-/// rendered at once, its pose carried along its arc at the sample's wheel speeds to the trigger
-/// instant, instead of waiting for the first sample after the trigger (which, at a 400 Hz
-/// physics rate, arrives up to 2.5 ms later plus the robot agent's own delay: measured, that
-/// wait was the largest part of the capture-to-observation latency: 3.7 ms at the median).
-/// The cost is the speed change over the gap, measured on the demo's simulated robot at its
-/// acceleration limit (0.5 m/s²) while turning and slipping (`tests/tests/truth_extrapolation.rs`):
-/// at most 4.8 µm for one 2.5 ms physics step, the usual gap, and 24 µm and 2.3e-4 rad at
-/// 7.5 ms, near this bound; the localization's own error is 0.15 mm. A sample older than this
-/// is waited for as before.
-pub const TRUTH_EXTRAPOLATE_NS: u64 = 8_000_000;
 /// The trigger is approached with the runtime's timer (1 ms resolution: it woke the capture
 /// 1 ms late on average) until this close, then with a precise thread sleep.
 const PRECISE_WAKE: Duration = Duration::from_millis(2);
-/// A robot whose truth stream is this far behind the trigger is gone (its agent stopped): it
-/// is neither waited for nor rendered.
-const TRUTH_STALE_NS: u64 = 500_000_000;
+/// How long a simulated capture waits, at most, for the robots' truth to be fresh enough
+/// ([`TruthBoard::ready_for`]).
+const TRUTH_WAIT: Duration = Duration::from_millis(200);
 /// How long to wait for the robots' beacon adverts when asked.
 const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -86,23 +70,18 @@ pub struct EdgeOptions {
 pub enum EdgeError {
     #[error(transparent)]
     Net(#[from] NetError),
-    #[error("zenoh: {0}")]
-    Zenoh(String),
     #[error("camera {camera}: {reason}")]
     Setup { camera: String, reason: String },
     #[error(transparent)]
     Source(#[from] crate::source::SourceError),
 }
 
-fn z(e: impl std::fmt::Display) -> EdgeError {
-    EdgeError::Zenoh(e.to_string())
-}
-
+/// What the callbacks gather between two captures.
 #[derive(Debug, Default)]
 struct Shared {
     predictions: Vec<Prediction>,
     designs: Vec<BeaconDesign>,
-    truth: BTreeMap<String, Vec<TruthSample>>,
+    truth: TruthBoard,
 }
 
 /// Run the edge agent until `shutdown` completes or a directory source runs out.
@@ -117,14 +96,12 @@ pub async fn run(opts: EdgeOptions, shutdown: impl Future<Output = ()>) -> Resul
             "camera has no extrinsics: beacons are detected but robots are named only when the registry has a single design"
         );
     }
-    let session = opts.net.open().await?;
-    let result = serve(&session, opts, shutdown).await;
-    let closed = session.close().await.map_err(z);
-    result.and(closed)
+    let net = opts.net.clone();
+    net::run_role(&net, |session| serve(session, opts, shutdown)).await
 }
 
 async fn serve(
-    session: &zenoh::Session,
+    session: zenoh::Session,
     opts: EdgeOptions,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), EdgeError> {
@@ -137,13 +114,14 @@ async fn serve(
         clock,
         ..
     } = opts;
+    let session = &session;
     let cam_name = camera.name.clone();
     let intake = Arc::new(Intake::new());
     let shared = Arc::new(Mutex::new(Shared::default()));
 
     let _pred_sub = {
         let shared = shared.clone();
-        schemas::net::subscribe(
+        net::subscribe(
             session,
             keys::all_predictions(),
             "predictions",
@@ -158,125 +136,43 @@ async fn serve(
     };
     let _beacon_sub = {
         let (shared, counters) = (shared.clone(), intake.clone());
-        schemas::net::subscribe_json(
+        net::subscribe_json(
             session,
             keys::all_beacons(),
-            "beacons",
+            BEACONS_STREAM,
             &intake,
-            move |key, a: BeaconAdvert| match BeaconDesign::from_advert(&a) {
-                Ok(d) => {
-                    if let Ok(mut sh) = shared.lock() {
-                        sh.designs.push(d);
-                    }
-                }
-                Err(why) => counters.refuse("beacons", key, &why),
-            },
+            move |key, a: BeaconAdvert| learn(&counters, &shared, key, &a),
         )
         .await?
     };
     let _truth_sub = if matches!(source, SourceSpec::Sim { .. }) {
         let shared = shared.clone();
-        Some(
-            schemas::net::subscribe(
-                session,
-                keys::all_sim_truth(),
-                "truth",
-                &intake,
-                move |_, t: SimTruth| {
-                    if let Ok(mut sh) = shared.lock() {
-                        let v = sh.truth.entry(t.robot.clone()).or_default();
-                        if v.last().is_some_and(|l| l.stamp_ns >= t.stamp_ns) {
-                            return;
-                        }
-                        v.push(TruthSample {
-                            robot: t.robot,
-                            stamp_ns: t.stamp_ns,
-                            pose: t.pose,
-                            v_left_mps: t.v_left_mps,
-                            v_right_mps: t.v_right_mps,
-                        });
-                        if v.len() > TRUTH_HISTORY {
-                            let excess = v.len() - TRUTH_HISTORY;
-                            v.drain(..excess);
-                        }
-                    }
-                },
-            )
-            .await?,
+        let sub = net::subscribe(
+            session,
+            keys::all_sim_truth(),
+            "truth",
+            &intake,
+            move |_, t: SimTruth| {
+                if let Ok(mut sh) = shared.lock() {
+                    sh.truth.update(t);
+                }
+            },
         )
+        .await?;
+        Some(sub)
     } else {
         None
     };
-    let camera_json = camera.to_json_string();
-    let _info_q = {
-        let key = keys::camera_info(&cam_name);
-        session
-            .declare_queryable(keys::camera_info(&cam_name))
-            .callback(move |q| {
-                let _ = zenoh::Wait::wait(
-                    q.reply(key.clone(), camera_json.clone().into_bytes())
-                        .encoding(Encoding::from(JSON_ENCODING)),
-                );
-            })
-            .await
-            .map_err(z)?
-    };
-    let _token = session
-        .liveliness()
-        .declare_token(keys::alive(Role::Edge, &cam_name))
-        .await
-        .map_err(z)?;
-    let publisher = session
-        .declare_publisher(keys::observations(&cam_name))
-        .encoding(Encoding::from(POSTCARD_ENCODING))
-        .express(true)
-        .await
-        .map_err(z)?;
-
-    // Robots already up answer their beacon queryable.
-    if let Ok(replies) = session
-        .get(keys::all_beacons())
-        .timeout(QUERY_TIMEOUT)
-        .await
-    {
-        let shared = shared.clone();
-        tokio::spawn(async move {
-            while let Ok(reply) = replies.recv_async().await {
-                if let Ok(sample) = reply.result()
-                    && let Ok(a) =
-                        schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes())
-                    && let Ok(d) = BeaconDesign::from_advert(&a)
-                    && let Ok(mut sh) = shared.lock()
-                {
-                    sh.designs.push(d);
-                }
-            }
-        });
-    }
+    let info = camera.to_json_string().into_bytes();
+    let _info_q = net::serve_json(session, keys::camera_info(&cam_name), info).await?;
+    let _token = net::token(session, Role::Edge, &cam_name).await?;
+    let publisher =
+        net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;
+    spawn_advert_queries(session, &intake, &shared);
 
     let mut core = EdgeCore::new(camera, registry, detect).with_full_scan_every(full_scan_every);
-    let (mut sim, mut dir, period_ns) = match source {
-        SourceSpec::Sim {
-            renderer,
-            frame_period_ns,
-            wheel_base_m,
-        } => (Some((renderer, wheel_base_m)), None, frame_period_ns.max(1)),
-        SourceSpec::Dir {
-            dir,
-            rate_hz,
-            looping,
-        } => {
-            let mut d = DirSource::open(&dir, core.camera().width, core.camera().height)?;
-            d.looping = looping;
-            let period = if rate_hz.is_finite() && rate_hz > 0.0 {
-                (1e9 / rate_hz) as u64
-            } else {
-                33_333_333
-            };
-            (None, Some(d), period.max(1))
-        }
-    };
-
+    let mut frames = Frames::open(source, core.camera())?;
+    let period_ns = frames.period_ns();
     tokio::pin!(shutdown);
     // Frame k is captured at k·period on the clock (the common trigger).
     let mut k = clock.now_ns() / period_ns + 1;
@@ -303,88 +199,202 @@ async fn serve(
             tracing::debug!(camera = cam_name, "{} frames skipped", latest - k);
             k = latest;
         }
+        take_gathered(&shared, &mut core);
 
-        // Take what the callbacks gathered.
-        let (predictions, designs) = match shared.lock() {
-            Ok(mut sh) => (
-                std::mem::take(&mut sh.predictions),
-                std::mem::take(&mut sh.designs),
-            ),
-            Err(_) => (vec![], vec![]),
-        };
-        for d in designs {
-            let robot = d.robot.clone();
-            if core.registry().get(&robot) != Some(&d)
-                && let Err(why) = core.add_design(d)
-            {
-                tracing::warn!(camera = cam_name, robot, "beacon design not used: {why}");
+        let image = match frames.capture(stamp, &shared, &mut shutdown).await {
+            Capture::Frame(image) => image,
+            Capture::Skip(why) => {
+                tracing::warn!(camera = cam_name, "{why}");
+                continue;
             }
-        }
-        for p in predictions {
-            core.on_prediction(p);
-        }
-
-        let image = if let Some((renderer, wheel_base)) = sim.as_mut() {
-            let truth = wait_for_truth(&shared, stamp, *wheel_base, &mut shutdown).await;
-            let Some(truth) = truth else { break };
-            // Rendering and detection are CPU work: hand this worker's other tasks to the
-            // runtime's other threads while they run.
-            match tokio::task::block_in_place(|| renderer.render(stamp, &truth)) {
-                Ok(img) => img,
-                Err(e) => {
-                    tracing::warn!(camera = cam_name, "frame at {stamp} not rendered: {e}");
-                    continue;
-                }
-            }
-        } else if let Some(d) = dir.as_mut() {
-            match d.next_frame(stamp) {
-                None => break,
-                Some(Ok(f)) => f.image,
-                Some(Err(e)) => {
-                    tracing::warn!(camera = cam_name, "{e}");
-                    continue;
-                }
-            }
-        } else {
-            break;
+            Capture::End => break,
         };
         let Ok(frame) = FrameView::new(image.width(), image.height(), image.as_raw()) else {
             continue;
         };
         seq += 1;
         match tokio::task::block_in_place(|| core.process(&frame, seq, stamp)) {
-            Ok(obs) => match schemas::encode(&obs) {
-                Ok(bytes) => {
-                    if let Err(e) = publisher.put(bytes).await {
-                        tracing::warn!(camera = cam_name, "observation not sent: {e}");
-                    }
+            Ok(obs) => {
+                if let Err(e) = net::publish(&publisher, &obs).await {
+                    tracing::warn!(camera = cam_name, "{e}");
                 }
-                Err(e) => tracing::warn!(camera = cam_name, "observation not encodable: {e}"),
-            },
+            }
             Err(e) => tracing::warn!(camera = cam_name, "frame {seq}: {e}"),
         }
     }
     Ok(())
 }
 
-/// Every known robot's truth at `stamp_ns`, waiting (bounded) only while a robot's latest truth
-/// is more than [`TRUTH_EXTRAPOLATE_NS`] older than it. `None` when shut down while waiting.
-async fn wait_for_truth(
+/// The counters' stream of beacon adverts, by subscription and by query alike.
+const BEACONS_STREAM: &str = "beacons";
+
+/// Learn a robot's design from an advert by the rule every role follows
+/// ([`net::learn_advert`]); a refused advert is counted.
+fn learn(intake: &Intake, shared: &Mutex<Shared>, key: &str, advert: &BeaconAdvert) {
+    match net::learn_advert(key, advert) {
+        Ok(design) => {
+            if let Ok(mut sh) = shared.lock() {
+                sh.designs.push(design);
+            }
+        }
+        Err(why) => intake.refuse(BEACONS_STREAM, key, &why.to_string()),
+    }
+}
+
+/// Ask the robots already up for their adverts; each reply is counted and learned as a
+/// subscription's sample is.
+fn spawn_advert_queries(
+    session: &zenoh::Session,
+    intake: &Arc<Intake>,
     shared: &Arc<Mutex<Shared>>,
+) {
+    let (session, intake, shared) = (session.clone(), intake.clone(), shared.clone());
+    tokio::spawn(async move {
+        let got = net::get_each(
+            &session,
+            keys::all_beacons(),
+            QUERY_TIMEOUT,
+            |key, bytes| {
+                if let Some(a) = intake.decode_json::<BeaconAdvert>(BEACONS_STREAM, key, bytes) {
+                    learn(&intake, &shared, key, &a);
+                }
+            },
+        )
+        .await;
+        if let Err(e) = got {
+            tracing::debug!("{e}");
+        }
+    });
+}
+
+/// Hand the designs and predictions the callbacks gathered to the core.
+fn take_gathered(shared: &Mutex<Shared>, core: &mut EdgeCore) {
+    let (predictions, designs) = match shared.lock() {
+        Ok(mut sh) => (
+            std::mem::take(&mut sh.predictions),
+            std::mem::take(&mut sh.designs),
+        ),
+        Err(_) => (vec![], vec![]),
+    };
+    for d in designs {
+        if core.registry().get(&d.robot) != Some(&d)
+            && let Err(e) = core.add_design(d)
+        {
+            tracing::warn!(camera = core.camera().name, "{e}");
+        }
+    }
+    for p in predictions {
+        core.on_prediction(p);
+    }
+}
+
+/// The source of an edge's frames, opened.
+enum Frames {
+    Sim {
+        renderer: Box<dyn SimFrameRenderer>,
+        period_ns: u64,
+        wheel_base_m: f64,
+    },
+    Dir {
+        source: DirSource,
+        period_ns: u64,
+    },
+}
+
+/// What one capture gave.
+enum Capture {
+    Frame(GrayImage),
+    /// No frame this time: why (a render or file error).
+    Skip(String),
+    /// The source ran out, or shut down while waiting.
+    End,
+}
+
+impl Frames {
+    fn open(spec: SourceSpec, camera: &Camera) -> Result<Frames, EdgeError> {
+        Ok(match spec {
+            SourceSpec::Sim {
+                renderer,
+                frame_period_ns,
+                wheel_base_m,
+            } => Frames::Sim {
+                renderer,
+                period_ns: frame_period_ns.max(1),
+                wheel_base_m,
+            },
+            SourceSpec::Dir {
+                dir,
+                rate_hz,
+                looping,
+            } => {
+                let mut source = DirSource::open(&dir, camera.width, camera.height)?;
+                source.looping = looping;
+                let period_ns = if rate_hz.is_finite() && rate_hz > 0.0 {
+                    (1e9 / rate_hz) as u64
+                } else {
+                    33_333_333
+                };
+                Frames::Dir {
+                    source,
+                    period_ns: period_ns.max(1),
+                }
+            }
+        })
+    }
+
+    fn period_ns(&self) -> u64 {
+        match self {
+            Frames::Sim { period_ns, .. } | Frames::Dir { period_ns, .. } => *period_ns,
+        }
+    }
+
+    /// The frame captured at `stamp_ns`.
+    async fn capture(
+        &mut self,
+        stamp_ns: u64,
+        shared: &Mutex<Shared>,
+        shutdown: &mut Pin<&mut impl Future<Output = ()>>,
+    ) -> Capture {
+        match self {
+            Frames::Sim {
+                renderer,
+                wheel_base_m,
+                ..
+            } => {
+                let Some(truth) = wait_for_truth(shared, stamp_ns, *wheel_base_m, shutdown).await
+                else {
+                    return Capture::End;
+                };
+                // Rendering is CPU work: hand this worker's other tasks to the runtime's other
+                // threads while it runs.
+                match tokio::task::block_in_place(|| renderer.render(stamp_ns, &truth)) {
+                    Ok(img) => Capture::Frame(img),
+                    Err(e) => Capture::Skip(format!("frame at {stamp_ns} not rendered: {e}")),
+                }
+            }
+            Frames::Dir { source, .. } => match source.next_frame(stamp_ns) {
+                None => Capture::End,
+                Some(Ok(f)) => Capture::Frame(f.image),
+                Some(Err(e)) => Capture::Skip(e.to_string()),
+            },
+        }
+    }
+}
+
+/// Every known robot's truth at `stamp_ns`, waiting (bounded by [`TRUTH_WAIT`]) only while the
+/// board is not [`TruthBoard::ready_for`] it. `None` when shut down while waiting.
+async fn wait_for_truth(
+    shared: &Mutex<Shared>,
     stamp_ns: u64,
     wheel_base_m: f64,
-    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
-) -> Option<Vec<TruthSample>> {
+    shutdown: &mut Pin<&mut impl Future<Output = ()>>,
+) -> Option<Vec<SimTruth>> {
     let deadline = tokio::time::Instant::now() + TRUTH_WAIT;
     loop {
-        let ready = shared.lock().ok().is_some_and(|sh| {
-            sh.truth.values().all(|v| {
-                v.last().is_some_and(|l| {
-                    l.stamp_ns + TRUTH_EXTRAPOLATE_NS >= stamp_ns
-                        || l.stamp_ns + TRUTH_STALE_NS < stamp_ns
-                })
-            })
-        });
+        let ready = shared
+            .lock()
+            .ok()
+            .is_some_and(|sh| sh.truth.ready_for(stamp_ns));
         if ready || tokio::time::Instant::now() >= deadline {
             break;
         }
@@ -394,14 +404,5 @@ async fn wait_for_truth(
         }
     }
     let sh = shared.lock().ok()?;
-    Some(
-        sh.truth
-            .values()
-            .filter(|v| {
-                v.last()
-                    .is_some_and(|l| l.stamp_ns + TRUTH_STALE_NS >= stamp_ns)
-            })
-            .filter_map(|v| truth_at(v, stamp_ns, wheel_base_m))
-            .collect(),
-    )
+    Some(sh.truth.truth_at(stamp_ns, wheel_base_m))
 }

@@ -1,4 +1,4 @@
-//! The fleet's CPU per observation as robots and cameras grow (issue 6): a tracker with R
+//! The fleet's CPU per observation as robots and cameras grow: the estimator with R
 //! robots seen by C cameras (each robot by two of them, as in the paper's rooms), fed one
 //! trigger's observations; the figure is per observation (one camera's frame report).
 //!
@@ -8,13 +8,16 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use fleet::tracker::synthetic::{camera, observation};
-use fleet::tracker::{Now, Tracker, TrackerConfig};
+use fleet::estimator::{Estimator, EstimatorConfig, Now};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use schemas::beacon::{BeaconDesign, t_design};
 use schemas::camera::Camera;
 use schemas::messages::{Observation, Odometry};
+use synthetic::{camera, observation};
+
+#[path = "../tests/common/synthetic.rs"]
+mod synthetic;
 
 const PERIOD_NS: u64 = 33_333_333;
 
@@ -58,12 +61,12 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tracker_per_observation");
     for &(robots, cameras) in &[(10, 4), (50, 16), (200, 32), (200, 4), (10, 32)] {
         let (cams, rs) = fleet(robots, cameras);
-        let mut tracker = Tracker::new(TrackerConfig::default());
+        let mut estimator = Estimator::new(EstimatorConfig::default());
         for cam in &cams {
-            tracker.add_camera(cam.clone()).unwrap();
+            estimator.add_camera(cam.clone()).unwrap();
         }
         for (d, _) in &rs {
-            tracker.add_robot(d.clone(), 0.35).unwrap();
+            estimator.add_robot(d.clone(), 0.35).unwrap();
         }
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let poses: Vec<(&BeaconDesign, [f64; 3])> = rs.iter().map(|(d, p)| (d, *p)).collect();
@@ -100,12 +103,12 @@ fn bench(c: &mut Criterion) {
                             left_m: 0.0,
                             right_m: 0.0,
                         };
-                        let _ = tracker.on_odometry(&odo, now.clock_ns);
+                        let _ = estimator.on_odometry(&odo, now.clock_ns);
                     }
                     for o in obs {
                         let mut o = o.clone();
                         o.stamp_ns += shift;
-                        black_box(tracker.on_observation(o, now));
+                        black_box(estimator.on_observation(o, now));
                     }
                     k += 1;
                 })

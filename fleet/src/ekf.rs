@@ -264,7 +264,7 @@ impl VisionPose {
 
 /// A pose estimate with its covariance at a time.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PoseEstimate {
+pub struct EkfEstimate {
     /// Time the estimate is for, ns.
     pub stamp_ns: u64,
     /// `[x_m, y_m, yaw_rad]`, yaw in (−π, π].
@@ -273,7 +273,7 @@ pub struct PoseEstimate {
     pub cov: Matrix3<f64>,
 }
 
-impl PoseEstimate {
+impl EkfEstimate {
     /// As the wire's pose type.
     pub fn pose2(&self) -> Pose2 {
         Pose2 {
@@ -547,9 +547,9 @@ impl RobotEkf {
     }
 
     /// The current estimate (at the newest event's time), if the filter has a pose.
-    pub fn estimate(&self) -> Option<PoseEstimate> {
+    pub fn estimate(&self) -> Option<EkfEstimate> {
         let s = self.current();
-        s.est.map(|(pose, cov)| PoseEstimate {
+        s.est.map(|(pose, cov)| EkfEstimate {
             stamp_ns: s.stamp_ns,
             pose,
             cov,
@@ -591,7 +591,7 @@ impl RobotEkf {
 
     /// Starts (or restarts) the filter from a known pose, e.g. the mission's start pose. Clears
     /// the history.
-    pub fn initialize(&mut self, at: &PoseEstimate) -> Result<(), EkfError> {
+    pub fn initialize(&mut self, at: &EkfEstimate) -> Result<(), EkfError> {
         if !at.pose.iter().all(|v| v.is_finite()) {
             return Err(EkfError::NotFinite {
                 what: "initial pose",
@@ -720,7 +720,7 @@ impl RobotEkf {
     /// The pose and covariance predicted at `at_ns` (≥ the estimate's time), extrapolating the
     /// wheels at their last measured speeds, with the odometry noise of that motion plus an
     /// unmodelled acceleration. For the edges' window of interest.
-    pub fn predict(&self, at_ns: u64) -> Result<PoseEstimate, EkfError> {
+    pub fn predict(&self, at_ns: u64) -> Result<EkfEstimate, EkfError> {
         let s = self.current();
         let (pose, cov) = s.est.ok_or(EkfError::Uninitialized)?;
         if at_ns < s.stamp_ns {
@@ -737,7 +737,7 @@ impl RobotEkf {
         c[(0, 0)] += sigma_pos * sigma_pos;
         c[(1, 1)] += sigma_pos * sigma_pos;
         c[(2, 2)] += sigma_yaw * sigma_yaw;
-        Ok(PoseEstimate {
+        Ok(EkfEstimate {
             stamp_ns: at_ns,
             pose: p,
             cov: c,

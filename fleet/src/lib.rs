@@ -1,12 +1,15 @@
 //! The central fleet service's logic: multi-view fusion (paper §4), one EKF per robot and one
 //! planner and tracking controller per robot (paper §5). Pure functions and structs over
-//! nalgebra types; the Zenoh transport lives in its own module.
+//! nalgebra types; [`service`] is the core that holds every rule of the service, and
+//! [`transport`] the one module that knows Zenoh (wire → transport → service → transport →
+//! wire).
 
 pub mod ekf;
+pub mod estimator;
 pub mod grouping;
-pub mod guide;
 pub mod localize;
+pub mod missions;
 pub mod plan;
+pub mod service;
 pub mod stats;
-pub mod tracker;
 pub mod transport;

@@ -1,14 +1,14 @@
-//! The fleet service on the wire: the one module of `fleet` that knows Zenoh.
+//! The fleet service on the wire: the one module of `fleet` that knows Zenoh, a thin adapter
+//! around [`FleetService`].
 //!
-//! Subscribes to every camera's observations and every robot's odometry and beacon advert;
-//! learns cameras from the edges' liveliness tokens and `lps/cameras/{cam}/info`, robots from
-//! their adverts; feeds the [`Tracker`]; publishes each robot's prediction for the next capture;
-//! answers `lps/fleet/state` and `lps/robots/{id}/state` in JSON; takes missions on
-//! `lps/robots/{id}/mission` and, at the control rate, publishes each guided robot's wheel
-//! setpoints on `lps/robots/{id}/setpoint` ([`crate::guide`]). Callbacks only decode and queue
-//! (no network call inside a Zenoh callback); one task owns the tracker and does the rest.
+//! Samples become [`Input`]s: every camera's observations, every robot's odometry, beacon advert
+//! and mission, the edges' and robots' liveliness tokens, the replies to the camera-file and
+//! advert queries, the state queries (`lps/fleet/state`, `lps/robots/{id}/state`), and the
+//! control and deadline timers. [`Output`]s become puts (predictions, setpoints), queries and
+//! JSON replies. Callbacks only decode and queue (no network call inside a Zenoh callback); one
+//! task owns the service, reads the clocks and does the rest.
 
-use std::collections::BTreeSet;
+use std::collections::BTreeMap;
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -16,44 +16,42 @@ use std::time::{Duration, Instant};
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
 use schemas::clock::Clock;
-use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
 use schemas::keys::{self, Role};
-use schemas::messages::{
-    BeaconAdvert, Mission, MissionProgress, MissionStatus, Observation, Odometry,
-};
-use schemas::net::{Intake, NetError, NetOptions};
+use schemas::messages::{BeaconAdvert, Mission, Observation, Odometry};
+use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use tokio::sync::mpsc;
 use zenoh::Session;
-use zenoh::bytes::Encoding;
 use zenoh::key_expr::KeyExpr;
-use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::query::Query;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::query::{Query, Queryable};
 use zenoh::sample::SampleKind;
 
-use crate::guide::{Guide, GuideOptions, TickOutput};
-use crate::tracker::{GroupOutcome, Now, Tracker, TrackerConfig};
+use crate::estimator::{EstimatorConfig, Now};
+use crate::missions::MissionOptions;
+use crate::service::{FleetService, Input, Output, QueryId, ServiceError, StateReply};
 
 /// Inputs queued by the callbacks for the service task. Beyond this many, messages are dropped
-/// (and counted): a flood must not grow memory without bound.
+/// (and counted; a dropped query gets an error reply): a flood must not grow memory without
+/// bound.
 pub const INPUT_QUEUE: usize = 8192;
 /// How long to wait for a camera's info or a robot's beacon when asked.
 const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
-/// Wheel base assumed for a robot whose advert does not give one (the paper's robot, §6).
-pub const DEFAULT_WHEEL_BASE_M: f64 = 0.35;
+/// The counters' stream of state queries dropped because the input queue was full.
+const QUERIES_STREAM: &str = "state_queries";
 
 /// How to run the fleet service.
 #[derive(Debug, Clone)]
 pub struct FleetOptions {
     pub net: NetOptions,
-    pub tracker: TrackerConfig,
+    pub estimator: EstimatorConfig,
     /// Cameras known from the start (camera files); others are learned from the edges.
     pub cameras: Vec<Camera>,
     /// Robots known from the start, with their wheel bases; others are learned from adverts.
     pub robots: Vec<(BeaconDesign, f64)>,
     pub clock: Arc<dyn Clock>,
     /// Map, robot limits and control rate for guiding robots on missions.
-    pub guidance: GuideOptions,
+    pub missions: MissionOptions,
 }
 
 /// Errors that stop the fleet service.
@@ -61,27 +59,16 @@ pub struct FleetOptions {
 pub enum FleetError {
     #[error(transparent)]
     Net(#[from] NetError),
-    #[error("zenoh: {0}")]
-    Zenoh(String),
-    #[error("{0}")]
-    Setup(String),
+    #[error(transparent)]
+    Setup(#[from] ServiceError),
 }
 
-fn z(e: impl std::fmt::Display) -> FleetError {
-    FleetError::Zenoh(e.to_string())
-}
-
-enum Input {
-    Observation(Observation),
-    Odometry(Odometry),
-    Advert(BeaconAdvert),
-    Camera(Camera),
-    EdgeUp(String),
-    RobotUp(String),
+/// What the callbacks queue for the service task: an input, or a query to answer with the
+/// service's outputs.
+enum Wire {
+    Input(Input),
     FleetQuery(Query),
     RobotQuery(Query),
-    Mission(String, Mission),
-    Control,
 }
 
 /// A monotonic host clock in ns since the service started (for delivery timeouts).
@@ -96,90 +83,178 @@ impl Wall {
 
 /// Run the fleet service until `shutdown` completes.
 pub async fn run(opts: FleetOptions, shutdown: impl Future<Output = ()>) -> Result<(), FleetError> {
-    let session = opts.net.open().await?;
-    let result = serve(&session, opts, shutdown).await;
-    let closed = session.close().await.map_err(z);
-    result.and(closed)
+    let FleetOptions {
+        net,
+        estimator,
+        cameras,
+        robots,
+        clock,
+        missions,
+    } = opts;
+    let service = FleetService::new(estimator, missions, cameras, robots)?;
+    net::run_role(&net, |session| serve(session, service, clock, shutdown)).await
 }
 
 async fn serve(
-    session: &Session,
-    opts: FleetOptions,
+    session: Session,
+    mut service: FleetService,
+    clock: Arc<dyn Clock>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), FleetError> {
+    let session = &session;
     let intake = Arc::new(Intake::new());
-    let (tx, mut rx) = mpsc::channel::<Input>(INPUT_QUEUE);
+    let (tx, mut rx) = mpsc::channel::<Wire>(INPUT_QUEUE);
     let wall = Wall(Instant::now());
-    let clock = opts.clock.clone();
 
-    let mut tracker = Tracker::new(opts.tracker.clone());
-    let mut guide = Guide::new(opts.guidance.clone());
-    let mut setpoint_pubs: std::collections::BTreeMap<String, Publisher<'static>> =
-        std::collections::BTreeMap::new();
-    for cam in opts.cameras {
-        tracker
-            .add_camera(cam)
-            .map_err(|e| FleetError::Setup(e.to_string()))?;
-    }
-    for (design, wheel_base) in opts.robots {
-        tracker
-            .add_robot(design, wheel_base)
-            .map_err(|e| FleetError::Setup(e.to_string()))?;
-    }
+    let _declared = declare(session, &tx, &intake).await?;
+    spawn_control_ticks(&tx, clock.wall_duration(service.control_period_ns()));
 
-    let _obs = {
+    let mut setpoints = SetpointPublishers::default();
+    let mut next_query: QueryId = 0;
+    let now = |clock: &Arc<dyn Clock>| Now {
+        clock_ns: clock.now_ns(),
+        wall_ns: wall.ns(),
+    };
+    let outputs = service.handle(Input::Start, now(&clock));
+    send(session, &tx, &intake, &mut setpoints, None, outputs).await;
+    tokio::pin!(shutdown);
+    loop {
+        let wait = service
+            .next_deadline_ns()
+            .map(|d| Duration::from_nanos(d.saturating_sub(wall.ns())))
+            .unwrap_or(Duration::from_millis(50));
+        let wire = tokio::select! {
+            _ = &mut shutdown => break,
+            w = rx.recv() => w,
+            _ = tokio::time::sleep(wait) => None,
+        };
+        let now = now(&clock);
+        next_query += 1;
+        let (input, query) = match wire {
+            None => (Input::Poll, None),
+            Some(Wire::Input(input)) => (input, None),
+            Some(Wire::FleetQuery(q)) => {
+                let input = Input::FleetStateQuery {
+                    query: next_query,
+                    transport_counters: intake.counters(),
+                };
+                (input, Some(q))
+            }
+            Some(Wire::RobotQuery(q)) => {
+                let robots = service
+                    .robot_ids()
+                    .into_iter()
+                    .filter(|r| intersects(q.key_expr(), &keys::robot_state(r)))
+                    .collect();
+                let input = Input::RobotStateQuery {
+                    query: next_query,
+                    robots,
+                };
+                (input, Some(q))
+            }
+        };
+        let outputs = service.handle(input, now);
+        send(
+            session,
+            &tx,
+            &intake,
+            &mut setpoints,
+            query.as_ref(),
+            outputs,
+        )
+        .await;
+    }
+    Ok(())
+}
+
+/// What the service declares on the network; dropping it undeclares them.
+struct Declared {
+    _subscribers: Vec<Subscriber<()>>,
+    _queryables: Vec<Queryable<()>>,
+    _token: LivelinessToken,
+}
+
+/// Declare the subscribers (each callback decodes, checks the key and queues an input), the
+/// state queryables and the liveliness token.
+async fn declare(
+    session: &Session,
+    tx: &mpsc::Sender<Wire>,
+    intake: &Arc<Intake>,
+) -> Result<Declared, FleetError> {
+    let observations = {
         let (tx, counters) = (tx.clone(), intake.clone());
-        schemas::net::subscribe(
+        net::subscribe(
             session,
             keys::all_observations(),
             "observations",
-            &intake,
+            intake,
             move |key, obs: Observation| {
                 if keys::camera_from_key(key) != Some(obs.camera.as_str()) {
                     counters.refuse("observations", key, "camera id differs from the key's");
-                } else if tx.try_send(Input::Observation(obs)).is_err() {
-                    counters.refuse("observations", key, "fleet input queue full");
+                } else {
+                    queue(&tx, &counters, "observations", key, Input::Observation(obs));
                 }
             },
         )
         .await?
     };
-    let _odo = {
+    let odometry = {
         let (tx, counters) = (tx.clone(), intake.clone());
-        schemas::net::subscribe(
+        net::subscribe(
             session,
             keys::all_odometry(),
             "odometry",
-            &intake,
+            intake,
             move |key, odo: Odometry| {
                 if keys::robot_from_key(key) != Some(odo.robot.as_str()) {
                     counters.refuse("odometry", key, "robot id differs from the key's");
-                } else if tx.try_send(Input::Odometry(odo)).is_err() {
-                    counters.refuse("odometry", key, "fleet input queue full");
+                } else {
+                    queue(&tx, &counters, "odometry", key, Input::Odometry(odo));
                 }
             },
         )
         .await?
     };
-    let _adverts = {
+    let adverts = {
         let (tx, counters) = (tx.clone(), intake.clone());
-        schemas::net::subscribe_json(
+        net::subscribe_json(
             session,
             keys::all_beacons(),
-            "beacons",
-            &intake,
-            move |key, a: BeaconAdvert| {
-                if keys::robot_from_key(key) != Some(a.robot.as_str()) {
-                    counters.refuse("beacons", key, "robot id differs from the key's");
-                } else {
-                    let _ = tx.try_send(Input::Advert(a));
-                }
+            crate::service::BEACONS_STREAM,
+            intake,
+            move |key, advert: BeaconAdvert| {
+                let input = Input::Advert {
+                    key: key.to_string(),
+                    advert,
+                };
+                queue(&tx, &counters, crate::service::BEACONS_STREAM, key, input);
             },
         )
         .await?
     };
-    let _alive = {
-        let tx = tx.clone();
+    let missions = {
+        let (tx, counters) = (tx.clone(), intake.clone());
+        net::subscribe_json(
+            session,
+            keys::all_missions(),
+            "missions",
+            intake,
+            move |key, mission: Mission| {
+                let Some(robot) = keys::robot_from_key(key) else {
+                    counters.refuse("missions", key, "not a robot's mission key");
+                    return;
+                };
+                let input = Input::Mission {
+                    robot: robot.to_string(),
+                    mission,
+                };
+                queue(&tx, &counters, "missions", key, input);
+            },
+        )
+        .await?
+    };
+    let alive = {
+        let (tx, counters) = (tx.clone(), intake.clone());
         session
             .liveliness()
             .declare_subscriber(keys::all_alive())
@@ -191,251 +266,158 @@ async fn serve(
                 let key = s.key_expr().as_str();
                 let input = match keys::parse_key(key) {
                     Some(k) => match (k.camera(), k.robot()) {
-                        (Some(cam), _) => Input::EdgeUp(cam.to_string()),
-                        (_, Some(robot)) => Input::RobotUp(robot.to_string()),
+                        (Some(cam), _) => Input::EdgeUp {
+                            camera: cam.to_string(),
+                        },
+                        (_, Some(robot)) => Input::RobotUp {
+                            robot: robot.to_string(),
+                        },
                         _ => return,
                     },
                     None => return,
                 };
-                let _ = tx.try_send(input);
+                queue(&tx, &counters, "alive", key, input);
             })
             .await
-            .map_err(z)?
+            .map_err(|e| NetError::Declare {
+                what: "liveliness subscriber",
+                key: keys::all_alive().to_string(),
+                message: e.to_string(),
+            })?
     };
-    let _missions = {
-        let (tx, counters) = (tx.clone(), intake.clone());
-        schemas::net::subscribe_json(
-            session,
-            keys::all_missions(),
-            "missions",
-            &intake,
-            move |key, m: Mission| {
-                let Some(robot) = keys::robot_from_key(key) else {
-                    counters.refuse("missions", key, "not a robot's mission key");
-                    return;
-                };
-                if tx.try_send(Input::Mission(robot.to_string(), m)).is_err() {
-                    counters.refuse("missions", key, "fleet input queue full");
-                }
-            },
-        )
-        .await?
-    };
-    // The control tick, on the fleet's clock.
-    {
-        let tx = tx.clone();
-        let period = clock.wall_duration(guide.control_period_ns());
-        tokio::spawn(async move {
-            let mut every = tokio::time::interval(period.max(Duration::from_micros(100)));
-            every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            loop {
-                every.tick().await;
-                match tx.try_send(Input::Control) {
-                    Err(mpsc::error::TrySendError::Closed(_)) => break,
-                    _ => continue,
-                }
-            }
-        });
+    let fleet_state = net::queryable(
+        session,
+        keys::FLEET_STATE,
+        state_queries(tx, intake, Wire::FleetQuery),
+    )
+    .await?;
+    let robot_states = net::queryable(
+        session,
+        keys::all_robot_states(),
+        state_queries(tx, intake, Wire::RobotQuery),
+    )
+    .await?;
+    let token = net::token(session, Role::Fleet, "fleet").await?;
+    Ok(Declared {
+        _subscribers: vec![observations, odometry, adverts, missions, alive],
+        _queryables: vec![fleet_state, robot_states],
+        _token: token,
+    })
+}
+
+/// Queue an input for the service task; a full queue drops it (counted).
+fn queue(tx: &mpsc::Sender<Wire>, intake: &Intake, stream: &str, key: &str, input: Input) {
+    if tx.try_send(Wire::Input(input)).is_err() {
+        intake.refuse(stream, key, "fleet input queue full");
     }
-    let _fleet_q = {
-        let tx = tx.clone();
-        session
-            .declare_queryable(keys::FLEET_STATE)
-            .callback(move |q| {
-                let _ = tx.try_send(Input::FleetQuery(q));
-            })
-            .await
-            .map_err(z)?
-    };
-    let _robot_q = {
-        let tx = tx.clone();
-        session
-            .declare_queryable(keys::all_robot_states())
-            .callback(move |q| {
-                let _ = tx.try_send(Input::RobotQuery(q));
-            })
-            .await
-            .map_err(z)?
-    };
-    let _token = session
-        .liveliness()
-        .declare_token(keys::alive(Role::Fleet, "fleet"))
-        .await
-        .map_err(z)?;
+}
 
-    // Ask for whatever is already out there.
-    spawn_camera_queries(session, &tx, keys::all_camera_info().to_string());
-    spawn_advert_queries(session, &tx, keys::all_beacons().to_string());
+/// A state queryable's callback: queue the query, or answer it with an error at once when the
+/// queue is full (counted), so the client does not wait for its timeout.
+fn state_queries(
+    tx: &mpsc::Sender<Wire>,
+    intake: &Arc<Intake>,
+    wrap: fn(Query) -> Wire,
+) -> impl Fn(Query) + Send + Sync + 'static {
+    let (tx, intake) = (tx.clone(), intake.clone());
+    move |q| match tx.try_reserve() {
+        Ok(slot) => slot.send(wrap(q)),
+        Err(_) => {
+            intake.refuse(
+                QUERIES_STREAM,
+                q.key_expr().as_str(),
+                "fleet input queue full",
+            );
+            net::reply_error(&q, "the fleet's input queue is full: ask again");
+        }
+    }
+}
 
-    let mut asked_cameras: BTreeSet<String> = BTreeSet::new();
-    let mut asked_robots: BTreeSet<String> = BTreeSet::new();
-    tokio::pin!(shutdown);
-    loop {
-        let now = Now {
-            clock_ns: clock.now_ns(),
-            wall_ns: wall.ns(),
-        };
-        let wait = tracker
-            .next_deadline_ns()
-            .map(|d| Duration::from_nanos(d.saturating_sub(now.wall_ns)))
-            .unwrap_or(Duration::from_millis(50));
-        let input = tokio::select! {
-            _ = &mut shutdown => break,
-            i = rx.recv() => i,
-            _ = tokio::time::sleep(wait) => None,
-        };
-        let now = Now {
-            clock_ns: clock.now_ns(),
-            wall_ns: wall.ns(),
-        };
-        let outcomes = match input {
-            None => tracker.poll(now),
-            Some(Input::Observation(obs)) => tracker.on_observation(obs, now),
-            Some(Input::Odometry(odo)) => {
-                if !tracker.robot_ids().contains(&odo.robot)
-                    && asked_robots.insert(odo.robot.clone())
-                {
-                    spawn_advert_queries(session, &tx, keys::beacon(&odo.robot));
-                }
-                if let Err(e) = tracker.on_odometry(&odo, now.clock_ns) {
-                    tracing::debug!("odometry refused: {e}");
-                }
-                vec![]
+/// The control tick, on the fleet's clock.
+fn spawn_control_ticks(tx: &mpsc::Sender<Wire>, period: Duration) {
+    let tx = tx.clone();
+    tokio::spawn(async move {
+        let mut every = tokio::time::interval(period.max(Duration::from_micros(100)));
+        every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            every.tick().await;
+            // A tick missed on a full queue is covered by the next one.
+            if let Err(mpsc::error::TrySendError::Closed(_)) =
+                tx.try_send(Wire::Input(Input::ControlTick))
+            {
+                break;
             }
-            Some(Input::Advert(a)) => {
-                add_robot(&mut tracker, a);
-                vec![]
-            }
-            Some(Input::Camera(cam)) => {
-                if let Err(e) = tracker.add_camera(cam) {
+        }
+    });
+}
+
+/// Carry out the service's outputs; `query` is the query the input came with, if any.
+async fn send(
+    session: &Session,
+    tx: &mpsc::Sender<Wire>,
+    intake: &Arc<Intake>,
+    setpoints: &mut SetpointPublishers,
+    query: Option<&Query>,
+    outputs: Vec<Output>,
+) {
+    for output in outputs {
+        match output {
+            Output::Prediction(p) => {
+                if let Err(e) = net::put(session, &keys::prediction(&p.robot), &p).await {
                     tracing::warn!("{e}");
                 }
-                vec![]
             }
-            Some(Input::EdgeUp(cam)) => {
-                if !tracker.has_camera(&cam) && asked_cameras.insert(cam.clone()) {
-                    spawn_camera_queries(session, &tx, keys::camera_info(&cam));
-                }
-                vec![]
+            Output::Setpoint(sp) => setpoints.send(session, &sp).await,
+            Output::QueryCameras { selector } => {
+                spawn_camera_queries(session, tx, intake, selector)
             }
-            Some(Input::RobotUp(robot)) => {
-                if tracker.design(&robot).is_none() {
-                    spawn_advert_queries(session, &tx, keys::beacon(&robot));
-                }
-                vec![]
+            Output::QueryAdverts { selector } => {
+                spawn_advert_queries(session, tx, intake, selector)
             }
-            Some(Input::FleetQuery(q)) => {
-                let state = tracker.fleet_state(now, intake.counters());
-                reply_json(&q, keys::FLEET_STATE, &state).await;
-                vec![]
-            }
-            Some(Input::Mission(robot, mission)) => {
-                let progress = match tracker.wheel_base_m(&robot) {
-                    None => MissionProgress {
-                        status: MissionStatus::Refused,
-                        id: mission.id.clone(),
-                        goal: Some(mission.goal),
-                        remaining_m: None,
-                        reason: Some(format!("robot {robot} is unknown to the fleet")),
-                    },
-                    Some(wheel_base) => {
-                        let pose = tracker.pose_now(&robot, now.clock_ns);
-                        guide.on_mission(&robot, wheel_base, mission, pose)
-                    }
-                };
-                if progress.status == MissionStatus::Refused {
-                    tracing::info!(
-                        robot,
-                        "mission refused: {}",
-                        progress.reason.as_deref().unwrap_or("")
-                    );
-                }
-                tracker.set_mission(&robot, progress);
-                vec![]
-            }
-            Some(Input::Control) => {
-                let poses = tracker
-                    .robot_ids()
-                    .into_iter()
-                    .filter_map(|r| tracker.pose_now(&r, now.clock_ns).map(|p| (r, p)))
-                    .collect();
-                let (setpoints, progress) = guide.tick(now.clock_ns, &poses);
-                for (robot, p) in progress {
-                    tracker.set_mission(&robot, p);
-                }
-                for sp in setpoints {
-                    send_setpoint(session, &mut setpoint_pubs, sp).await;
-                }
-                vec![]
-            }
-            Some(Input::RobotQuery(q)) => {
-                for robot in tracker.robot_ids() {
-                    let key = keys::robot_state(&robot);
-                    if intersects(q.key_expr(), &key)
-                        && let Some(state) = tracker.robot_state(&robot, now.clock_ns)
-                    {
-                        reply_json(&q, &key, &state).await;
+            Output::Reply { key, reply, .. } => {
+                if let Some(q) = query {
+                    match &reply {
+                        StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
+                        StateReply::Robot(s) => net::reply_json(q, &key, s).await,
                     }
                 }
-                vec![]
             }
-        };
-        publish(session, &outcomes).await;
-    }
-    Ok(())
-}
-
-async fn send_setpoint(
-    session: &Session,
-    pubs: &mut std::collections::BTreeMap<String, Publisher<'static>>,
-    out: TickOutput,
-) {
-    let robot = out.setpoint.robot.clone();
-    if !pubs.contains_key(&robot) {
-        let declared = session
-            .declare_publisher(keys::setpoint(&robot))
-            .encoding(Encoding::from(POSTCARD_ENCODING))
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::RealTime)
-            .express(true)
-            .await;
-        match declared {
-            Ok(p) => {
-                pubs.insert(robot.clone(), p);
+            Output::ReplyError { reason, .. } => {
+                if let Some(q) = query {
+                    net::reply_error(q, &reason);
+                }
             }
-            Err(e) => {
-                tracing::warn!("cannot declare the setpoint publisher of {robot}: {e}");
-                return;
-            }
+            Output::MissionRefused { robot, progress } => tracing::info!(
+                robot,
+                "mission refused: {}",
+                progress.reason.as_deref().unwrap_or("")
+            ),
         }
-    }
-    let Some(publisher) = pubs.get(&robot) else {
-        return;
-    };
-    match schemas::encode(&out.setpoint) {
-        Ok(bytes) => {
-            if let Err(e) = publisher.put(bytes).await {
-                tracing::warn!("cannot publish the setpoint of {robot}: {e}");
-            }
-        }
-        Err(e) => tracing::warn!("setpoint of {robot} not encodable: {e}"),
     }
 }
 
-fn add_robot(tracker: &mut Tracker, a: BeaconAdvert) {
-    let design = match BeaconDesign::from_advert(&a) {
-        Ok(d) => d,
-        Err(reason) => {
-            tracing::warn!(
-                "robot {} advertises a beacon that is not a valid T: {reason}",
-                a.robot
-            );
-            return;
+/// One real-time publisher per robot guided, declared on its first setpoint.
+#[derive(Default)]
+struct SetpointPublishers(BTreeMap<String, Publisher<'static>>);
+
+impl SetpointPublishers {
+    async fn send(&mut self, session: &Session, sp: &schemas::messages::Setpoint) {
+        if !self.0.contains_key(&sp.robot) {
+            match net::publisher(session, keys::setpoint(&sp.robot), Urgency::RealTime).await {
+                Ok(p) => {
+                    self.0.insert(sp.robot.clone(), p);
+                }
+                Err(e) => {
+                    tracing::warn!("{e}");
+                    return;
+                }
+            }
         }
-    };
-    let wheel_base = a.wheel_base_m.unwrap_or(DEFAULT_WHEEL_BASE_M);
-    if let Err(e) = tracker.add_robot(design, wheel_base) {
-        tracing::warn!("{e}");
+        if let Some(publisher) = self.0.get(&sp.robot)
+            && let Err(e) = net::publish(publisher, sp).await
+        {
+            tracing::warn!("{e}");
+        }
     }
 }
 
@@ -443,86 +425,64 @@ fn intersects(query: &KeyExpr<'_>, key: &str) -> bool {
     KeyExpr::try_from(key).is_ok_and(|k| query.intersects(&k))
 }
 
-async fn publish(session: &Session, outcomes: &[GroupOutcome]) {
-    for o in outcomes {
-        for (robot, why) in &o.rejected {
-            tracing::debug!(robot, "vision pose at {} not used: {why}", o.stamp_ns);
-        }
-        for p in &o.predictions {
-            match schemas::encode(p) {
-                Ok(bytes) => {
-                    let r = session
-                        .put(keys::prediction(&p.robot), bytes)
-                        .encoding(Encoding::from(POSTCARD_ENCODING))
-                        .await;
-                    if let Err(e) = r {
-                        tracing::warn!("cannot publish the prediction of {}: {e}", p.robot);
-                    }
-                }
-                Err(e) => tracing::warn!("prediction of {} not encodable: {e}", p.robot),
-            }
-        }
-    }
-}
-
-async fn reply_json<T: schemas::codec::JsonMessage>(q: &Query, key: &str, msg: &T) {
-    match schemas::codec::encode_json(msg) {
-        Ok(bytes) => {
-            if let Err(e) = q
-                .reply(key, bytes)
-                .encoding(Encoding::from(JSON_ENCODING))
-                .await
-            {
-                tracing::debug!("state reply on {key} failed: {e}");
-            }
-        }
-        Err(e) => tracing::warn!("state on {key} not encodable: {e}"),
-    }
-}
-
-fn spawn_camera_queries(session: &Session, tx: &mpsc::Sender<Input>, selector: String) {
-    let (session, tx) = (session.clone(), tx.clone());
+/// Ask `selector` for camera files; each one on its own camera's key becomes an input.
+fn spawn_camera_queries(
+    session: &Session,
+    tx: &mpsc::Sender<Wire>,
+    intake: &Arc<Intake>,
+    selector: String,
+) {
+    let (session, tx, intake) = (session.clone(), tx.clone(), intake.clone());
     tokio::spawn(async move {
-        let Ok(replies) = session.get(&selector).timeout(QUERY_TIMEOUT).await else {
-            return;
-        };
-        while let Ok(reply) = replies.recv_async().await {
-            let Ok(sample) = reply.result() else { continue };
-            let key = sample.key_expr().as_str().to_string();
-            let bytes = sample.payload().to_bytes();
-            let parsed = std::str::from_utf8(&bytes)
+        let got = net::get_each(&session, &selector, QUERY_TIMEOUT, |key, bytes| {
+            let parsed = std::str::from_utf8(bytes)
                 .map_err(|e| e.to_string())
                 .and_then(|text| {
-                    Camera::from_json_str(std::path::Path::new(&key), text)
+                    Camera::from_json_str(std::path::Path::new(key), text)
                         .map_err(|e| e.to_string())
                 });
             match parsed {
-                Ok(cam) if keys::camera_from_key(&key) == Some(cam.name.as_str()) => {
-                    let _ = tx.send(Input::Camera(cam)).await;
+                Ok(cam) if keys::camera_from_key(key) == Some(cam.name.as_str()) => {
+                    if tx.try_send(Wire::Input(Input::Camera(cam))).is_err() {
+                        intake.refuse("camera_info", key, "fleet input queue full");
+                    }
                 }
                 Ok(cam) => tracing::warn!("{key} answered with camera {}", cam.name),
                 Err(e) => tracing::warn!("camera info on {key} refused: {e}"),
             }
+        })
+        .await;
+        if let Err(e) = got {
+            tracing::debug!("{e}");
         }
     });
 }
 
-fn spawn_advert_queries(session: &Session, tx: &mpsc::Sender<Input>, selector: String) {
-    let (session, tx) = (session.clone(), tx.clone());
+/// Ask `selector` for beacon adverts; each reply is counted and checked as a subscription's
+/// sample is (decoded here, its key checked by the service).
+fn spawn_advert_queries(
+    session: &Session,
+    tx: &mpsc::Sender<Wire>,
+    intake: &Arc<Intake>,
+    selector: String,
+) {
+    let (session, tx, intake) = (session.clone(), tx.clone(), intake.clone());
     tokio::spawn(async move {
-        let Ok(replies) = session.get(&selector).timeout(QUERY_TIMEOUT).await else {
-            return;
-        };
-        while let Ok(reply) = replies.recv_async().await {
-            let Ok(sample) = reply.result() else { continue };
-            let key = sample.key_expr().as_str();
-            match schemas::codec::decode_json::<BeaconAdvert>(&sample.payload().to_bytes()) {
-                Ok(a) if keys::robot_from_key(key) == Some(a.robot.as_str()) => {
-                    let _ = tx.send(Input::Advert(a)).await;
+        let stream = crate::service::BEACONS_STREAM;
+        let got = net::get_each(&session, &selector, QUERY_TIMEOUT, |key, bytes| {
+            if let Some(advert) = intake.decode_json::<BeaconAdvert>(stream, key, bytes) {
+                let input = Input::Advert {
+                    key: key.to_string(),
+                    advert,
+                };
+                if tx.try_send(Wire::Input(input)).is_err() {
+                    intake.refuse(stream, key, "fleet input queue full");
                 }
-                Ok(a) => tracing::warn!("{key} answered with robot {}", a.robot),
-                Err(e) => tracing::warn!("beacon advert on {key} refused: {e}"),
             }
+        })
+        .await;
+        if let Err(e) = got {
+            tracing::debug!("{e}");
         }
     });
 }

@@ -7,7 +7,7 @@
 use std::f64::consts::PI;
 
 use fleet::ekf::{
-    EkfConfig, EkfError, OdometryReading, OdometryStatus, PoseEstimate, RobotEkf, VisionPose,
+    EkfConfig, EkfError, EkfEstimate, OdometryReading, OdometryStatus, RobotEkf, VisionPose,
     VisionStatus, wrap_angle,
 };
 use nalgebra::{Matrix3, Vector3};
@@ -114,7 +114,7 @@ impl Sim {
     }
 }
 
-fn nees(est: &PoseEstimate, truth: &Vector3<f64>) -> f64 {
+fn nees(est: &EkfEstimate, truth: &Vector3<f64>) -> f64 {
     let mut e = est.pose - truth;
     e.z = wrap_angle(e.z);
     e.dot(&est.cov.cholesky().unwrap().solve(&e))
@@ -371,7 +371,7 @@ fn odometry_only_covariance_grows_and_mode_follows_vision() {
 fn update_across_the_pi_boundary_takes_the_short_way() {
     let mut ekf = RobotEkf::new(config()).unwrap();
     let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 0.01));
-    ekf.initialize(&PoseEstimate {
+    ekf.initialize(&EkfEstimate {
         stamp_ns: 0,
         pose: Vector3::new(0.0, 0.0, PI - 0.02),
         cov,

@@ -11,17 +11,16 @@ use std::sync::{Arc, Mutex};
 
 use schemas::beacon::BeaconDesign;
 use schemas::clock::Clock;
-use schemas::codec::{JSON_ENCODING, POSTCARD_ENCODING};
+use schemas::codec::JSON_ENCODING;
 use schemas::keys::{self, Role};
 use schemas::messages::{Odometry, Setpoint, SimTruth};
-use schemas::net::{Intake, NetError, NetOptions};
+use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use zenoh::bytes::Encoding;
-use zenoh::qos::{CongestionControl, Priority};
 
 use crate::drive::Drive;
 use crate::intake::{SetpointIntake, WheelLimits};
 
-/// The drive's integration step: 200 Hz (issue: the simulated robot integrates at ≥ 200 Hz).
+/// The drive's integration step: 200 Hz (the simulated robot integrates at 200 Hz or more).
 pub const DEFAULT_STEP_NS: u64 = 5_000_000;
 /// Odometry every other step: 100 Hz (DESIGN.md: at least 50 Hz).
 pub const DEFAULT_ODOMETRY_EVERY: u64 = 2;
@@ -47,14 +46,8 @@ pub struct RobotOptions {
 pub enum RobotError {
     #[error(transparent)]
     Net(#[from] NetError),
-    #[error("zenoh: {0}")]
-    Zenoh(String),
     #[error("robot {id}: {reason}")]
     Setup { id: String, reason: String },
-}
-
-fn z(e: impl std::fmt::Display) -> RobotError {
-    RobotError::Zenoh(e.to_string())
 }
 
 /// Run the robot agent until `shutdown` completes. The wheels are stopped on the way out.
@@ -69,17 +62,16 @@ pub async fn run(opts: RobotOptions, shutdown: impl Future<Output = ()>) -> Resu
             reason: format!("the beacon design is robot {}'s", opts.beacon.robot),
         });
     }
-    let session = opts.net.open().await?;
-    let result = serve(&session, opts, shutdown).await;
-    let closed = session.close().await.map_err(z);
-    result.and(closed)
+    let net = opts.net.clone();
+    net::run_role(&net, |session| serve(session, opts, shutdown)).await
 }
 
 async fn serve(
-    session: &zenoh::Session,
+    session: zenoh::Session,
     opts: RobotOptions,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), RobotError> {
+    let session = &session;
     let RobotOptions {
         id,
         beacon,
@@ -100,22 +92,15 @@ async fn serve(
     let setpoints = Arc::new(Mutex::new(setpoints));
 
     let _setpoint_sub = {
-        let (setpoints, counters, clock, id) = (
-            setpoints.clone(),
-            intake_counters.clone(),
-            clock.clone(),
-            id.clone(),
-        );
-        schemas::net::subscribe(
+        let (setpoints, counters, clock) =
+            (setpoints.clone(), intake_counters.clone(), clock.clone());
+        net::subscribe(
             session,
             &keys::setpoint(&id),
             "setpoint",
             &intake_counters,
             move |key, sp: Setpoint| {
-                if sp.robot != id {
-                    counters.refuse("setpoint", key, "setpoint is for another robot");
-                    return;
-                }
+                // The intake refuses a setpoint for another robot, a stale or an old one.
                 let now = clock.now_ns();
                 if let Ok(mut intake) = setpoints.lock()
                     && let Err(why) = intake.offer(&sp, now)
@@ -134,45 +119,20 @@ async fn serve(
                 reason: e.to_string(),
             }
         })?;
-    let _beacon_q = {
-        let (key, payload) = (keys::beacon(&id), advert_json.clone());
-        session
-            .declare_queryable(keys::beacon(&id))
-            .callback(move |q| {
-                // A reply is local to the query; it does not wait on the network.
-                let _ = zenoh::Wait::wait(
-                    q.reply(key.clone(), payload.clone())
-                        .encoding(Encoding::from(JSON_ENCODING)),
-                );
-            })
-            .await
-            .map_err(z)?
-    };
-    let _token = session
-        .liveliness()
-        .declare_token(keys::alive(Role::Robot, &id))
-        .await
-        .map_err(z)?;
+    let _beacon_q = net::serve_json(session, keys::beacon(&id), advert_json.clone()).await?;
+    let _token = net::token(session, Role::Robot, &id).await?;
+    let advert_key = keys::beacon(&id);
     session
-        .put(keys::beacon(&id), advert_json)
+        .put(&advert_key, advert_json)
         .encoding(Encoding::from(JSON_ENCODING))
         .await
-        .map_err(z)?;
+        .map_err(|e| NetError::Put {
+            key: advert_key.clone(),
+            message: e.to_string(),
+        })?;
 
-    let odometry_pub = session
-        .declare_publisher(keys::odometry(&id))
-        .encoding(Encoding::from(POSTCARD_ENCODING))
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::RealTime)
-        .express(true)
-        .await
-        .map_err(z)?;
-    let truth_pub = session
-        .declare_publisher(keys::sim_truth(&id))
-        .encoding(Encoding::from(POSTCARD_ENCODING))
-        .express(true)
-        .await
-        .map_err(z)?;
+    let odometry_pub = net::publisher(session, keys::odometry(&id), Urgency::RealTime).await?;
+    let truth_pub = net::publisher(session, keys::sim_truth(&id), Urgency::Express).await?;
 
     tokio::pin!(shutdown);
     let mut next_ns = clock.now_ns();
@@ -218,13 +178,8 @@ async fn serve(
                 left_m,
                 right_m,
             };
-            match schemas::encode(&odo) {
-                Ok(b) => {
-                    if let Err(e) = odometry_pub.put(b).await {
-                        tracing::warn!(robot = id, "odometry not sent: {e}");
-                    }
-                }
-                Err(e) => tracing::warn!(robot = id, "odometry not encodable: {e}"),
+            if let Err(e) = net::publish(&odometry_pub, &odo).await {
+                tracing::warn!(robot = id, "{e}");
             }
         }
         if publish_truth && let Some((pose, v_left_mps, v_right_mps)) = drive.truth() {
@@ -235,8 +190,8 @@ async fn serve(
                 v_left_mps,
                 v_right_mps,
             };
-            if let Ok(b) = schemas::encode(&truth) {
-                let _ = truth_pub.put(b).await;
+            if let Err(e) = net::publish(&truth_pub, &truth).await {
+                tracing::debug!(robot = id, "{e}");
             }
         }
     }

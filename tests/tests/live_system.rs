@@ -11,6 +11,11 @@ use schemas::keys;
 use schemas::messages::{LocalizationMode, Pose2, Setpoint};
 use schemas::scenario::Scenario;
 
+/// The fleet's synthetic observations, shared with its own tests.
+#[path = "../../fleet/tests/common/synthetic.rs"]
+#[allow(dead_code)]
+mod synthetic;
+
 /// A start pose seen by both C1 and C2 (checked with `lps sim render` + `lps detect`).
 const START: [f64; 3] = [1.4, -0.8, 0.0];
 
@@ -306,11 +311,11 @@ async fn garbage_on_every_key_changes_no_estimate() {
 /// `late` is held back and published `LATE_TRIGGERS` triggers (200 ms) later. Returns the
 /// robot's estimate after the last trigger.
 async fn fleet_fed_over_zenoh(late: Option<u64>) -> schemas::messages::RobotState {
-    use fleet::tracker::synthetic::observation;
     use rand::SeedableRng;
     use schemas::clock::{Clock, HostClock};
     use schemas::messages::Odometry;
     use std::sync::Arc;
+    use synthetic::observation;
 
     const TRIGGERS: u64 = 30;
     const PERIOD_NS: u64 = 33_333_333;
@@ -327,11 +332,11 @@ async fn fleet_fed_over_zenoh(late: Option<u64>) -> schemas::messages::RobotStat
     let clock: Arc<dyn Clock> = Arc::new(HostClock);
     let opts = fleet::transport::FleetOptions {
         net: schemas::net::NetOptions::hub(ep.clone()),
-        tracker: fleet::tracker::TrackerConfig::default(),
+        estimator: fleet::estimator::EstimatorConfig::default(),
         cameras: cams.clone(),
         robots: vec![(design.clone(), robot.wheel_base_m)],
         clock: clock.clone(),
-        guidance: fleet::guide::GuideOptions::from_scenario(&sc).unwrap(),
+        missions: fleet::missions::MissionOptions::from_scenario(&sc).unwrap(),
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let fleet = tokio::spawn(fleet::transport::run(opts, async {

@@ -1,25 +1,13 @@
 //! The simulated camera renders a robot at its latest truth sample carried along its arc to the
-//! trigger instant when that sample is at most `edge::transport::TRUTH_EXTRAPOLATE_NS` old,
+//! trigger instant when that sample is at most `edge::sim::TRUTH_EXTRAPOLATE_NS` old,
 //! instead of waiting for the next one. How far that puts the rendered beacon from where the
 //! simulated robot really is, measured on the simulated robot of `demo.toml` while it speeds up
 //! at its acceleration limit, turns and slips.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use edge::source::{TruthSample, truth_at};
-use edge::transport::TRUTH_EXTRAPOLATE_NS;
+use edge::sim::{TRUTH_EXTRAPOLATE_NS, truth_at};
 use lps_tests::scenario;
 use robot_agent::sim::SimRobot;
-
-fn sample(robot: &SimRobot) -> TruthSample {
-    let t = robot.truth();
-    TruthSample {
-        robot: t.robot,
-        stamp_ns: t.stamp_ns,
-        pose: t.pose,
-        v_left_mps: t.v_left_mps,
-        v_right_mps: t.v_right_mps,
-    }
-}
 
 #[test]
 fn a_truth_sample_carried_to_the_trigger_is_within_microns_of_the_simulated_robot() {
@@ -30,7 +18,7 @@ fn a_truth_sample_carried_to_the_trigger_is_within_microns_of_the_simulated_robo
     let mut robot = SimRobot::new(spec, rate_hz, 0, 7).unwrap();
     // Speed up from rest to a turning run, then brake: the acceleration limit is active for
     // most of the run, which is the worst case for carrying a speed forward.
-    let mut samples = vec![sample(&robot)];
+    let mut samples = vec![robot.truth()];
     for k in 1..=2000u64 {
         let t = k * step_ns;
         let (l, r) = match t {
@@ -40,7 +28,7 @@ fn a_truth_sample_carried_to_the_trigger_is_within_microns_of_the_simulated_robo
         };
         robot.command(l, r);
         robot.advance_to(t);
-        samples.push(sample(&robot));
+        samples.push(robot.truth());
     }
     let max_gap_steps = (TRUTH_EXTRAPOLATE_NS / step_ns) as usize;
     let mut worst = vec![0.0f64; max_gap_steps + 1];

@@ -6,6 +6,8 @@
 //! is seeded from the scenario seed, the camera and the frame number, so the same scenario
 //! gives the same frames.
 //!
+//! [`TruthBoard`] holds the robots' ground truth the cameras render from.
+//!
 //! Frames and units: world metres; poses as DESIGN.md; time `u64` ns of sim time.
 
 use std::collections::BTreeMap;
@@ -250,17 +252,24 @@ impl SimWorld {
     }
 }
 
-/// Longest a ground-truth pose is carried forward to a capture time (seconds): the simulated
-/// robot publishes its truth far more often; an older pose means the robot is gone.
-pub const MAX_TRUTH_AGE_S: f64 = 0.5;
+/// Truth samples kept per robot (at least 1 s at 400 Hz physics).
+pub const TRUTH_HISTORY: usize = 400;
+/// A robot whose latest truth sample is at most this much older than a capture (sim ns) is
+/// rendered at once, carried along its arc at the sample's wheel speeds, instead of waiting for
+/// the next sample: the wait was most of the capture-to-observation latency, and the carried
+/// pose is within microns (`tests/tests/truth_extrapolation.rs`).
+pub const TRUTH_EXTRAPOLATE_NS: u64 = 8_000_000;
+/// A robot whose latest truth is this far from a capture time is gone (its agent stopped): it
+/// is neither waited for nor rendered.
+pub const TRUTH_STALE_NS: u64 = 500_000_000;
 
-/// The latest ground truth of every robot (`lps/sim/truth/{id}`), turned into the robots'
-/// views at a capture time: each pose carried along its arc (its speed and turn rate) from its
-/// stamp to the capture time, so a camera triggered between two truth messages sees the robot
-/// where it is.
+/// The ground truth of every robot (`lps/sim/truth/{id}`), a short history each, turned into
+/// the robots' truth or views at a capture time: interpolated between the two samples around
+/// it, or the latest one carried along its arc (its speed and turn rate) when none is later
+/// yet, so a camera triggered between two truth messages sees the robot where it is.
 #[derive(Debug, Clone, Default)]
 pub struct TruthBoard {
-    latest: BTreeMap<String, SimTruth>,
+    history: BTreeMap<String, Vec<SimTruth>>,
 }
 
 impl TruthBoard {
@@ -268,34 +277,159 @@ impl TruthBoard {
         TruthBoard::default()
     }
 
-    /// Keep a truth message unless a newer one of the same robot is already held.
+    /// Keep a truth message unless one as new of the same robot is already held.
     pub fn update(&mut self, truth: SimTruth) {
-        match self.latest.get(&truth.robot) {
-            Some(held) if held.stamp_ns > truth.stamp_ns => {}
-            _ => {
-                self.latest.insert(truth.robot.clone(), truth);
-            }
+        let held = self.history.entry(truth.robot.clone()).or_default();
+        if held.last().is_some_and(|l| l.stamp_ns >= truth.stamp_ns) {
+            return;
+        }
+        held.push(truth);
+        if held.len() > TRUTH_HISTORY {
+            let excess = held.len() - TRUTH_HISTORY;
+            held.drain(..excess);
         }
     }
 
-    /// The robots' views at capture time `t_ns`. Robots the scenario does not know are an
-    /// error; robots whose latest truth is more than [`MAX_TRUTH_AGE_S`] from `t_ns` are left
+    /// Whether a capture at `t_ns` can be rendered now: every robot's latest truth is at most
+    /// [`TRUTH_EXTRAPOLATE_NS`] older than it, or stale.
+    pub fn ready_for(&self, t_ns: u64) -> bool {
+        self.history.values().all(|v| {
+            v.last().is_some_and(|l| {
+                l.stamp_ns + TRUTH_EXTRAPOLATE_NS >= t_ns || l.stamp_ns + TRUTH_STALE_NS < t_ns
+            })
+        })
+    }
+
+    /// Every robot's truth at `t_ns` (see [`truth_at`]), turning at the wheel speeds over
+    /// `wheel_base_m`; robots whose latest truth is more than [`TRUTH_STALE_NS`] older are left
     /// out.
+    pub fn truth_at(&self, t_ns: u64, wheel_base_m: f64) -> Vec<SimTruth> {
+        self.history
+            .values()
+            .filter(|v| {
+                v.last()
+                    .is_some_and(|l| l.stamp_ns + TRUTH_STALE_NS >= t_ns)
+            })
+            .filter_map(|v| truth_at(v, t_ns, wheel_base_m))
+            .collect()
+    }
+
+    /// The robots' views at capture time `t_ns`, each turning over its own wheel base. Robots
+    /// the scenario does not know are an error; robots whose latest truth is more than
+    /// [`TRUTH_STALE_NS`] from `t_ns` are left out.
     pub fn views_at(
         &self,
         world: &SimWorld,
         t_ns: u64,
     ) -> Result<Vec<(String, RobotView)>, WorldError> {
-        let mut out = Vec::with_capacity(self.latest.len());
-        for (id, truth) in &self.latest {
-            let view = world.view_from_truth(truth)?;
-            let dt = (t_ns as f64 - truth.stamp_ns as f64) / 1e9;
-            if dt.abs() > MAX_TRUTH_AGE_S {
+        let mut out = Vec::with_capacity(self.history.len());
+        for (id, samples) in &self.history {
+            let spec = world
+                .scenario
+                .robot(id)
+                .ok_or_else(|| WorldError::UnknownRobot(id.clone()))?;
+            let Some(latest) = samples.last() else {
+                continue;
+            };
+            if latest.stamp_ns.abs_diff(t_ns) > TRUTH_STALE_NS {
                 continue;
             }
-            let pose = view.pose.along_arc(view.v_mps * dt, view.omega_rad_s * dt);
-            out.push((id.clone(), RobotView { pose, ..view }));
+            if let Some(truth) = truth_at(samples, t_ns, spec.wheel_base_m) {
+                out.push((id.clone(), world.view_from_truth(&truth)?));
+            }
         }
         Ok(out)
+    }
+}
+
+/// The truth of a robot at `stamp_ns` from its samples in time order: interpolated between the
+/// two around it, or extrapolated from the last one along its arc at its wheel speeds (turning
+/// over `wheel_base_m`) when none is later yet.
+pub fn truth_at(samples: &[SimTruth], stamp_ns: u64, wheel_base_m: f64) -> Option<SimTruth> {
+    let after = samples.iter().position(|s| s.stamp_ns >= stamp_ns);
+    match after {
+        Some(0) => samples.first().cloned(),
+        Some(i) => {
+            let (a, b) = (&samples[i - 1], &samples[i]);
+            let span = (b.stamp_ns - a.stamp_ns) as f64;
+            let f = if span > 0.0 {
+                (stamp_ns - a.stamp_ns) as f64 / span
+            } else {
+                0.0
+            };
+            Some(SimTruth {
+                robot: a.robot.clone(),
+                stamp_ns,
+                pose: a.pose.lerp(&b.pose, f),
+                v_left_mps: a.v_left_mps + f * (b.v_left_mps - a.v_left_mps),
+                v_right_mps: a.v_right_mps + f * (b.v_right_mps - a.v_right_mps),
+            })
+        }
+        None => {
+            let last = samples.last()?;
+            let dt = (stamp_ns - last.stamp_ns) as f64 * 1e-9;
+            let v = 0.5 * (last.v_left_mps + last.v_right_mps);
+            let w = (last.v_right_mps - last.v_left_mps) / wheel_base_m.max(1e-3);
+            Some(SimTruth {
+                robot: last.robot.clone(),
+                stamp_ns,
+                pose: last.pose.along_arc(v * dt, w * dt),
+                v_left_mps: last.v_left_mps,
+                v_right_mps: last.v_right_mps,
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn s(t: u64, x: f64, yaw: f64) -> SimTruth {
+        SimTruth {
+            robot: "r1".into(),
+            stamp_ns: t,
+            pose: Pose2 {
+                x_m: x,
+                y_m: 0.0,
+                yaw_rad: yaw,
+            },
+            v_left_mps: 0.3,
+            v_right_mps: 0.3,
+        }
+    }
+
+    #[test]
+    fn interpolates_between_samples_and_across_the_angle_wrap() {
+        let v = [s(0, 0.0, 3.1), s(10, 1.0, -3.1)];
+        let m = truth_at(&v, 5, 0.35).unwrap();
+        assert!((m.pose.x_m - 0.5).abs() < 1e-12);
+        assert!(
+            m.pose.yaw_rad.abs() > 3.1,
+            "went the short way round: {}",
+            m.pose.yaw_rad
+        );
+    }
+
+    #[test]
+    fn extrapolates_with_the_wheel_speeds() {
+        let v = [s(0, 0.0, 0.0)];
+        let m = truth_at(&v, 1_000_000_000, 0.35).unwrap();
+        assert!((m.pose.x_m - 0.3).abs() < 1e-9);
+    }
+
+    #[test]
+    fn waits_only_for_a_robot_whose_truth_is_neither_fresh_nor_stale() {
+        let mut board = TruthBoard::new();
+        board.update(s(1_000_000_000, 0.0, 0.0));
+        assert!(board.ready_for(1_000_000_000 + TRUTH_EXTRAPOLATE_NS));
+        assert!(!board.ready_for(1_000_000_000 + TRUTH_EXTRAPOLATE_NS + 1));
+        assert!(board.ready_for(1_000_000_000 + TRUTH_STALE_NS + 1));
+        assert!(
+            board
+                .truth_at(1_000_000_000 + TRUTH_STALE_NS + 1, 0.35)
+                .is_empty()
+        );
     }
 }

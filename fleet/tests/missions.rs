@@ -1,20 +1,20 @@
-//! The fleet's guidance of several robots (`fleet::guide::Guide`), driven here by a kinematic
-//! differential drive at the control rate: missions refused with their reason, setpoints with
-//! increasing seq and a deadline three periods ahead, the end of a mission, waiting for a robot
-//! in the way.
+//! The fleet's missions of several robots (`fleet::missions::MissionControl`), driven here by
+//! a kinematic differential drive at the control rate: missions refused with their reason,
+//! setpoints with increasing seq and a deadline three periods ahead, the end of a mission,
+//! waiting for a robot in the way.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 
-use fleet::guide::{Guide, GuideOptions, RobotLimits, SETPOINT_VALID_PERIODS};
+use fleet::missions::{MissionControl, MissionOptions, RobotLimits, SETPOINT_VALID_PERIODS};
 use fleet::plan::{Map, Region, RegionKind};
 use nalgebra::{Point2, Vector3};
 use schemas::messages::{Mission, MissionStatus};
 
 const B: f64 = 0.38;
 
-fn options() -> GuideOptions {
+fn options() -> MissionOptions {
     let map = Map::new(vec![Region::rectangle(
         RegionKind::Free,
         Point2::new(0.0, 0.0),
@@ -27,7 +27,7 @@ fn options() -> GuideOptions {
         max_accel_mps2: 0.5,
         radius_m: 0.25,
     };
-    GuideOptions {
+    MissionOptions {
         map: Some(map),
         robots: [("r1".to_string(), limits), ("r2".to_string(), limits)].into(),
         control_rate_hz: 20.0,
@@ -46,7 +46,7 @@ fn drive(q: &Vector3<f64>, vl: f64, vr: f64, dt: f64) -> Vector3<f64> {
 
 #[test]
 fn refuses_every_mission_without_a_map() {
-    let mut g = Guide::new(GuideOptions::default());
+    let mut g = MissionControl::new(MissionOptions::default());
     let p = g.on_mission(
         "r1",
         B,
@@ -59,7 +59,7 @@ fn refuses_every_mission_without_a_map() {
 
 #[test]
 fn refuses_a_goal_off_the_map_or_by_the_wall_with_the_reason() {
-    let mut g = Guide::new(options());
+    let mut g = MissionControl::new(options());
     let pose = Some(Vector3::new(1.0, 1.0, 0.0));
     let off = g.on_mission("r1", B, Mission::to([7.0, 1.0]), pose);
     assert_eq!(off.status, MissionStatus::Refused);
@@ -71,7 +71,7 @@ fn refuses_a_goal_off_the_map_or_by_the_wall_with_the_reason() {
 
 #[test]
 fn drives_to_the_goal_with_increasing_seq_and_deadlines_then_stops_sending() {
-    let mut g = Guide::new(options());
+    let mut g = MissionControl::new(options());
     let period_ns = g.control_period_ns();
     let mut pose = Vector3::new(1.0, 1.0, 0.0);
     let p = g.on_mission("r1", B, Mission::to([4.0, 2.0]), Some(pose));
@@ -112,7 +112,7 @@ fn drives_to_the_goal_with_increasing_seq_and_deadlines_then_stops_sending() {
 
 #[test]
 fn waits_while_another_robot_stands_on_its_path() {
-    let mut g = Guide::new(options());
+    let mut g = MissionControl::new(options());
     let period_ns = g.control_period_ns();
     let r1 = Vector3::new(1.0, 2.0, 0.0);
     let r2 = Vector3::new(1.6, 2.0, 0.0);

@@ -1,7 +1,7 @@
-//! The fleet service's state machine, without any transport: cameras and robots known, the
-//! observations of each trigger instant grouped and fused (§4) into vision poses, one EKF per
-//! robot fed with odometry and vision (§5), predictions for the edges' windows of interest, and
-//! the state replies of DESIGN.md.
+//! The fleet's estimator, without any transport: cameras and robots known, the observations of
+//! each trigger instant grouped and fused (§4) into vision poses, one EKF per robot fed with
+//! odometry and vision (§5), predictions for the edges' windows of interest, and the state
+//! replies of DESIGN.md. [`crate::service`] drives it.
 //!
 //! Times: `stamp_ns` of messages is the physical event's (capture, encoder read). [`Now`] carries
 //! two readings, both passed in explicitly: `clock_ns`, the service's clock (host or sim: the
@@ -28,7 +28,7 @@ use crate::stats::LatencyWindow;
 /// frames at 30 Hz).
 pub const CAMERA_ONLINE_TIMEOUT_NS: u64 = 333_000_000;
 
-/// The two clocks the tracker is told about (see the module docs).
+/// The two clocks the estimator is told about (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Now {
     /// The service's clock: the clock of the messages' stamps.
@@ -37,9 +37,9 @@ pub struct Now {
     pub wall_ns: u64,
 }
 
-/// Settings of the tracker.
+/// Settings of the estimator.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TrackerConfig {
+pub struct EstimatorConfig {
     pub method: Method,
     /// The cameras' frame period: predictions are made for the next capture.
     pub frame_period_ns: u64,
@@ -47,9 +47,9 @@ pub struct TrackerConfig {
     pub group_max_wait_ns: u64,
 }
 
-impl Default for TrackerConfig {
+impl Default for EstimatorConfig {
     fn default() -> Self {
-        TrackerConfig {
+        EstimatorConfig {
             method: Method::Default,
             frame_period_ns: 33_333_333,
             group_tolerance_ns: crate::grouping::DEFAULT_TOLERANCE_NS,
@@ -58,9 +58,9 @@ impl Default for TrackerConfig {
     }
 }
 
-/// Errors the tracker reports to its caller (which counts and logs them).
+/// Errors the estimator reports to its caller.
 #[derive(Debug, thiserror::Error)]
-pub enum TrackerError {
+pub enum EstimatorError {
     #[error("camera {camera} has no extrinsics: it cannot localize")]
     CameraNotPlaced { camera: String },
     #[error("robot {robot}: {source}")]
@@ -116,8 +116,8 @@ pub struct GroupOutcome {
 
 /// The fleet's state.
 #[derive(Debug)]
-pub struct Tracker {
-    config: TrackerConfig,
+pub struct Estimator {
+    config: EstimatorConfig,
     cameras: BTreeMap<String, CameraEntry>,
     robots: BTreeMap<String, Track>,
     grouper: Grouper,
@@ -125,10 +125,10 @@ pub struct Tracker {
     counters: BTreeMap<String, MessageCounters>,
 }
 
-impl Tracker {
-    pub fn new(config: TrackerConfig) -> Self {
+impl Estimator {
+    pub fn new(config: EstimatorConfig) -> Self {
         let grouper = Grouper::new(config.group_tolerance_ns, config.group_max_wait_ns);
-        Tracker {
+        Estimator {
             config,
             cameras: BTreeMap::new(),
             robots: BTreeMap::new(),
@@ -138,14 +138,14 @@ impl Tracker {
         }
     }
 
-    pub fn config(&self) -> &TrackerConfig {
+    pub fn config(&self) -> &EstimatorConfig {
         &self.config
     }
 
     /// Add or replace a camera. Only placed cameras (with extrinsics) can localize.
-    pub fn add_camera(&mut self, camera: Camera) -> Result<(), TrackerError> {
+    pub fn add_camera(&mut self, camera: Camera) -> Result<(), EstimatorError> {
         if camera.camera_from_world.is_none() {
-            return Err(TrackerError::CameraNotPlaced {
+            return Err(EstimatorError::CameraNotPlaced {
                 camera: camera.name.clone(),
             });
         }
@@ -174,7 +174,7 @@ impl Tracker {
         &mut self,
         design: BeaconDesign,
         wheel_base_m: f64,
-    ) -> Result<(), TrackerError> {
+    ) -> Result<(), EstimatorError> {
         let robot = design.robot.clone();
         if let Some(t) = self.robots.get(&robot)
             && t.design == design
@@ -182,11 +182,12 @@ impl Tracker {
         {
             return Ok(());
         }
-        let ekf =
-            RobotEkf::new(EkfConfig::new(wheel_base_m)).map_err(|source| TrackerError::Robot {
+        let ekf = RobotEkf::new(EkfConfig::new(wheel_base_m)).map_err(|source| {
+            EstimatorError::Robot {
                 robot: robot.clone(),
                 source,
-            })?;
+            }
+        })?;
         self.robots.insert(
             robot,
             Track {
@@ -211,7 +212,7 @@ impl Tracker {
     }
 
     /// The robot's current estimate.
-    pub fn estimate(&self, robot: &str) -> Option<crate::ekf::PoseEstimate> {
+    pub fn estimate(&self, robot: &str) -> Option<crate::ekf::EkfEstimate> {
         self.robots.get(robot).and_then(|t| t.ekf.estimate())
     }
 
@@ -289,7 +290,7 @@ impl Tracker {
             .collect()
     }
 
-    /// When [`Tracker::poll`] should next be called, on the wall clock of [`Now::wall_ns`].
+    /// When [`Estimator::poll`] should next be called, on the wall clock of [`Now::wall_ns`].
     pub fn next_deadline_ns(&self) -> Option<u64> {
         self.grouper.next_deadline_ns()
     }
@@ -307,11 +308,12 @@ impl Tracker {
         self.grouper.set_expected(online);
     }
 
-    /// Take a robot's odometry.
-    pub fn on_odometry(&mut self, odo: &Odometry, now_ns: u64) -> Result<(), TrackerError> {
+    /// Take a robot's odometry. A refused reading is counted in the robot's counters (or, for
+    /// an unknown robot, the fleet's); the error says why, for a caller that wants to know.
+    pub fn on_odometry(&mut self, odo: &Odometry, now_ns: u64) -> Result<(), EstimatorError> {
         let Some(t) = self.robots.get_mut(&odo.robot) else {
             self.count("odometry_unknown_robot", |c| c.dropped += 1);
-            return Err(TrackerError::UnknownRobot {
+            return Err(EstimatorError::UnknownRobot {
                 robot: odo.robot.clone(),
             });
         };
@@ -326,7 +328,7 @@ impl Tracker {
                     c.received += 1;
                     c.dropped += 1;
                 });
-                Err(TrackerError::Robot {
+                Err(EstimatorError::Robot {
                     robot: odo.robot.clone(),
                     source,
                 })
@@ -454,12 +456,12 @@ impl Tracker {
         })
     }
 
-    /// The state reply of the whole fleet; `extra_counters` are the transport's (malformed
-    /// payloads per stream).
+    /// The state reply of the whole fleet; `extra_counters` (the transport's malformed payloads,
+    /// the service's refusals, per stream) are added to the estimator's own.
     pub fn fleet_state(
         &self,
         now: Now,
-        extra_counters: BTreeMap<String, MessageCounters>,
+        extra_counters: &BTreeMap<String, MessageCounters>,
     ) -> FleetState {
         let now_ns = now.clock_ns;
         let robots = self
@@ -490,7 +492,7 @@ impl Tracker {
             })
             .collect();
         let mut counters = self.counters.clone();
-        counters.extend(extra_counters);
+        add_counters(&mut counters, extra_counters);
         FleetState {
             stamp_ns: now_ns,
             robots,
@@ -502,280 +504,15 @@ impl Tracker {
     }
 }
 
-/// Synthetic observations for tests and benchmarks: a design at a pose, projected through
-/// cameras, with Gaussian pixel noise of `sigma_px` (0 for exact centroids).
-pub mod synthetic {
-    use nalgebra::{Point3, Vector3};
-    use rand::Rng;
-    use rand_distr::{Distribution, Normal};
-    use schemas::beacon::{BeaconDesign, Element};
-    use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-    use schemas::messages::{BeaconObservation, ElementCentroid, Observation, PixelCov, Scan};
-
-    /// A 768×576 camera (f = 988 px, mild distortion) at `centre` looking at `target`.
-    pub fn camera(name: &str, centre: [f64; 3], target: [f64; 3]) -> Camera {
-        let pose = look_at(&Point3::from(centre), &Point3::from(target), &Vector3::z());
-        let intrinsics = Intrinsics {
-            fx: 988.0,
-            fy: 1024.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.2,
-                k2: 0.05,
-                ..Default::default()
-            },
-        };
-        let cam = Camera::new(name, 768, 576, intrinsics);
-        match pose {
-            Some(p) => cam.with_pose(p),
-            None => cam,
-        }
-    }
-
-    /// The world position of a design's element for a robot at (x, y, yaw).
-    pub fn element_world(
-        design: &BeaconDesign,
-        e: Element,
-        x: f64,
-        y: f64,
-        yaw: f64,
-    ) -> Point3<f64> {
-        let r = design.element(e);
-        let (s, c) = yaw.sin_cos();
-        Point3::new(x + c * r.x - s * r.y, y + s * r.x + c * r.y, r.z)
-    }
-
-    /// What `camera` would report at `stamp_ns` for robots at the given poses (robots it cannot
-    /// see are left out).
-    pub fn observation<R: Rng>(
-        camera: &Camera,
-        stamp_ns: u64,
-        robots: &[(&BeaconDesign, [f64; 3])],
-        sigma_px: f64,
-        rng: &mut R,
-    ) -> Observation {
-        let noise = Normal::new(0.0, sigma_px.max(1e-12)).ok();
-        let mut beacons = Vec::new();
-        'robots: for (design, [x, y, yaw]) in robots {
-            let mut elements = Vec::with_capacity(4);
-            for e in Element::ALL {
-                let Ok(px) = camera.project(&element_world(design, e, *x, *y, *yaw)) else {
-                    continue 'robots;
-                };
-                if !camera.contains_pixel(&px) {
-                    continue 'robots;
-                }
-                let (du, dv) = match (&noise, sigma_px > 0.0) {
-                    (Some(n), true) => (n.sample(rng), n.sample(rng)),
-                    _ => (0.0, 0.0),
-                };
-                elements.push(ElementCentroid {
-                    u_px: px.x + du,
-                    v_px: px.y + dv,
-                    cov: PixelCov::isotropic(sigma_px.max(0.01)),
-                });
-            }
-            let Ok(elements) = <[ElementCentroid; 4]>::try_from(elements) else {
-                continue;
-            };
-            beacons.push(BeaconObservation {
-                robot: Some(design.robot.clone()),
-                elements,
-                score: 1.0,
-            });
-        }
-        Observation {
-            camera: camera.name.clone(),
-            seq: stamp_ns / 1000,
-            stamp_ns,
-            image_width_px: camera.width,
-            image_height_px: camera.height,
-            scan: Scan::FullFrame,
-            beacons,
-            blobs: vec![],
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
-    use super::synthetic::{camera, observation};
-    use super::*;
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use schemas::beacon::t_design;
-
-    const PERIOD_NS: u64 = 33_333_333;
-
-    fn tracker() -> (Tracker, Vec<Camera>, BeaconDesign) {
-        let mut t = Tracker::new(TrackerConfig::default());
-        let cams = vec![
-            camera("c1", [-1.8, 1.8, 2.6], [1.2, -1.4, 0.0]),
-            camera("c2", [1.1, -4.4, 2.6], [1.2, -1.0, 0.0]),
-        ];
-        for c in &cams {
-            t.add_camera(c.clone()).unwrap();
-        }
-        let d = t_design("r1", 0.10, 0.06, 0.30);
-        t.add_robot(d.clone(), 0.35).unwrap();
-        (t, cams, d)
-    }
-
-    fn feed(
-        t: &mut Tracker,
-        cams: &[Camera],
-        d: &BeaconDesign,
-        k: u64,
-        pose: [f64; 3],
-        rng: &mut ChaCha8Rng,
-    ) -> Vec<GroupOutcome> {
-        let stamp = 1_000_000_000 + k * PERIOD_NS;
-        let mut out = vec![];
-        for c in cams {
-            let obs = observation(c, stamp, &[(d, pose)], 0.05, rng);
-            let now = Now {
-                clock_ns: stamp + 2_000_000,
-                wall_ns: stamp + 2_000_000,
-            };
-            out.extend(t.on_observation(obs, now));
-        }
-        out
-    }
-
-    #[test]
-    fn fuses_two_cameras_into_an_estimate_and_predicts_the_next_capture() {
-        let (mut t, cams, d) = tracker();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut outcomes = vec![];
-        for k in 0..10 {
-            outcomes.extend(feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.3], &mut rng));
-        }
-        // The first trigger is released as soon as the first camera reports (no camera was
-        // online before it); from then on, one group per trigger.
-        assert_eq!(outcomes.len(), 11);
-        assert!(
-            outcomes[2..].iter().all(|o| o.updated == ["r1"]),
-            "{outcomes:?}"
-        );
-        assert!(outcomes[1].late, "the second camera's first report is late");
-        let e = t.estimate("r1").unwrap();
-        assert!(
-            (e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3,
-            "{e:?}"
-        );
-        let p = &outcomes.last().unwrap().predictions[0];
-        assert_eq!(p.stamp_ns, 1_000_000_000 + 10 * PERIOD_NS);
-        let s = t.robot_state("r1", p.stamp_ns).unwrap();
-        assert_eq!(s.mode, LocalizationMode::Vision);
-        assert_eq!(s.cameras, ["c1", "c2"]);
-    }
-
-    #[test]
-    fn a_late_observation_gives_the_same_estimate_within_a_millimetre() {
-        let pose_at = |k: u64| [0.5 + 0.01 * k as f64, -1.0, 0.0];
-        let run = |delay_k: Option<u64>| {
-            let (mut t, cams, d) = tracker();
-            let mut rng = ChaCha8Rng::seed_from_u64(7);
-            let mut delayed = vec![];
-            for k in 0..20 {
-                let stamp = 1_000_000_000 + k * PERIOD_NS;
-                let now = Now {
-                    clock_ns: stamp + 1_000_000,
-                    wall_ns: stamp + 1_000_000,
-                };
-                // The robot drives straight along +x: both wheels cover the same distance.
-                let travelled = pose_at(k)[0] - pose_at(0)[0];
-                let odo = Odometry {
-                    robot: "r1".into(),
-                    seq: k + 1,
-                    stamp_ns: stamp,
-                    left_m: travelled,
-                    right_m: travelled,
-                };
-                t.on_odometry(&odo, now.clock_ns).unwrap();
-                for c in &cams {
-                    let obs = observation(c, stamp, &[(&d, pose_at(k))], 0.05, &mut rng);
-                    if Some(k) == delay_k && c.name == "c2" {
-                        delayed.push(obs);
-                    } else {
-                        t.on_observation(obs, now);
-                    }
-                }
-                t.poll(Now {
-                    clock_ns: stamp + 10_000_000,
-                    wall_ns: stamp + 10_000_000,
-                });
-                // the delayed one arrives 200 ms late
-                if let Some(dk) = delay_k
-                    && k == dk + 6
-                {
-                    for obs in delayed.drain(..) {
-                        let now = Now {
-                            clock_ns: stamp + 2_000_000,
-                            wall_ns: stamp + 2_000_000,
-                        };
-                        t.on_observation(obs, now);
-                    }
-                    t.flush(Now {
-                        clock_ns: stamp + 3_000_000,
-                        wall_ns: stamp + 3_000_000,
-                    });
-                }
-            }
-            t.estimate("r1").unwrap()
-        };
-        let on_time = run(None);
-        let late = run(Some(8));
-        let d = ((on_time.pose.x - late.pose.x).powi(2) + (on_time.pose.y - late.pose.y).powi(2))
-            .sqrt();
-        assert!(d < 1e-3, "late observation moved the estimate by {d} m");
-    }
-
-    #[test]
-    fn keeps_tracking_with_one_camera_when_the_other_goes_quiet() {
-        let (mut t, cams, d) = tracker();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        for k in 0..5 {
-            feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.0], &mut rng);
-        }
-        for k in 5..40 {
-            let stamp = 1_000_000_000 + k * PERIOD_NS;
-            let now = Now {
-                clock_ns: stamp + 1_000_000,
-                wall_ns: stamp + 1_000_000,
-            };
-            let obs = observation(&cams[0], stamp, &[(&d, [1.0, -1.0, 0.0])], 0.05, &mut rng);
-            t.on_observation(obs, now);
-            t.poll(Now {
-                clock_ns: stamp + 20_000_000,
-                wall_ns: stamp + 20_000_000,
-            });
-        }
-        let now = 1_000_000_000 + 40 * PERIOD_NS;
-        let s = t.robot_state("r1", now).unwrap();
-        assert_eq!(s.mode, LocalizationMode::Vision);
-        assert_eq!(s.cameras, ["c1"]);
-        let fs = t.fleet_state(
-            Now {
-                clock_ns: now,
-                wall_ns: now,
-            },
-            BTreeMap::new(),
-        );
-        let c2 = fs.cameras.iter().find(|c| c.camera == "c2").unwrap();
-        assert!(!c2.online, "a quiet camera is reported offline");
-    }
-
-    #[test]
-    fn refuses_a_camera_without_extrinsics() {
-        let mut t = Tracker::new(TrackerConfig::default());
-        let mut c = camera("c9", [0.0, 0.0, 2.5], [1.0, 0.0, 0.0]);
-        c.camera_from_world = None;
-        assert!(matches!(
-            t.add_camera(c),
-            Err(TrackerError::CameraNotPlaced { .. })
-        ));
+/// Add the counts of `more` to `into`, stream by stream.
+pub fn add_counters(
+    into: &mut BTreeMap<String, MessageCounters>,
+    more: &BTreeMap<String, MessageCounters>,
+) {
+    for (stream, c) in more {
+        let sum = into.entry(stream.clone()).or_default();
+        sum.received += c.received;
+        sum.malformed += c.malformed;
+        sum.dropped += c.dropped;
     }
 }

@@ -1,9 +1,9 @@
-//! The fleet's guidance of every robot, without any transport: the scenario's map turned into
-//! the planner's, one [`Guidance`] per robot with a mission, and each control tick's wheel
-//! setpoints from the EKF poses (paper §5), with the traffic rule between robots.
+//! The fleet's missions, without any transport: the scenario's map turned into the planner's,
+//! one [`Guidance`] per robot with a mission, and each control tick's wheel setpoints from the
+//! EKF poses (paper §5), with the traffic rule between robots.
 //!
 //! World frame, metres, radians, m/s; times are the fleet clock's nanoseconds (DESIGN.md).
-//! [`Guide::tick`] is called at the control rate; it returns the setpoints to publish (seq
+//! [`MissionControl::tick`] is called at the control rate; it returns the setpoints to publish (seq
 //! increasing, deadline a few control periods ahead) and the mission progress of each robot.
 
 use std::collections::BTreeMap;
@@ -35,7 +35,7 @@ pub const MAX_LATERAL_ACCEL_MPS2: f64 = 0.3;
 pub const DEFAULT_MAX_SPEED_MPS: f64 = 0.5;
 /// See [`DEFAULT_MAX_SPEED_MPS`].
 pub const DEFAULT_MAX_ACCEL_MPS2: f64 = 0.5;
-/// Share of the robot's acceleration limit the plan uses (the rest is the tracker's, for
+/// Share of the robot's acceleration limit the plan uses (the rest is the path follower's, for
 /// corrections).
 const PLAN_ACCEL_SHARE: f64 = 0.8;
 
@@ -62,7 +62,7 @@ impl RobotLimits {
 
 /// Settings of the fleet's guidance.
 #[derive(Debug, Clone, Default)]
-pub struct GuideOptions {
+pub struct MissionOptions {
     /// The map; without one every mission is refused.
     pub map: Option<Map>,
     /// Limits per robot id (others get [`RobotLimits::with_wheel_base`]).
@@ -71,7 +71,7 @@ pub struct GuideOptions {
     pub control_rate_hz: f64,
 }
 
-impl GuideOptions {
+impl MissionOptions {
     /// A scenario's map, robots' limits and control rate.
     pub fn from_scenario(scenario: &schemas::scenario::Scenario) -> Result<Self, MapError> {
         Ok(Self {
@@ -158,8 +158,8 @@ pub struct TickOutput {
 
 /// Every robot's guidance. See the module docs.
 #[derive(Debug)]
-pub struct Guide {
-    options: GuideOptions,
+pub struct MissionControl {
+    options: MissionOptions,
     grids: BTreeMap<u64, Arc<GridMap>>,
     robots: BTreeMap<String, RobotGuide>,
     map_error: Option<String>,
@@ -175,8 +175,8 @@ fn refused(mission: &Mission, reason: String) -> MissionProgress {
     }
 }
 
-impl Guide {
-    pub fn new(options: GuideOptions) -> Self {
+impl MissionControl {
+    pub fn new(options: MissionOptions) -> Self {
         let map_error = match &options.map {
             None => Some("the fleet has no map".to_string()),
             Some(_) => None,

@@ -1,0 +1,494 @@
+//! The fleet service's core: every rule of the fleet, as one function of plain data,
+//! [`FleetService::handle`]`(input, now) -> outputs`. It reads no clock (the caller passes
+//! [`Now`]), knows no Zenoh and spawns nothing: a transport adapter turns the wire into
+//! [`Input`]s and [`Output`]s into puts, replies and queries, and a recording or a test can do
+//! the same with a list.
+//!
+//! The rules: cameras and robots come from the start-up options, the edges' camera files and the
+//! robots' beacon adverts (an advert counts only on its own robot's key, see
+//! [`schemas::net::learn_advert`]); a robot heard of but not known is asked for its advert, a
+//! camera heard of for its file; a mission for a robot the fleet does not know is refused with
+//! the reason; each control tick guides the robots on missions from their estimated poses; the
+//! state queries are answered from the estimator, and a query naming no known robot gets an
+//! error reply instead of none.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use schemas::beacon::BeaconDesign;
+use schemas::camera::Camera;
+use schemas::keys;
+use schemas::messages::{
+    BeaconAdvert, FleetState, MessageCounters, Mission, MissionProgress, MissionStatus,
+    Observation, Odometry, Prediction, RobotState, Setpoint,
+};
+
+use crate::estimator::{Estimator, EstimatorConfig, EstimatorError, GroupOutcome, Now};
+use crate::missions::{MissionControl, MissionOptions};
+
+/// Wheel base assumed for a robot whose advert does not give one (the paper's robot, §6).
+pub const DEFAULT_WHEEL_BASE_M: f64 = 0.35;
+
+/// The counters' stream of beacon adverts (the transport counts the same stream's payloads).
+pub const BEACONS_STREAM: &str = "beacons";
+
+/// An adapter's handle on a query it holds while the service answers it.
+pub type QueryId = u64;
+
+/// What the fleet service is told.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// The service has started: ask for the cameras and robots already out there.
+    Start,
+    /// One camera's observation of one frame.
+    Observation(Observation),
+    /// One robot's wheel odometry.
+    Odometry(Odometry),
+    /// A beacon advert and the key it came on (a subscription's sample or a query's reply).
+    Advert { key: String, advert: BeaconAdvert },
+    /// A camera file an edge answered with.
+    Camera(Camera),
+    /// An edge's liveliness token appeared.
+    EdgeUp { camera: String },
+    /// A robot's liveliness token appeared.
+    RobotUp { robot: String },
+    /// A mission sent to `robot`.
+    Mission { robot: String, mission: Mission },
+    /// The control rate's tick: guide the robots on missions.
+    ControlTick,
+    /// Time passed: release the observation groups that waited long enough for missing cameras.
+    Poll,
+    /// `lps/fleet/state` was asked; `transport_counters` are the adapter's (payloads received and
+    /// malformed, per stream).
+    FleetStateQuery {
+        query: QueryId,
+        transport_counters: BTreeMap<String, MessageCounters>,
+    },
+    /// `lps/robots/{id}/state` was asked for these robots (those the query's key names).
+    RobotStateQuery { query: QueryId, robots: Vec<String> },
+}
+
+/// A state reply's body.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StateReply {
+    Fleet(FleetState),
+    Robot(RobotState),
+}
+
+/// What the fleet service asks its adapter to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Publish a robot's predicted pose for the next capture.
+    Prediction(Prediction),
+    /// Publish a robot's wheel setpoint.
+    Setpoint(Setpoint),
+    /// Ask the edges for their camera files on `selector`.
+    QueryCameras { selector: String },
+    /// Ask the robots for their beacon adverts on `selector`.
+    QueryAdverts { selector: String },
+    /// Answer a state query on `key`.
+    Reply {
+        query: QueryId,
+        key: String,
+        reply: StateReply,
+    },
+    /// Answer a state query with an error.
+    ReplyError { query: QueryId, reason: String },
+    /// A mission was refused (for the log; the robot's state reply carries it too when the
+    /// robot is known).
+    MissionRefused {
+        robot: String,
+        progress: MissionProgress,
+    },
+}
+
+/// Errors building the service from its start-up options.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Estimator(#[from] EstimatorError),
+}
+
+/// The fleet service's state. See the module docs.
+#[derive(Debug)]
+pub struct FleetService {
+    estimator: Estimator,
+    missions: MissionControl,
+    /// Cameras and robots already asked for, so a stream of their messages asks once.
+    asked_cameras: BTreeSet<String>,
+    asked_robots: BTreeSet<String>,
+    /// The service's own refusals, per stream.
+    counters: BTreeMap<String, MessageCounters>,
+}
+
+impl FleetService {
+    /// A service that knows `cameras` and `robots` (designs with their wheel bases) from the
+    /// start.
+    pub fn new(
+        config: EstimatorConfig,
+        missions: MissionOptions,
+        cameras: Vec<Camera>,
+        robots: Vec<(BeaconDesign, f64)>,
+    ) -> Result<Self, ServiceError> {
+        let mut estimator = Estimator::new(config);
+        for camera in cameras {
+            estimator.add_camera(camera)?;
+        }
+        for (design, wheel_base_m) in robots {
+            estimator.add_robot(design, wheel_base_m)?;
+        }
+        Ok(FleetService {
+            estimator,
+            missions: MissionControl::new(missions),
+            asked_cameras: BTreeSet::new(),
+            asked_robots: BTreeSet::new(),
+            counters: BTreeMap::new(),
+        })
+    }
+
+    pub fn estimator(&self) -> &Estimator {
+        &self.estimator
+    }
+
+    /// The control period, ns of the fleet's clock: how often to send [`Input::ControlTick`].
+    pub fn control_period_ns(&self) -> u64 {
+        self.missions.control_period_ns()
+    }
+
+    /// When [`Input::Poll`] is next due, on the wall clock of [`Now::wall_ns`].
+    pub fn next_deadline_ns(&self) -> Option<u64> {
+        self.estimator.next_deadline_ns()
+    }
+
+    /// Every robot the service knows.
+    pub fn robot_ids(&self) -> Vec<String> {
+        self.estimator.robot_ids()
+    }
+
+    /// Take one input at `now`; returns what to send.
+    pub fn handle(&mut self, input: Input, now: Now) -> Vec<Output> {
+        match input {
+            Input::Start => vec![
+                Output::QueryCameras {
+                    selector: keys::all_camera_info().to_string(),
+                },
+                Output::QueryAdverts {
+                    selector: keys::all_beacons().to_string(),
+                },
+            ],
+            Input::Observation(obs) => {
+                let groups = self.estimator.on_observation(obs, now);
+                predictions(groups)
+            }
+            Input::Poll => {
+                let groups = self.estimator.poll(now);
+                predictions(groups)
+            }
+            Input::Odometry(odo) => self.on_odometry(&odo, now),
+            Input::Advert { key, advert } => {
+                self.on_advert(&key, &advert);
+                vec![]
+            }
+            Input::Camera(camera) => {
+                if let Err(e) = self.estimator.add_camera(camera) {
+                    tracing::warn!("{e}");
+                }
+                vec![]
+            }
+            Input::EdgeUp { camera } => {
+                if !self.estimator.has_camera(&camera) && self.asked_cameras.insert(camera.clone())
+                {
+                    vec![Output::QueryCameras {
+                        selector: keys::camera_info(&camera),
+                    }]
+                } else {
+                    vec![]
+                }
+            }
+            Input::RobotUp { robot } => match self.estimator.design(&robot) {
+                None => vec![Output::QueryAdverts {
+                    selector: keys::beacon(&robot),
+                }],
+                Some(_) => vec![],
+            },
+            Input::Mission { robot, mission } => self.on_mission(robot, mission, now),
+            Input::ControlTick => self.control_tick(now),
+            Input::FleetStateQuery {
+                query,
+                transport_counters,
+            } => {
+                let mut counters = self.counters.clone();
+                crate::estimator::add_counters(&mut counters, &transport_counters);
+                let state = self.estimator.fleet_state(now, &counters);
+                vec![Output::Reply {
+                    query,
+                    key: keys::FLEET_STATE.to_string(),
+                    reply: StateReply::Fleet(state),
+                }]
+            }
+            Input::RobotStateQuery { query, robots } => self.robot_states(query, &robots, now),
+        }
+    }
+
+    fn on_odometry(&mut self, odo: &Odometry, now: Now) -> Vec<Output> {
+        let mut out = vec![];
+        if self.estimator.design(&odo.robot).is_none()
+            && self.asked_robots.insert(odo.robot.clone())
+        {
+            out.push(Output::QueryAdverts {
+                selector: keys::beacon(&odo.robot),
+            });
+        }
+        // A refused reading is counted in the state replies' counters: nothing more to do here.
+        let _ = self.estimator.on_odometry(odo, now.clock_ns);
+        out
+    }
+
+    fn on_advert(&mut self, key: &str, advert: &BeaconAdvert) {
+        let design = match schemas::net::learn_advert(key, advert) {
+            Ok(d) => d,
+            Err(why) => {
+                self.refuse(BEACONS_STREAM, &why.to_string());
+                return;
+            }
+        };
+        let wheel_base_m = advert.wheel_base_m.unwrap_or(DEFAULT_WHEEL_BASE_M);
+        if let Err(e) = self.estimator.add_robot(design, wheel_base_m) {
+            self.refuse(BEACONS_STREAM, &e.to_string());
+        }
+    }
+
+    fn refuse(&mut self, stream: &str, reason: &str) {
+        self.counters.entry(stream.to_string()).or_default().dropped += 1;
+        tracing::debug!(stream, "refused: {reason}");
+    }
+
+    fn on_mission(&mut self, robot: String, mission: Mission, now: Now) -> Vec<Output> {
+        let progress = match self.estimator.wheel_base_m(&robot) {
+            None => MissionProgress {
+                status: MissionStatus::Refused,
+                id: mission.id.clone(),
+                goal: Some(mission.goal),
+                remaining_m: None,
+                reason: Some(format!("robot {robot} is unknown to the fleet")),
+            },
+            Some(wheel_base_m) => {
+                let pose = self.estimator.pose_now(&robot, now.clock_ns);
+                self.missions
+                    .on_mission(&robot, wheel_base_m, mission, pose)
+            }
+        };
+        self.estimator.set_mission(&robot, progress.clone());
+        if progress.status == MissionStatus::Refused {
+            vec![Output::MissionRefused { robot, progress }]
+        } else {
+            vec![]
+        }
+    }
+
+    fn control_tick(&mut self, now: Now) -> Vec<Output> {
+        let poses = self
+            .estimator
+            .robot_ids()
+            .into_iter()
+            .filter_map(|r| self.estimator.pose_now(&r, now.clock_ns).map(|p| (r, p)))
+            .collect();
+        let (setpoints, progress) = self.missions.tick(now.clock_ns, &poses);
+        for (robot, p) in progress {
+            self.estimator.set_mission(&robot, p);
+        }
+        setpoints
+            .into_iter()
+            .map(|s| Output::Setpoint(s.setpoint))
+            .collect()
+    }
+
+    fn robot_states(&self, query: QueryId, robots: &[String], now: Now) -> Vec<Output> {
+        let replies: Vec<Output> = robots
+            .iter()
+            .filter_map(|robot| {
+                let state = self.estimator.robot_state(robot, now.clock_ns)?;
+                Some(Output::Reply {
+                    query,
+                    key: keys::robot_state(robot),
+                    reply: StateReply::Robot(state),
+                })
+            })
+            .collect();
+        if replies.is_empty() {
+            return vec![Output::ReplyError {
+                query,
+                reason: "no robot the fleet knows matches the query".to_string(),
+            }];
+        }
+        replies
+    }
+}
+
+/// The predictions of the groups an input completed (the rejected vision poses are counted in
+/// the robots' counters).
+fn predictions(groups: Vec<GroupOutcome>) -> Vec<Output> {
+    let mut out = vec![];
+    for g in groups {
+        for (robot, why) in &g.rejected {
+            tracing::debug!(robot, "vision pose at {} not used: {why}", g.stamp_ns);
+        }
+        out.extend(g.predictions.into_iter().map(Output::Prediction));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use schemas::beacon::t_design;
+
+    fn service() -> FleetService {
+        let r1 = t_design("r1", 0.10, 0.06, 0.30);
+        FleetService::new(
+            EstimatorConfig::default(),
+            MissionOptions::default(),
+            vec![],
+            vec![(r1, 0.35)],
+        )
+        .unwrap()
+    }
+
+    fn mission() -> Mission {
+        Mission {
+            goal: [1.0, 2.0],
+            heading_rad: None,
+            via: vec![],
+            speed_mps: None,
+            id: Some("m1".into()),
+        }
+    }
+
+    fn fleet_state(s: &mut FleetService) -> FleetState {
+        let out = s.handle(
+            Input::FleetStateQuery {
+                query: 7,
+                transport_counters: BTreeMap::new(),
+            },
+            Now::default(),
+        );
+        match out.as_slice() {
+            [
+                Output::Reply {
+                    query: 7,
+                    reply: StateReply::Fleet(state),
+                    ..
+                },
+            ] => state.clone(),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn refuses_a_mission_for_an_unknown_robot_with_the_reason() {
+        let mut s = service();
+        let out = s.handle(
+            Input::Mission {
+                robot: "r9".into(),
+                mission: mission(),
+            },
+            Now::default(),
+        );
+        let [Output::MissionRefused { robot, progress }] = out.as_slice() else {
+            panic!("{out:?}");
+        };
+        assert_eq!(robot, "r9");
+        assert_eq!(progress.status, MissionStatus::Refused);
+        assert_eq!(progress.id.as_deref(), Some("m1"));
+        assert_eq!(
+            progress.reason.as_deref(),
+            Some("robot r9 is unknown to the fleet")
+        );
+        // A known robot's refusal (this fleet has no map) is in its state reply as well.
+        s.handle(
+            Input::Mission {
+                robot: "r1".into(),
+                mission: mission(),
+            },
+            Now::default(),
+        );
+        let state = s.estimator().robot_state("r1", 0).unwrap();
+        assert_eq!(state.mission.status, MissionStatus::Refused);
+    }
+
+    #[test]
+    fn refuses_and_counts_an_advert_whose_key_is_another_robots() {
+        let mut s = service();
+        let advert = t_design("r2", 0.12, 0.06, 0.30).to_advert(Some(0.4));
+        s.handle(
+            Input::Advert {
+                key: keys::beacon("r3"),
+                advert: advert.clone(),
+            },
+            Now::default(),
+        );
+        assert_eq!(s.robot_ids(), ["r1"]);
+        let state = fleet_state(&mut s);
+        assert_eq!(state.counters[BEACONS_STREAM].dropped, 1);
+        s.handle(
+            Input::Advert {
+                key: keys::beacon("r2"),
+                advert,
+            },
+            Now::default(),
+        );
+        assert_eq!(s.robot_ids(), ["r1", "r2"]);
+        assert_eq!(s.estimator().wheel_base_m("r2"), Some(0.4));
+    }
+
+    #[test]
+    fn answers_a_state_query_and_errs_on_one_naming_no_known_robot() {
+        let mut s = service();
+        let out = s.handle(
+            Input::RobotStateQuery {
+                query: 3,
+                robots: vec!["r1".into()],
+            },
+            Now::default(),
+        );
+        assert!(
+            matches!(out.as_slice(), [Output::Reply { query: 3, key, reply: StateReply::Robot(r) }]
+                if *key == keys::robot_state("r1") && r.robot == "r1"),
+            "{out:?}"
+        );
+        let out = s.handle(
+            Input::RobotStateQuery {
+                query: 4,
+                robots: vec![],
+            },
+            Now::default(),
+        );
+        assert!(
+            matches!(out.as_slice(), [Output::ReplyError { query: 4, .. }]),
+            "{out:?}"
+        );
+        assert_eq!(fleet_state(&mut s).robots.len(), 1);
+    }
+
+    #[test]
+    fn asks_once_for_the_advert_of_a_robot_heard_of_by_its_odometry() {
+        let mut s = service();
+        let odo = Odometry {
+            robot: "r5".into(),
+            seq: 1,
+            stamp_ns: 10,
+            left_m: 0.0,
+            right_m: 0.0,
+        };
+        let first = s.handle(Input::Odometry(odo.clone()), Now::default());
+        assert_eq!(
+            first,
+            [Output::QueryAdverts {
+                selector: keys::beacon("r5")
+            }]
+        );
+        assert!(s.handle(Input::Odometry(odo), Now::default()).is_empty());
+        let state = fleet_state(&mut s);
+        assert_eq!(state.counters["odometry_unknown_robot"].dropped, 2);
+    }
+}

@@ -1,0 +1,4 @@
+//! Fixtures shared by the fleet's integration tests.
+#![allow(dead_code)]
+
+pub mod synthetic;

@@ -1,0 +1,187 @@
+//! The fleet's estimator on synthetic observations: fusion of two cameras, a late observation,
+//! a camera going quiet, a camera without extrinsics.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use common::synthetic::{camera, observation};
+use fleet::estimator::{Estimator, EstimatorConfig, EstimatorError, GroupOutcome, Now};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use schemas::beacon::{BeaconDesign, t_design};
+use schemas::camera::Camera;
+use schemas::messages::{LocalizationMode, Odometry};
+
+const PERIOD_NS: u64 = 33_333_333;
+
+fn estimator() -> (Estimator, Vec<Camera>, BeaconDesign) {
+    let mut t = Estimator::new(EstimatorConfig::default());
+    let cams = vec![
+        camera("c1", [-1.8, 1.8, 2.6], [1.2, -1.4, 0.0]),
+        camera("c2", [1.1, -4.4, 2.6], [1.2, -1.0, 0.0]),
+    ];
+    for c in &cams {
+        t.add_camera(c.clone()).unwrap();
+    }
+    let d = t_design("r1", 0.10, 0.06, 0.30);
+    t.add_robot(d.clone(), 0.35).unwrap();
+    (t, cams, d)
+}
+
+fn feed(
+    t: &mut Estimator,
+    cams: &[Camera],
+    d: &BeaconDesign,
+    k: u64,
+    pose: [f64; 3],
+    rng: &mut ChaCha8Rng,
+) -> Vec<GroupOutcome> {
+    let stamp = 1_000_000_000 + k * PERIOD_NS;
+    let mut out = vec![];
+    for c in cams {
+        let obs = observation(c, stamp, &[(d, pose)], 0.05, rng);
+        let now = Now {
+            clock_ns: stamp + 2_000_000,
+            wall_ns: stamp + 2_000_000,
+        };
+        out.extend(t.on_observation(obs, now));
+    }
+    out
+}
+
+#[test]
+fn fuses_two_cameras_into_an_estimate_and_predicts_the_next_capture() {
+    let (mut t, cams, d) = estimator();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut outcomes = vec![];
+    for k in 0..10 {
+        outcomes.extend(feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.3], &mut rng));
+    }
+    // The first trigger is released as soon as the first camera reports (no camera was
+    // online before it); from then on, one group per trigger.
+    assert_eq!(outcomes.len(), 11);
+    assert!(
+        outcomes[2..].iter().all(|o| o.updated == ["r1"]),
+        "{outcomes:?}"
+    );
+    assert!(outcomes[1].late, "the second camera's first report is late");
+    let e = t.estimate("r1").unwrap();
+    assert!(
+        (e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3,
+        "{e:?}"
+    );
+    let p = &outcomes.last().unwrap().predictions[0];
+    assert_eq!(p.stamp_ns, 1_000_000_000 + 10 * PERIOD_NS);
+    let s = t.robot_state("r1", p.stamp_ns).unwrap();
+    assert_eq!(s.mode, LocalizationMode::Vision);
+    assert_eq!(s.cameras, ["c1", "c2"]);
+}
+
+#[test]
+fn a_late_observation_gives_the_same_estimate_within_a_millimetre() {
+    let pose_at = |k: u64| [0.5 + 0.01 * k as f64, -1.0, 0.0];
+    let run = |delay_k: Option<u64>| {
+        let (mut t, cams, d) = estimator();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut delayed = vec![];
+        for k in 0..20 {
+            let stamp = 1_000_000_000 + k * PERIOD_NS;
+            let now = Now {
+                clock_ns: stamp + 1_000_000,
+                wall_ns: stamp + 1_000_000,
+            };
+            // The robot drives straight along +x: both wheels cover the same distance.
+            let travelled = pose_at(k)[0] - pose_at(0)[0];
+            let odo = Odometry {
+                robot: "r1".into(),
+                seq: k + 1,
+                stamp_ns: stamp,
+                left_m: travelled,
+                right_m: travelled,
+            };
+            t.on_odometry(&odo, now.clock_ns).unwrap();
+            for c in &cams {
+                let obs = observation(c, stamp, &[(&d, pose_at(k))], 0.05, &mut rng);
+                if Some(k) == delay_k && c.name == "c2" {
+                    delayed.push(obs);
+                } else {
+                    t.on_observation(obs, now);
+                }
+            }
+            t.poll(Now {
+                clock_ns: stamp + 10_000_000,
+                wall_ns: stamp + 10_000_000,
+            });
+            // the delayed one arrives 200 ms late
+            if let Some(dk) = delay_k
+                && k == dk + 6
+            {
+                for obs in delayed.drain(..) {
+                    let now = Now {
+                        clock_ns: stamp + 2_000_000,
+                        wall_ns: stamp + 2_000_000,
+                    };
+                    t.on_observation(obs, now);
+                }
+                t.flush(Now {
+                    clock_ns: stamp + 3_000_000,
+                    wall_ns: stamp + 3_000_000,
+                });
+            }
+        }
+        t.estimate("r1").unwrap()
+    };
+    let on_time = run(None);
+    let late = run(Some(8));
+    let d =
+        ((on_time.pose.x - late.pose.x).powi(2) + (on_time.pose.y - late.pose.y).powi(2)).sqrt();
+    assert!(d < 1e-3, "late observation moved the estimate by {d} m");
+}
+
+#[test]
+fn keeps_tracking_with_one_camera_when_the_other_goes_quiet() {
+    let (mut t, cams, d) = estimator();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for k in 0..5 {
+        feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.0], &mut rng);
+    }
+    for k in 5..40 {
+        let stamp = 1_000_000_000 + k * PERIOD_NS;
+        let now = Now {
+            clock_ns: stamp + 1_000_000,
+            wall_ns: stamp + 1_000_000,
+        };
+        let obs = observation(&cams[0], stamp, &[(&d, [1.0, -1.0, 0.0])], 0.05, &mut rng);
+        t.on_observation(obs, now);
+        t.poll(Now {
+            clock_ns: stamp + 20_000_000,
+            wall_ns: stamp + 20_000_000,
+        });
+    }
+    let now = 1_000_000_000 + 40 * PERIOD_NS;
+    let s = t.robot_state("r1", now).unwrap();
+    assert_eq!(s.mode, LocalizationMode::Vision);
+    assert_eq!(s.cameras, ["c1"]);
+    let fs = t.fleet_state(
+        Now {
+            clock_ns: now,
+            wall_ns: now,
+        },
+        &BTreeMap::new(),
+    );
+    let c2 = fs.cameras.iter().find(|c| c.camera == "c2").unwrap();
+    assert!(!c2.online, "a quiet camera is reported offline");
+}
+
+#[test]
+fn refuses_a_camera_without_extrinsics() {
+    let mut t = Estimator::new(EstimatorConfig::default());
+    let mut c = camera("c9", [0.0, 0.0, 2.5], [1.0, 0.0, 0.0]);
+    c.camera_from_world = None;
+    assert!(matches!(
+        t.add_camera(c),
+        Err(EstimatorError::CameraNotPlaced { .. })
+    ));
+}

@@ -1,0 +1,46 @@
+//! The one rule by which every role learns a robot's beacon design from its advert.
+
+use crate::beacon::BeaconDesign;
+use crate::keys;
+use crate::messages::BeaconAdvert;
+
+/// Why a beacon advert was not learned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AdvertRefused {
+    #[error("advert of robot {robot} on {key}, not that robot's key")]
+    WrongKey { key: String, robot: String },
+    #[error("robot {robot} advertises a beacon that is not a valid T: {reason}")]
+    NotAT { robot: String, reason: String },
+}
+
+/// The one rule by which every role learns a robot's beacon design: the advert came on its own
+/// robot's key (`lps/robots/{id}/beacon`), by subscription or query alike, and describes a T.
+pub fn learn_advert(key: &str, advert: &BeaconAdvert) -> Result<BeaconDesign, AdvertRefused> {
+    if keys::robot_from_key(key) != Some(advert.robot.as_str()) {
+        return Err(AdvertRefused::WrongKey {
+            key: key.to_string(),
+            robot: advert.robot.clone(),
+        });
+    }
+    BeaconDesign::from_advert(advert).map_err(|reason| AdvertRefused::NotAT {
+        robot: advert.robot.clone(),
+        reason,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn learns_an_advert_only_on_its_own_robots_key() {
+        let advert = crate::beacon::t_design("r1", 0.10, 0.06, 0.30).to_advert(Some(0.35));
+        let design = learn_advert(&keys::beacon("r1"), &advert).unwrap();
+        assert_eq!(design.robot, "r1");
+        assert!(matches!(
+            learn_advert(&keys::beacon("r2"), &advert),
+            Err(AdvertRefused::WrongKey { .. })
+        ));
+    }
+}

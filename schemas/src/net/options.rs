@@ -1,0 +1,173 @@
+//! How a role joins the Zenoh network ([`NetOptions`]) and the one role runner ([`run_role`]):
+//! open the session, serve on it, close it.
+
+use std::future::Future;
+use std::path::PathBuf;
+
+use zenoh::Session;
+
+/// Zenoh's usual port: the embedded system listens there so any Zenoh client can join.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+/// A free port on loopback.
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
+
+/// How a role joins the Zenoh network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum NetMode {
+    Peer,
+    Client,
+}
+
+/// Network options of one role.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NetOptions {
+    pub mode: NetMode,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 config file; the other options are applied on top of it when set.
+    pub config_file: Option<PathBuf>,
+}
+
+/// Errors setting up the network.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    #[error("zenoh config file {path}: {message}")]
+    ConfigFile { path: PathBuf, message: String },
+    #[error("zenoh config `{key}` = {value}: {message}")]
+    Config {
+        key: String,
+        value: String,
+        message: String,
+    },
+    #[error("cannot open the zenoh session: {0}")]
+    Open(String),
+    #[error("cannot close the zenoh session: {0}")]
+    Close(String),
+    #[error("cannot declare the {what} on {key}: {message}")]
+    Declare {
+        what: &'static str,
+        key: String,
+        message: String,
+    },
+    #[error("cannot query {selector}: {message}")]
+    Get { selector: String, message: String },
+    #[error("cannot encode the message for {key}: {message}")]
+    Encode { key: String, message: String },
+    #[error("cannot send on {key}: {message}")]
+    Put { key: String, message: String },
+}
+
+impl NetError {
+    pub(super) fn declare(what: &'static str, key: &str, e: impl std::fmt::Display) -> Self {
+        NetError::Declare {
+            what,
+            key: key.to_string(),
+            message: e.to_string(),
+        }
+    }
+}
+
+impl NetOptions {
+    /// A peer that listens on `listen` (the hub of an embedded system).
+    pub fn hub(listen: impl Into<String>) -> Self {
+        NetOptions {
+            mode: NetMode::Peer,
+            listen: vec![listen.into()],
+            connect: vec![],
+            config_file: None,
+        }
+    }
+
+    /// A peer that connects to the hub at `endpoint` (another role of an embedded system). It
+    /// listens on a free loopback port only, so that the hub's gossip can link the peers to
+    /// each other without opening anything beyond this host.
+    pub fn peer_of(endpoint: impl Into<String>) -> Self {
+        NetOptions {
+            mode: NetMode::Peer,
+            listen: vec![LOOPBACK_ANY_PORT.to_string()],
+            connect: vec![endpoint.into()],
+            config_file: None,
+        }
+    }
+
+    /// A client of one or more routers.
+    pub fn client_of(endpoints: Vec<String>) -> Self {
+        NetOptions {
+            mode: NetMode::Client,
+            listen: vec![],
+            connect: endpoints,
+            config_file: None,
+        }
+    }
+
+    /// The Zenoh config these options describe.
+    pub fn to_config(&self) -> Result<zenoh::Config, NetError> {
+        let mut c = match &self.config_file {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| NetError::ConfigFile {
+                path: path.clone(),
+                message: e.to_string(),
+            })?,
+            None => zenoh::Config::default(),
+        };
+        let mut set = |key: &str, value: String| -> Result<(), NetError> {
+            c.insert_json5(key, &value).map_err(|e| NetError::Config {
+                key: key.to_string(),
+                value: value.clone(),
+                message: e.to_string(),
+            })
+        };
+        let mode = match self.mode {
+            NetMode::Peer => "\"peer\"",
+            NetMode::Client => "\"client\"",
+        };
+        if self.config_file.is_none() || !self.connect.is_empty() || !self.listen.is_empty() {
+            set("mode", mode.to_string())?;
+            set("scouting/multicast/enabled", "false".to_string())?;
+        }
+        let list = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".to_string());
+        if !self.listen.is_empty() {
+            set("listen/endpoints", list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            set("connect/endpoints", list(&self.connect))?;
+        }
+        Ok(c)
+    }
+
+    /// Open a session with these options.
+    pub async fn open(&self) -> Result<zenoh::Session, NetError> {
+        let config = self.to_config()?;
+        zenoh::open(config)
+            .await
+            .map_err(|e| NetError::Open(e.to_string()))
+    }
+}
+
+/// Run one role: open a session with `net`, `serve` on it until it returns, then close the
+/// session. The serving error, if any, wins over the closing one.
+pub async fn run_role<E, Fut>(net: &NetOptions, serve: impl FnOnce(Session) -> Fut) -> Result<(), E>
+where
+    Fut: Future<Output = Result<(), E>>,
+    E: From<NetError>,
+{
+    let session = net.open().await?;
+    let served = serve(session.clone()).await;
+    let closed = session
+        .close()
+        .await
+        .map_err(|e| E::from(NetError::Close(e.to_string())));
+    served.and(closed)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn embedded_options_turn_multicast_off_and_set_endpoints() {
+        let c = NetOptions::hub("tcp/127.0.0.1:17447").to_config().unwrap();
+        let s = format!("{c}");
+        assert!(s.contains("17447"), "{s}");
+    }
+}
