@@ -85,11 +85,11 @@ pub enum Output {
     QueryCameras { selector: String },
     /// Ask the robots for their beacon adverts on `selector`.
     QueryAdverts { selector: String },
-    /// Answer a state query on `key`.
+    /// Answer a state query on `key` (boxed: a state is far larger than the other outputs).
     Reply {
         query: QueryId,
         key: String,
-        reply: StateReply,
+        reply: Box<StateReply>,
     },
     /// Answer a state query with an error.
     ReplyError { query: QueryId, reason: String },
@@ -222,7 +222,7 @@ impl FleetService {
                 vec![Output::Reply {
                     query,
                     key: keys::FLEET_STATE.to_string(),
-                    reply: StateReply::Fleet(state),
+                    reply: Box::new(StateReply::Fleet(state)),
                 }]
             }
             Input::RobotStateQuery { query, robots } => self.robot_states(query, &robots, now),
@@ -310,7 +310,7 @@ impl FleetService {
                 Some(Output::Reply {
                     query,
                     key: keys::robot_state(robot),
-                    reply: StateReply::Robot(state),
+                    reply: Box::new(StateReply::Robot(state)),
                 })
             })
             .collect();
@@ -375,11 +375,12 @@ mod tests {
         match out.as_slice() {
             [
                 Output::Reply {
-                    query: 7,
-                    reply: StateReply::Fleet(state),
-                    ..
+                    query: 7, reply, ..
                 },
-            ] => state.clone(),
+            ] => match reply.as_ref() {
+                StateReply::Fleet(state) => state.clone(),
+                other => panic!("{other:?}"),
+            },
             other => panic!("{other:?}"),
         }
     }
@@ -452,8 +453,9 @@ mod tests {
             Now::default(),
         );
         assert!(
-            matches!(out.as_slice(), [Output::Reply { query: 3, key, reply: StateReply::Robot(r) }]
-                if *key == keys::robot_state("r1") && r.robot == "r1"),
+            matches!(out.as_slice(), [Output::Reply { query: 3, key, reply }]
+                if *key == keys::robot_state("r1")
+                    && matches!(reply.as_ref(), StateReply::Robot(r) if r.robot == "r1")),
             "{out:?}"
         );
         let out = s.handle(

@@ -376,7 +376,7 @@ async fn send(
             }
             Output::Reply { key, reply, .. } => {
                 if let Some(q) = query {
-                    match &reply {
+                    match reply.as_ref() {
                         StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
                         StateReply::Robot(s) => net::reply_json(q, &key, s).await,
                     }
