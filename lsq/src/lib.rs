@@ -69,7 +69,7 @@ pub struct Settings {
     pub max_damping: f64,
     /// Stop when the increment's norm falls below this (in the parameters' units).
     pub step_tolerance: f64,
-    /// Stop when an accepted step lowers the cost by less than this fraction of it (0: never).
+    /// Stop when a step lowers the cost, or promises to, by less than this fraction of it.
     pub relative_cost_tolerance: f64,
 }
 
@@ -129,8 +129,8 @@ where
 }
 
 /// Minimise the problem's cost from its current estimate. Stops at `max_iterations`, when the
-/// increment or the relative decrease of the cost falls below its tolerance, or when the damping
-/// exceeds its maximum; the returned cost may be non-finite if the start's was.
+/// increment or the relative decrease of the cost (achieved or promised) falls below its
+/// tolerance, or when the damping exceeds its maximum; the returned cost may be non-finite if the start's was.
 pub fn solve<P: Problem>(mut problem: P, settings: &Settings) -> Result<Solution<P>, P::Error>
 where
     DefaultAllocator: Allocator<P::Dim, P::Dim> + Allocator<P::Dim>,
@@ -153,8 +153,12 @@ where
             continue;
         };
         let delta = -cholesky.solve(&normal.jtr);
-        // A step this small is below rounding whether or not it would lower the cost.
-        if delta.norm() < settings.step_tolerance {
+        // The decrease of the cost the linearisation promises for this step: at rounding level
+        // the step is noise, and trying it would only raise the damping until the cap.
+        let promised = -(2.0 * delta.dot(&normal.jtr) + delta.dot(&(&normal.jtj * &delta)));
+        if delta.norm() < settings.step_tolerance
+            || promised <= settings.relative_cost_tolerance * normal.cost
+        {
             break;
         }
         let candidate = problem.retract(&delta);

@@ -27,7 +27,8 @@ const SETTINGS: Settings = Settings {
     max_damping: 1e12,
     // Metres and radians.
     step_tolerance: 1e-12,
-    relative_cost_tolerance: 0.0,
+    // Once converged, the steps the rounding of χ² leaves promise less than this.
+    relative_cost_tolerance: 1e-12,
 };
 
 /// The fitted pose of a T.

@@ -24,7 +24,8 @@ const SETTINGS: Settings = Settings {
     max_damping: 1e12,
     // Metres: far below any centroid noise (0.05 px at 8 m ≈ 0.4 mm).
     step_tolerance: 1e-13,
-    relative_cost_tolerance: 0.0,
+    // Once converged, the steps the rounding of χ² leaves promise less than this.
+    relative_cost_tolerance: 1e-12,
 };
 
 struct Prepared<'a> {
