@@ -1,6 +1,6 @@
 //! `lps demo`: run a scenario end to end in one process (embedded Zenoh, simulated world,
 //! accelerated), show progress, print per robot the paper's Table 1 and its localization error,
-//! and write `report.json` and `trajectories.png` (see `deploy::report`).
+//! and write `report.json` and `trajectories.png` (see `deploy::report`, `deploy::picture`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,7 +9,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use deploy::demo::{RunOptions, run};
-use deploy::report::write_picture;
+use deploy::picture::write_trajectories;
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -66,7 +66,7 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         println!("\nclosest approach of two robots: {a} and {b}, {d:.3} m between centres");
     }
     let json = report.write_json(&args.out)?;
-    let png = write_picture(&scenario, &rec, &args.out)?;
+    let png = write_trajectories(&scenario, &rec, &args.out)?;
     println!(
         "\nwrote {} and {} ({:.1} s wall)",
         json.display(),

@@ -1,7 +1,8 @@
 //! What the `lps` command runs that tests need too: the embedded world (every role of a
-//! scenario in one process on a loopback Zenoh network).
+//! scenario in one process on a loopback Zenoh network), the demo's report and the pictures.
 
 pub mod demo;
+pub mod picture;
 pub mod report;
 pub mod world;
 

@@ -1,26 +1,19 @@
 //! What a demo run recorded, and the report made from it: per robot the paper's Table 1
 //! (intended waypoint, the point of the true path nearest to it, the error), the localization
 //! error (the fleet's estimate against the truth at the estimate's own stamp), the share of
-//! time in each localization mode, `report.json` and `trajectories.png` (the paper's
-//! Figs. 14–16: map, cameras and their floor coverage, intended, true and estimated paths).
+//! time in each localization mode, and `report.json`. `crate::picture` draws
+//! `trajectories.png` from the same recording.
 //!
 //! Pure: no transport, no clock. World frame, metres, radians; times in ns of the sim clock.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-use image::{Rgb, RgbImage};
-use nalgebra::{Point2, Point3};
+use anyhow::{Context, Result};
+use nalgebra::Point2;
 use schemas::messages::{LocalizationMode, MissionStatus};
-use schemas::scenario::{Scenario, camera_sees};
+use schemas::scenario::Scenario;
 use serde::Serialize;
-
-/// Margin inside the image for a camera to count as seeing a floor point, pixels (as the
-/// coverage tool's).
-const COVERAGE_MARGIN_PX: f64 = 8.0;
-/// Scale of the trajectories picture, pixels per metre.
-const PX_PER_M: f64 = 50.0;
 
 /// One fleet estimate as the recorder saw it in a state reply.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,6 +71,18 @@ impl RobotRecording {
         let (t0, p0) = self.truth.get(i.checked_sub(1)?)?;
         let a = (stamp_ns - t0) as f64 / (t1 - t0) as f64;
         Some([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1])])
+    }
+
+    /// Each estimate with truth beside it, and its localization error: the distance from the
+    /// estimate to the true position at the estimate's stamp, metres.
+    pub fn estimate_errors(&self) -> impl Iterator<Item = (&EstimateSample, f64)> {
+        self.estimates.iter().filter_map(|e| {
+            let t = self.truth_at(e.stamp_ns)?;
+            Some((
+                e,
+                ((e.pose[0] - t[0]).powi(2) + (e.pose[1] - t[1]).powi(2)).sqrt(),
+            ))
+        })
     }
 }
 
@@ -227,14 +232,7 @@ impl RobotRecording {
     pub fn report(&self, robot: &str) -> RobotReport {
         let path: Vec<[f64; 2]> = self.truth.iter().map(|(_, p)| [p[0], p[1]]).collect();
         let waypoints = waypoint_readings(&path, &self.waypoints);
-        let errors: Vec<f64> = self
-            .estimates
-            .iter()
-            .filter_map(|e| {
-                let t = self.truth_at(e.stamp_ns)?;
-                Some(((e.pose[0] - t[0]).powi(2) + (e.pose[1] - t[1]).powi(2)).sqrt())
-            })
-            .collect();
+        let errors: Vec<f64> = self.estimate_errors().map(|(_, d)| d).collect();
         let localized: Vec<&EstimateSample> = self
             .estimates
             .iter()
@@ -263,13 +261,9 @@ impl RobotRecording {
     /// The largest localization error while the fleet had the robot in odometry-only mode
     /// (the drift over a stretch no camera sees), metres; None without such estimates.
     pub fn odometry_only_max_error_m(&self) -> Option<f64> {
-        self.estimates
-            .iter()
-            .filter(|e| e.mode == LocalizationMode::OdometryOnly)
-            .filter_map(|e| {
-                let t = self.truth_at(e.stamp_ns)?;
-                Some(((e.pose[0] - t[0]).powi(2) + (e.pose[1] - t[1]).powi(2)).sqrt())
-            })
+        self.estimate_errors()
+            .filter(|(e, _)| e.mode == LocalizationMode::OdometryOnly)
+            .map(|(_, d)| d)
             .max_by(f64::total_cmp)
     }
 }
@@ -359,211 +353,6 @@ impl Report {
             .with_context(|| format!("cannot write {}", path.display()))?;
         Ok(path)
     }
-}
-
-// ---------------------------------------------------------------------------------------------
-// The picture.
-// ---------------------------------------------------------------------------------------------
-
-const OUTSIDE: Rgb<u8> = Rgb([60, 60, 60]);
-const OBSTACLE: Rgb<u8> = Rgb([110, 80, 50]);
-const WALL: Rgb<u8> = Rgb([0, 0, 0]);
-const INTENDED: Rgb<u8> = Rgb([90, 90, 90]);
-/// Floor seen by 0, 1, 2, 3+ cameras (pale, so the paths stand out).
-const COUNT: [Rgb<u8>; 4] = [
-    Rgb([240, 205, 200]),
-    Rgb([250, 240, 200]),
-    Rgb([215, 240, 210]),
-    Rgb([205, 225, 250]),
-];
-/// Camera marks and footprint outlines.
-const CAMERA: [Rgb<u8>; 4] = [
-    Rgb([170, 0, 170]),
-    Rgb([0, 90, 200]),
-    Rgb([230, 110, 0]),
-    Rgb([0, 150, 150]),
-];
-/// Per robot: true path, estimated path.
-const ROBOT: [(Rgb<u8>, Rgb<u8>); 4] = [
-    (Rgb([200, 0, 0]), Rgb([255, 140, 140])),
-    (Rgb([0, 120, 0]), Rgb([120, 220, 120])),
-    (Rgb([0, 0, 200]), Rgb([130, 150, 255])),
-    (Rgb([150, 0, 150]), Rgb([230, 130, 230])),
-];
-
-fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
-    if x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 {
-        img.put_pixel(x as u32, y as u32, c);
-    }
-}
-
-fn disc(img: &mut RgbImage, cx: f64, cy: f64, r: f64, c: Rgb<u8>) {
-    let ri = r.ceil() as i64;
-    for dy in -ri..=ri {
-        for dx in -ri..=ri {
-            if (dx * dx + dy * dy) as f64 <= r * r {
-                put(img, cx.round() as i64 + dx, cy.round() as i64 + dy, c);
-            }
-        }
-    }
-}
-
-fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), half: f64, c: Rgb<u8>) {
-    let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
-    let n = (len * 2.0).ceil().max(1.0) as usize;
-    for k in 0..=n {
-        let t = k as f64 / n as f64;
-        disc(img, a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, half, c);
-    }
-}
-
-/// Draw `trajectories.png` into `dir`: the map (floor tinted by how many cameras see it at
-/// beacon height, footprint outlines per camera), walls, cameras, and per robot the intended
-/// route (start and waypoints, grey), the estimated path (pale) and the true path (dark).
-pub fn write_picture(
-    scenario: &Scenario,
-    rec: &Recording,
-    dir: &Path,
-) -> Result<std::path::PathBuf> {
-    let map = &scenario.map;
-    let Some((lo, hi)) = map.bounds() else {
-        bail!("scenario {}: the map has no free space", scenario.name);
-    };
-    let height_m = scenario
-        .robots
-        .first()
-        .map(|r| r.beacon.height_m())
-        .unwrap_or(0.3);
-    let pad = 0.5;
-    let (x0, y1) = (lo.x - pad, hi.y + pad);
-    let width = ((hi.x - lo.x + 2.0 * pad) * PX_PER_M).ceil() as u32;
-    let height = ((hi.y - lo.y + 2.0 * pad) * PX_PER_M).ceil() as u32;
-    if width as u64 * height as u64 > 40_000_000 {
-        bail!("the picture would be {width}×{height} px");
-    }
-    let to_px = |p: [f64; 2]| ((p[0] - x0) * PX_PER_M, (y1 - p[1]) * PX_PER_M);
-    let n_cams = scenario.cameras.len();
-    let mut seen = vec![false; width as usize * height as usize * n_cams];
-    let mut img = RgbImage::from_pixel(width, height, OUTSIDE);
-    for py in 0..height {
-        for px in 0..width {
-            let p = Point2::new(
-                x0 + (px as f64 + 0.5) / PX_PER_M,
-                y1 - (py as f64 + 0.5) / PX_PER_M,
-            );
-            if !map
-                .free_space
-                .iter()
-                .any(|r| schemas::scenario::point_in_polygon(&p, &r.polygon))
-            {
-                continue;
-            }
-            if !map.is_free(&p) {
-                img.put_pixel(px, py, OBSTACLE);
-                continue;
-            }
-            let q = Point3::new(p.x, p.y, height_m);
-            let mut count = 0;
-            for (i, cam) in scenario.cameras.iter().enumerate() {
-                if camera_sees(cam, map, &q, scenario.sim.max_range_m, COVERAGE_MARGIN_PX) {
-                    count += 1;
-                    seen[(py as usize * width as usize + px as usize) * n_cams + i] = true;
-                }
-            }
-            img.put_pixel(px, py, COUNT[count.min(3)]);
-        }
-    }
-    let is_seen = |px: i64, py: i64, i: usize| {
-        px >= 0
-            && py >= 0
-            && px < width as i64
-            && py < height as i64
-            && seen[(py as usize * width as usize + px as usize) * n_cams + i]
-    };
-    for i in 0..n_cams {
-        for py in 0..height as i64 {
-            for px in 0..width as i64 {
-                if is_seen(px, py, i)
-                    && [(1, 0), (-1, 0), (0, 1), (0, -1)]
-                        .iter()
-                        .any(|(dx, dy)| !is_seen(px + dx, py + dy, i))
-                {
-                    img.put_pixel(px as u32, py as u32, CAMERA[i % CAMERA.len()]);
-                }
-            }
-        }
-    }
-    for w in &map.walls {
-        line(
-            &mut img,
-            to_px([w.a.x, w.a.y]),
-            to_px([w.b.x, w.b.y]),
-            1.5,
-            WALL,
-        );
-    }
-    for (i, cam) in scenario.cameras.iter().enumerate() {
-        if let Ok(c) = cam.centre_in_world() {
-            let (cx, cy) = to_px([c.x, c.y]);
-            disc(&mut img, cx, cy, 5.0, WALL);
-            disc(&mut img, cx, cy, 3.5, CAMERA[i % CAMERA.len()]);
-        }
-    }
-    for (k, (id, r)) in rec.robots.iter().enumerate() {
-        let (true_c, est_c) = ROBOT[k % ROBOT.len()];
-        if let Some(spec) = scenario.robot(id) {
-            let mut route = vec![[spec.start.x_m, spec.start.y_m]];
-            route.extend(r.waypoints.iter().copied());
-            for w in route.windows(2) {
-                line(&mut img, to_px(w[0]), to_px(w[1]), 0.5, INTENDED);
-            }
-            for p in &r.waypoints {
-                let (x, y) = to_px(*p);
-                line(
-                    &mut img,
-                    (x - 5.0, y - 5.0),
-                    (x + 5.0, y + 5.0),
-                    0.6,
-                    INTENDED,
-                );
-                line(
-                    &mut img,
-                    (x - 5.0, y + 5.0),
-                    (x + 5.0, y - 5.0),
-                    0.6,
-                    INTENDED,
-                );
-            }
-        }
-        for w in r.estimates.windows(2) {
-            let (a, b) = (&w[0].pose, &w[1].pose);
-            line(
-                &mut img,
-                to_px([a[0], a[1]]),
-                to_px([b[0], b[1]]),
-                2.0,
-                est_c,
-            );
-        }
-        for w in r.truth.windows(2) {
-            let (a, b) = (&w[0].1, &w[1].1);
-            line(
-                &mut img,
-                to_px([a[0], a[1]]),
-                to_px([b[0], b[1]]),
-                0.6,
-                true_c,
-            );
-        }
-        if let Some((_, p)) = r.truth.first() {
-            let (x, y) = to_px([p[0], p[1]]);
-            disc(&mut img, x, y, 4.0, true_c);
-        }
-    }
-    let path = dir.join("trajectories.png");
-    img.save(&path)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(path)
 }
 
 #[cfg(test)]

@@ -139,8 +139,15 @@ fn coverage_picture_of_test2_shows_the_square_in_two_camera_colour() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let img = image::open(&out).unwrap().to_rgb8();
-    // The picture starts 0.6 m beyond the map's bounds: x from -1.9 - 0.6, y down from 1.9 + 0.6.
-    let to_px = |x: f64, y: f64| (((x + 2.5) * 20.0) as u32, ((2.5 - y) * 20.0) as u32);
+    // The floor starts 0.6 m beyond the map's bounds: x from -1.9 - 0.6, y down from 1.9 + 0.6,
+    // its top-left pixel right of the y axis and below the title.
+    let (ox, oy) = deploy::picture::coverage_raster_origin();
+    let to_px = |x: f64, y: f64| {
+        (
+            ox + ((x + 2.5) * 20.0) as u32,
+            oy + ((2.5 - y) * 20.0) as u32,
+        )
+    };
     let two_cameras = [110u8, 190, 100];
     for (x, y) in [
         (0.2, -0.2),
