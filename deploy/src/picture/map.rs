@@ -175,7 +175,7 @@ fn draw_cameras(
         // The name right of the mark, or left of it near the panel's right edge.
         let font = (FONT, TEXT_PX + 1).into_font();
         let name_w = font.box_size(&cam.name).map_or(0, |(w, _)| w as i32);
-        let near_right = (x_end - c.x) * px_per_m < (name_w + 16) as f64;
+        let near_right = (x_end - c.x) * px_per_m < (name_w + 30) as f64;
         let name_x = if near_right { -8 - name_w } else { 8 };
         chart.draw_series(std::iter::once(
             EmptyElement::at((c.x, c.y))

@@ -160,15 +160,16 @@ fn legend(rec: &Recording, height_m: f64) -> Legend {
         Entry::new(Key::Swatch(floor.seen_by[0]), "no camera"),
         Entry::new(Key::Swatch(floor.seen_by[1]), "1"),
         Entry::new(Key::Swatch(floor.seen_by[2]), "2"),
-        Entry::new(
-            Key::Swatch(floor.seen_by[3]),
-            format!("3+ cameras (at {height_m:.2} m)"),
-        ),
+        Entry::new(Key::Swatch(floor.seen_by[3]), "3+ cameras"),
     ];
     let other = vec![
         Entry::new(Key::Swatch(floor.obstacle), "obstacle"),
         Entry::new(Key::Swatch(floor.outside), "outside"),
         Entry::new(Key::Camera(CAMERA[0]), "camera; its outline on the floor"),
+        Entry::new(
+            Key::Heading,
+            format!("(floor colours at the beacons' height, {height_m:.2} m)"),
+        ),
     ];
     Legend {
         title: None,
