@@ -4,7 +4,7 @@
 //! camera that does not see the surveyed target (eq. 6).
 //!
 //! Images are read as 8-bit grey (PNG, PGM/PNM). Progress and skipped images go to stderr; the
-//! result summary to stdout; the camera file (DESIGN.md) gets a `calibration` object.
+//! result summary to stdout; the camera file (docs/DESIGN.md) gets a `calibration` object.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

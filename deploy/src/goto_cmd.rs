@@ -1,6 +1,6 @@
 //! `lps goto ROBOT X Y`: put a mission on `lps/robots/{id}/mission` (JSON) and follow the
 //! robot's state (`lps/robots/{id}/state`) until the mission is reached, aborted or refused.
-//! A Zenoh client like any other. World frame, metres, radians (DESIGN.md).
+//! A Zenoh client like any other. World frame, metres, radians (docs/DESIGN.md).
 
 use std::process::ExitCode;
 use std::time::Duration;

@@ -1,4 +1,4 @@
-//! Render speed of the simulated camera. Budget (issue 4): four cameras at 30 Hz on one core,
+//! Render speed of the simulated camera. Budget: four cameras at 30 Hz on one core,
 //! i.e. one trigger of four 768×576 frames in under 33.3 ms (8.3 ms per frame).
 //!
 //! - `trigger_4_cameras_demo`: `SimWorld::render_all` on `deploy/scenarios/demo.toml` (the

@@ -1,5 +1,5 @@
 //! The simulated camera: renders the 8-bit frames a camera would capture from ground-truth
-//! poses (DESIGN.md "Simulation").
+//! poses (docs/DESIGN.md "Simulation").
 //!
 //! - [`render`]: the renderer core. Discs (beacon LEDs, calibration-target dots) are drawn as
 //!   the exact image of 3D discs through the full camera model (perspective and plumb-bob

@@ -1,5 +1,6 @@
 //! Calibration from simulator-rendered frames of the target (blur, shot and read noise, 8-bit
-//! quantisation): detection, then the accuracy targets.
+//! quantisation): detection, then the calibration accuracy targets (BENCHMARKS.md,
+//! "Calibration").
 //!
 //! With `LPS_WRITE_CALIB_CENTRES=FILE` the lab test also writes the detected centres (the
 //! input of `tools/opencv_calibrate.py`, which makes the fixture of `calib_opencv.rs`).

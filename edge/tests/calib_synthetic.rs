@@ -1,5 +1,6 @@
 //! Calibration on synthetic dot centres: the target's points projected through a known camera
-//! with strong distortion, plus Gaussian noise. Checks the issue's accuracy targets.
+//! with strong distortion, plus Gaussian noise. Checks the calibration accuracy targets
+//! (BENCHMARKS.md, "Calibration").
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use edge::calib::{
@@ -121,7 +122,7 @@ fn lab_views(
 }
 
 #[test]
-fn recovers_strongly_distorted_intrinsics_within_the_issue_tolerances() {
+fn recovers_strongly_distorted_intrinsics_within_the_calibration_targets() {
     let cam = truth();
     let pattern = lab_pattern();
     let mut rng = ChaCha8Rng::seed_from_u64(8);

@@ -1,6 +1,6 @@
 //! Cost of the per-robot EKF (`fleet::ekf`) per input, in steady state: odometry at 100 Hz,
 //! vision at 30 Hz, one second of history held. Figures: the fleet's CPU per observation
-//! (issue 6's scaling targets).
+//! (the live system's scaling targets, BENCHMARKS.md).
 //!
 //! Run: `cargo bench -p fleet --bench ekf -- --warm-up-time 1 --measurement-time 3`
 

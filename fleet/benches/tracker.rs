@@ -1,4 +1,4 @@
-//! The fleet's CPU per observation as robots and cameras grow (issue 6): a tracker with R
+//! The fleet's CPU per observation as robots and cameras grow: a tracker with R
 //! robots seen by C cameras (each robot by two of them, as in the paper's rooms), fed one
 //! trigger's observations; the figure is per observation (one camera's frame report).
 //!

@@ -3,8 +3,9 @@
 //! measurements that arrive late applied at their capture time by replaying a bounded,
 //! time-ordered history (as robot_localization's `smooth_lagged_data`).
 //!
-//! - State: the robot's planar pose `[x_m, y_m, yaw_rad]` in the world frame (DESIGN.md: x, y in
-//!   metres, yaw from +X counter-clockwise in (−π, π]), with its 3×3 covariance (m², m·rad, rad²).
+//! - State: the robot's planar pose `[x_m, y_m, yaw_rad]` in the world frame (docs/DESIGN.md:
+//!   x, y in metres, yaw from +X counter-clockwise in (−π, π]), with its 3×3 covariance (m²,
+//!   m·rad, rad²).
 //! - Odometry: **cumulative** left/right wheel distances in metres ([`OdometryReading`]); the
 //!   filter differences consecutive readings, so a lost message loses nothing.
 //! - Vision: a pose with its 3×3 covariance ([`VisionPose`]), stamped with the frame's capture

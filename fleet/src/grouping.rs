@@ -1,4 +1,5 @@
-//! Grouping the observations of one trigger instant from every camera (DESIGN.md pipeline step 2).
+//! Grouping the observations of one trigger instant from every camera (docs/DESIGN.md,
+//! "Pipeline" step 2).
 //!
 //! All cameras capture on one trigger (the paper syncs them with a master camera), so the
 //! observations of one instant carry the same capture stamp (within [`Grouper::tolerance_ns`]).

@@ -1,5 +1,5 @@
 //! The simulated differential-drive robot: a drive backend with wheel-size and wheel-base
-//! error, slip, acceleration limits and quantised, noisy encoders (DESIGN.md "Simulation").
+//! error, slip, acceleration limits and quantised, noisy encoders (docs/DESIGN.md "Simulation").
 //!
 //! Kinematics are the paper's (eq. 37–39): with ground speeds V_L, V_R of the wheels and wheel
 //! base b, the robot moves at v = (V_R + V_L)/2 and turns at ω = (V_R − V_L)/b. The simulation
@@ -14,7 +14,7 @@
 //! - the encoders count whole ticks of true wheel rotation, read with white noise; odometry
 //!   reports cumulative distances = ticks × 2π r_nominal / ticks_per_rev.
 //!
-//! Frames and units: world frame of DESIGN.md (metres, yaw from +X counter-clockwise in
+//! Frames and units: world frame of docs/DESIGN.md (metres, yaw from +X counter-clockwise in
 //! (−π, π]); speeds m/s; time `u64` ns of sim time.
 
 use nalgebra::Vector2;
@@ -24,7 +24,7 @@ use rand_distr::{Distribution, StandardNormal};
 use schemas::messages::{Odometry, Pose2, SimTruth};
 use schemas::scenario::{OdometryErrorModel, RobotSpec, wrap_angle};
 
-/// The slowest physics rate accepted (issue 4: the robot integrates at ≥ 200 Hz).
+/// The slowest physics rate accepted: the simulated robot integrates at ≥ 200 Hz.
 pub const MIN_PHYSICS_RATE_HZ: f64 = 200.0;
 /// Nanoseconds per second.
 const NS_PER_S: f64 = 1e9;

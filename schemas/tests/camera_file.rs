@@ -1,4 +1,4 @@
-//! The camera file (DESIGN.md) and ROS `camera_info` YAML: reading, writing, and refusing bad
+//! The camera file (docs/DESIGN.md) and ROS `camera_info` YAML: reading, writing, and refusing bad
 //! files with an error that names the file and the field.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

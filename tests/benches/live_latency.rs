@@ -1,4 +1,4 @@
-//! Capture-to-estimate latency of the live system on loopback (issue 6): the demo building with
+//! Capture-to-estimate latency of the live system on loopback: the demo building with
 //! 4 cameras at 30 Hz and 3 robots, every role with its own Zenoh session, in real time; the
 //! fleet's own latency window (publish time − capture stamp) read from `lps/fleet/state`.
 //! A capture is stamped at the trigger (mid-exposure), before it is rendered; the latency counts

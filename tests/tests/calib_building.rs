@@ -1,4 +1,4 @@
-//! The four cameras of the paper's building calibrated from rendered images (issue 8): each
+//! The four cameras of the paper's building calibrated from rendered images: each
 //! camera's intrinsics from lab views, C1 and C2 placed from one surveyed target placement in the
 //! room (eq. 5), the corridor cameras chained through target placements they share with a camera
 //! already placed (eq. 6). Then the room's localization with those calibrations instead of the

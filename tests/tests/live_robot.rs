@@ -1,4 +1,4 @@
-//! The robot agent on the wire (issue 6): it follows setpoints, ignores out-of-order ones, and
+//! The robot agent on the wire: it follows setpoints, ignores out-of-order ones, and
 //! stops its wheels once the current setpoint's deadline passes (the fleet is gone).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

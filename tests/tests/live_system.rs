@@ -1,4 +1,4 @@
-//! The live system on loopback (issue 6): every role of the paper's test-2 building in one
+//! The live system on loopback: every role of the paper's test-2 building in one
 //! process, each with its own Zenoh session, the robot driven by setpoints from the test.
 //! Tests take the world lock: one simulated building at a time on a 2-core machine.
 #![allow(clippy::unwrap_used, clippy::expect_used)]

@@ -1,4 +1,4 @@
-//! Localization accuracy benchmark (issue 5, paper §4.1 Fig. 9 and §6): rendered frames of the
+//! Localization accuracy benchmark (paper §4.1 Fig. 9 and §6): rendered frames of the
 //! paper's room through detection and fusion, 30 poses spread uniformly over the room as in
 //! Fig. 5a, several noisy frames per pose. Per pose: the mean and standard deviation of the
 //! position error e_p (eq. 34: Euclidean distance of disc C from its true position) and the RMS
@@ -6,7 +6,7 @@
 //! camera on the beacon plane; over the whole run, the mean NEES of (x, y, yaw) (3 dof).
 //!
 //! The default run renders 3 frames per pose (a few seconds); `LPS_FULL_BENCH=1` renders the
-//! issue's 100 frames per pose (BENCHMARKS.md records that run and its command).
+//! 100 frames per pose (BENCHMARKS.md records that run and its command).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
@@ -19,7 +19,7 @@ use schemas::beacon::BeaconDesign;
 use schemas::messages::Pose2;
 use schemas::scenario::{Scenario, camera_sees, point_in_polygon};
 
-/// The paper's building, cameras, robot and lighting (issue 4's scenario of §6 test 2).
+/// The paper's building, cameras, robot and lighting (the scenario of §6 test 2).
 const SCENARIO: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../deploy/scenarios/paper-test2.toml"
@@ -439,7 +439,7 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
             t.nees.extend(&s.nees);
         }
         rows.push(row);
-        // Targets of issue 5 for the default method with two cameras, at every pose.
+        // The accuracy targets for the default method with two cameras, at every pose.
         let two = &per_pose[0];
         let id = pi + 1;
         if two.pos_err_m.is_empty() {
@@ -519,7 +519,7 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
          frame): {no_data:?}"
     );
     println!(
-        "2 cameras, default: above issue 5's targets (0.5 mm, 0.3 mm, 0.1°): {}",
+        "2 cameras, default: above the targets (0.5 mm, 0.3 mm, 0.1°): {}",
         over_target.join("; ")
     );
     // The shape gate refuses a correct T with probability SHAPE_GATE_TAIL (1e-6) when the
@@ -552,10 +552,10 @@ fn rendered_frames_of_the_paper_room_localize_within_a_millimetre_with_honest_co
     }
     assert!(
         violations.is_empty(),
-        "beyond {REGRESSION_FACTOR} × issue 5's targets (2 cameras, default):\n{}",
+        "beyond {REGRESSION_FACTOR} × the targets (2 cameras, default):\n{}",
         violations.join("\n")
     );
-    // Consistency (issue 5): the mean NEES of (x, y, yaw) with the covariances the detector
+    // Consistency: the mean NEES of (x, y, yaw) with the covariances the detector
     // reports, within [0.8, 1.25] × 3 on the full run. The short run has ~75 samples per
     // configuration (standard error of the mean ≈ 0.3) and gets about ±2 of them. The
     // detector's own centroid NEES (dof 2) is printed above: fusion's consistency rests on it.

@@ -1,7 +1,7 @@
 //! The paper's three tests (§6, Tables 1 and 2, Figs. 14–16) end to end through the embedded
 //! system ([`deploy::world::World`]): simulated cameras and robot, edges, fleet fusion and EKF,
 //! guidance and setpoints over Zenoh on loopback, the sim clock accelerated. Each test reads the
-//! run as `lps demo` does ([`deploy::demo`], [`deploy::report`]) and checks the targets:
+//! run as `lps demo` does ([`deploy::demo`], [`deploy::report`]) and checks the guidance targets:
 //! tests 1 and 2, every waypoint passed within 10 mm and mean localization error ≤ 2 mm; test 3,
 //! the end reached within 50 mm after the corridor stretch no camera sees, that stretch visible
 //! as odometry-only time.

@@ -6,7 +6,7 @@
 //! is seeded from the scenario seed, the camera and the frame number, so the same scenario
 //! gives the same frames.
 //!
-//! Frames and units: world metres; poses as DESIGN.md; time `u64` ns of sim time.
+//! Frames and units: world metres; poses as docs/DESIGN.md; time `u64` ns of sim time.
 
 use std::collections::BTreeMap;
 
