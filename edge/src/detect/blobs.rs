@@ -709,13 +709,8 @@ pub(crate) fn measure<T: Sample>(
 }
 
 /// Phase error of the intensity centroid per axis times the disc's diameter, px², for a disc
-/// with no clipped pixel and for one with some. Measured on noise-free frames of the paper's
-/// building rendered by `edge::sim` (blur σ 0.6 px, 300 random poses × 2 cameras, discs 2.5–7.5
-/// px across): RMS × diameter 0.02–0.04 unclipped, 0.07–0.13 with the LED 5 × the clipping
-/// level (the scenarios'), 0.12–0.16 at 10 ×, 0.17–0.24 at 20 × (brighter discs than the
-/// scenarios' are therefore underrated). The localization benchmark
-/// (`tests/tests/localize_accuracy.rs`) checks the whole covariance against the errors of noisy
-/// frames: mean centroid NEES 1.96 for 2 dof (BENCHMARKS.md).
+/// with no clipped pixel and for one with some: the upper end of what noise-free renders of the
+/// paper's building measure (BENCHMARKS.md, "Accuracy on rendered frames", pixel locking).
 pub const PIXEL_LOCKING_PX2: f64 = 0.03;
 /// See [`PIXEL_LOCKING_PX2`].
 pub const PIXEL_LOCKING_CLIPPED_PX2: f64 = 0.10;

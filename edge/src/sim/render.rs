@@ -30,17 +30,9 @@
 //! pixels (background + σ·z, rounded) plus a second look at the few pixels the discs touch;
 //! the full-frame float signal is built only when asked for ([`SimCamera::signal`]).
 //!
-//! Noise: the z values are read sequentially from one precomputed buffer of 2²² N(0, 1) samples
-//! (shared by every camera of the process, 16 MiB), starting at a random offset per frame and
-//! with a random sign per frame ([`NoiseStream`]). Within a frame every pixel gets its own
-//! sample (independent for frames of up to 2²² pixels; a larger frame repeats the buffer).
-//! Across frames the per-pixel noise is independent as long as two frames' offsets differ
-//! (probability 1 − 2⁻²²); what such a pair shares is one pixel-to-pixel correspondence at a
-//! fixed raster shift (the offset difference), each pixel of one frame with exactly one pixel of
-//! the other at that shift, sign-flipped half the time. Nothing that looks at a frame, or at one
-//! pixel over time, can tell; a test that correlated two whole frames at every raster shift
-//! could. This replaced drawing 16 random bits per pixel for an inverse-CDF table (1.6 ms per
-//! 768×576 frame, BENCHMARKS.md "Render speed").
+//! Noise: the z values are read in order from one shared buffer of 2²² N(0, 1) samples, from
+//! a random offset with a random sign per frame ([`NoiseStream`]); BENCHMARKS.md ("Render
+//! speed") says what that costs and what independence it keeps.
 //!
 //! Note on centroids: the image of a disc's centre is not exactly the centroid of the disc's
 //! image (perspective foreshortens the far half). At the paper's distances the difference is a
