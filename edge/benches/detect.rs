@@ -17,7 +17,7 @@ use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
     let (cam, img, truth) = detect_common::bench_scene();
-    let reg = detect_common::bench_registry();
+    let reg = detect_common::three_designs();
     let frame = FrameView::from(&img);
     let default = DetectConfig::default();
     let paper = DetectConfig::paper();

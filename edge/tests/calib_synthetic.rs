@@ -3,56 +3,20 @@
 //! (BENCHMARKS.md, "Calibration").
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod calib_common;
+
+use calib_common::{lab_pattern, lab_poses, site_pattern, standing_target, truth};
 use edge::calib::{
     self, IntrinsicsOptions, calibrate_intrinsics, chain_camera, place_camera, relative_pose,
 };
-use nalgebra::{IsometryMatrix3, Point2, Point3, Rotation3, Translation3, Vector3};
+use nalgebra::{IsometryMatrix3, Point2, Point3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::camera::{Camera, look_at};
 use schemas::target::Pattern;
 
 const NOISE_PX: f64 = 0.1;
-
-fn truth() -> Camera {
-    Camera::new(
-        "lab",
-        768,
-        576,
-        Intrinsics {
-            fx: 740.0,
-            fy: 745.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.35,
-                k2: 0.12,
-                p1: 0.001,
-                p2: -0.0015,
-                k3: 0.0,
-            },
-        },
-    )
-}
-
-fn lab_pattern() -> Pattern {
-    Pattern {
-        rows: 9,
-        cols: 8,
-        spacing_m: 0.025,
-        dot_diameter_m: 0.01,
-    }
-}
-
-fn site_pattern() -> Pattern {
-    Pattern {
-        rows: 7,
-        cols: 6,
-        spacing_m: 0.1,
-        dot_diameter_m: 0.03,
-    }
-}
 
 fn project(
     cam: &Camera,
@@ -73,51 +37,16 @@ fn project(
         .collect()
 }
 
-/// Lab views: the target tilted up to ~40° and moved around the image, 0.28–0.4 m away.
+/// Lab views ([`lab_poses`], every dot 10 px inside the image), projected with noise.
 fn lab_views(
     cam: &Camera,
     pattern: &Pattern,
     rng: &mut ChaCha8Rng,
     noise_px: f64,
 ) -> Vec<Vec<Point2<f64>>> {
-    let middle = Vector3::new(
-        (2 * pattern.cols - 1) as f64 * pattern.spacing_m / 2.0,
-        (pattern.rows - 1) as f64 * pattern.spacing_m / 2.0,
-        0.0,
-    );
-    let tilts = [
-        (0.0, 0.0, 0.0, 0.0, 0.0, 0.4),
-        (0.8, 0.0, 0.1, 0.04, 0.0, 0.45),
-        (-0.8, 0.0, -0.1, -0.04, 0.02, 0.45),
-        (0.0, 0.8, 0.2, 0.0, -0.04, 0.45),
-        (0.0, -0.8, -0.2, 0.03, 0.04, 0.45),
-        (0.6, 0.6, 1.2, -0.06, -0.05, 0.5),
-        (-0.6, 0.6, -0.8, 0.07, 0.05, 0.5),
-        (0.6, -0.6, 0.5, -0.07, 0.06, 0.5),
-        (-0.6, -0.6, 2.8, 0.08, -0.06, 0.5),
-        (0.7, 0.3, -2.0, 0.0, 0.07, 0.5),
-        (-0.3, 0.7, 1.6, 0.05, 0.0, 0.5),
-        (0.2, -0.75, -1.0, -0.05, 0.03, 0.5),
-    ];
-    tilts
+    lab_poses(cam, pattern, 10.0)
         .iter()
-        .map(|&(rx, ry, rz, x, y, z)| {
-            let r = Rotation3::new(Vector3::new(rx, ry, rz));
-            // Back the target off until every dot is on the image, 10 px from the edges.
-            let mut z = z;
-            loop {
-                let t = Vector3::new(x, y, z) - r * middle;
-                let pose = IsometryMatrix3::from_parts(Translation3::from(t), r);
-                let inside = pattern.points().iter().all(|p| {
-                    cam.project_camera_point(&(pose * p))
-                        .is_ok_and(|px| px.x > 10.0 && px.y > 10.0 && px.x < 757.0 && px.y < 565.0)
-                });
-                if inside {
-                    return project(cam, &pose, pattern, rng, noise_px);
-                }
-                z *= 1.05;
-            }
-        })
+        .map(|pose| project(cam, pose, pattern, rng, noise_px))
         .collect()
 }
 
@@ -233,17 +162,6 @@ fn refuses_too_few_views_and_wrong_point_counts() {
 fn placed(from: Point3<f64>, target: Point3<f64>) -> Camera {
     let centre = target + (from - target).normalize() * 4.0;
     truth().with_pose(look_at(&centre, &target, &Vector3::z()).unwrap())
-}
-
-/// The target stands upright on the floor: target x along world +Y... its z axis (away from
-/// the camera) horizontal.
-fn standing_target(at: Point3<f64>, yaw_rad: f64) -> IsometryMatrix3<f64> {
-    // Target x → world horizontal, target y → world −Z (rows go down), z = x × y horizontal.
-    let x = Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0);
-    let y = -Vector3::z();
-    let z = x.cross(&y);
-    let r = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    IsometryMatrix3::from_parts(Translation3::from(at.coords), r)
 }
 
 #[test]

@@ -254,14 +254,8 @@ fn through_the_simulated_camera_against_the_projected_centres() {
     // the truth is each disc centre projected through the camera model.
     use edge::sim::{Disc, RenderSettings, SimCamera};
     use nalgebra::{Point3, Vector3};
-    use schemas::camera::{Camera, Distortion, Intrinsics};
-    let intr = Intrinsics {
-        fx: 740.0,
-        fy: 740.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion::from_array([-0.2, 0.08, 0.0005, -0.0003, 0.0]),
-    };
+    use schemas::camera::Camera;
+    let intr = detect_common::intrinsics_740(detect_common::LIGHTING_DISTORTION);
     // Camera at the origin looking along +Z (world = camera frame).
     let cam = Camera::new("c1", 768, 576, intr).with_pose(nalgebra::IsometryMatrix3::identity());
     let settings = RenderSettings {

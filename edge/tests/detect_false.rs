@@ -9,10 +9,11 @@ mod detect_common;
 
 use detect_common::{
     NoiseTable, Rng, Scene, beacon_px_discs, quantise, random_spots, signal_ss, small_camera,
+    three_designs,
 };
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
 use nalgebra::Point3;
-use schemas::beacon::{BeaconRegistry, t_design};
+
 use schemas::camera::Camera;
 
 const FRAMES: u64 = 10_000;
@@ -29,16 +30,6 @@ struct Tally {
     clear_found: usize,
 }
 
-fn registry() -> BeaconRegistry {
-    BeaconRegistry {
-        designs: vec![
-            t_design("r1", 0.10, 0.06, 0.30),
-            t_design("r2", 0.14, 0.06, 0.30),
-            t_design("r3", 0.10, 0.09, 0.30),
-        ],
-    }
-}
-
 /// f = 420 px, 2.5 m up, looking 2 m ahead: a 2 cm disc is 3–4 px across.
 fn camera() -> Camera {
     small_camera(
@@ -52,7 +43,7 @@ fn camera() -> Camera {
 
 fn run(with_camera: bool, frames: u64) -> Tally {
     let cam = camera();
-    let reg = registry();
+    let reg = three_designs();
     let noise = NoiseTable::new(99);
     let config = DetectConfig::default();
     let mut t = Tally {

@@ -4,52 +4,16 @@
 //! its projected centre (σ from its own covariance, and never more than 0.4 px), nothing else reported.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
 
+mod detect_common;
+
+use detect_common::{bright_spots, floor_spot, lighting_camera, three_designs};
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
-use nalgebra::{Point3, Vector3};
-use schemas::beacon::{BeaconRegistry, t_design};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use edge::sim::{RenderSettings, SimCamera, beacon_discs};
 use schemas::messages::Pose2;
 
-fn registry() -> BeaconRegistry {
-    BeaconRegistry {
-        designs: vec![
-            t_design("r1", 0.10, 0.06, 0.30),
-            t_design("r2", 0.14, 0.06, 0.30),
-            t_design("r3", 0.10, 0.09, 0.30),
-        ],
-    }
-}
-
-fn camera() -> Camera {
-    let intr = Intrinsics {
-        fx: 740.0,
-        fy: 740.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion::from_array([-0.2, 0.08, 0.0005, -0.0003, 0.0]),
-    };
-    let pose = look_at(
-        &Point3::new(0.0, 0.0, 2.5),
-        &Point3::new(2.5, 0.0, 0.3),
-        &Vector3::z(),
-    )
-    .unwrap();
-    Camera::new("c1", 768, 576, intr).with_pose(pose)
-}
-
-fn floor_spot(x: f64, y: f64, radius_m: f64, level: f64) -> Spot {
-    Spot {
-        centre_world: Point3::new(x, y, 0.0),
-        normal_world: Vector3::z_axis(),
-        radius_m,
-        level,
-    }
-}
-
 fn check(settings: RenderSettings, radiance: f64, seed: u64) {
-    let cam = camera();
-    let reg = registry();
+    let cam = lighting_camera();
+    let reg = three_designs();
     let robots = [
         ("r1", 2.5, 0.0, 0.3),
         ("r2", 3.2, 0.9, 2.0),
@@ -135,13 +99,7 @@ fn bright_spots_and_reflections() {
     let s = RenderSettings {
         ambient: 20.0,
         read_noise_sigma: 2.0,
-        spots: vec![
-            floor_spot(2.8, 0.4, 0.03, 230.0),
-            floor_spot(2.2, 0.5, 0.015, 200.0),
-            floor_spot(3.6, -0.5, 0.2, 180.0),
-            floor_spot(1.8, 0.2, 0.01, 240.0),
-            floor_spot(2.9, -0.3, 0.012, 220.0),
-        ],
+        spots: bright_spots(),
         ..RenderSettings::default()
     };
     check(s, 400.0, 4);

@@ -4,7 +4,7 @@
 
 mod detect_common;
 
-use detect_common::{PxDisc, Scene, beacon_px_discs, render, wall_camera};
+use detect_common::{PxDisc, Scene, beacon_px_discs, render, three_designs, wall_camera};
 use edge::detect::{
     DetectConfig, DetectionResult, FrameView, PosePrediction, detect_beacons, window_of_interest,
 };
@@ -17,16 +17,6 @@ const LEVEL: f64 = 230.0;
 /// Each robot's id and the true image centres of its A, B, C, D.
 type Truth = Vec<(String, [Point2<f64>; 4])>;
 
-fn registry() -> BeaconRegistry {
-    BeaconRegistry {
-        designs: vec![
-            t_design("r1", 0.10, 0.06, 0.30),
-            t_design("r2", 0.14, 0.06, 0.30),
-            t_design("r3", 0.10, 0.09, 0.30),
-        ],
-    }
-}
-
 fn camera() -> Camera {
     wall_camera(Point3::new(0.0, 0.0, 2.5), Point3::new(2.5, 0.0, 0.3))
 }
@@ -34,7 +24,7 @@ fn camera() -> Camera {
 /// Robots (id, x, y, yaw) rendered into one frame; returns the frame and the true centres.
 fn scene(robots: &[(&str, f64, f64, f64)], sc: &Scene, seed: u64) -> (Vec<u8>, Truth) {
     let cam = camera();
-    let reg = registry();
+    let reg = three_designs();
     let mut discs: Vec<PxDisc> = Vec::new();
     let mut truth = Vec::new();
     for &(id, x, y, yaw) in robots {
@@ -47,7 +37,7 @@ fn scene(robots: &[(&str, f64, f64, f64)], sc: &Scene, seed: u64) -> (Vec<u8>, T
 
 fn detect(frame: &[u8], cam: Option<&Camera>, config: &DetectConfig) -> DetectionResult {
     let f = FrameView::new(768, 576, frame).unwrap();
-    detect_beacons(&f, &registry(), cam, &[], config).unwrap()
+    detect_beacons(&f, &three_designs(), cam, &[], config).unwrap()
 }
 
 /// Every true beacon found once, with the right robot, its elements in order within `tol` px.
@@ -94,7 +84,7 @@ fn two_robots_side_by_side_are_not_mixed_up() {
 }
 
 #[test]
-fn without_a_camera_the_robot_is_named_only_by_a_single_design_registry() {
+fn without_a_camera_the_robot_is_named_only_by_a_single_design_three_designs() {
     let robots = [("r1", 2.5, 0.0, 0.7)];
     let (frame, truth) = scene(&robots, &Scene::default(), 3);
     let r = detect(&frame, None, &DetectConfig::default());
@@ -126,7 +116,7 @@ fn empty_frame_gives_no_beacon_and_no_blob() {
 #[test]
 fn robot_cut_by_the_image_border_is_not_reported_as_a_full_beacon() {
     let cam = camera();
-    let reg = registry();
+    let reg = three_designs();
     // Find a pose whose element D sits exactly on the left border (u ≈ 0).
     let mut discs = beacon_px_discs(&cam, reg.get("r1").unwrap(), 2.5, 0.0, 0.0, LEVEL);
     let shift = -discs[3].centre.x;
@@ -141,7 +131,7 @@ fn robot_cut_by_the_image_border_is_not_reported_as_a_full_beacon() {
 #[test]
 fn a_beacon_found_in_a_window_of_interest_from_its_prediction() {
     let cam = camera();
-    let reg = registry();
+    let reg = three_designs();
     let robots = [("r1", 2.5, 0.0, 0.3), ("r2", 3.0, 0.8, 2.0)];
     let (frame, truth) = scene(&robots, &Scene::default(), 6);
     let pred = PosePrediction {
@@ -215,7 +205,7 @@ fn a_camera_of_another_size_is_refused_naming_both_sizes() {
     let f = FrameView::new(640, 480, &frame).unwrap();
     let err = detect_beacons(
         &f,
-        &registry(),
+        &three_designs(),
         Some(&camera()),
         &[],
         &DetectConfig::default(),
@@ -261,7 +251,7 @@ fn bench_frame_fixture_gives_its_recorded_beacons() {
     let frame = FrameView::from(&img);
     let r = detect_beacons(
         &frame,
-        &detect_common::bench_registry(),
+        &three_designs(),
         Some(&cam),
         &[],
         &DetectConfig::default(),
@@ -317,7 +307,7 @@ fn detections_become_a_valid_wire_observation() {
 #[test]
 fn paper_method_in_a_window_needs_the_four_roundest_to_be_the_four_best_perimeters() {
     let cam = camera();
-    let reg = registry();
+    let reg = three_designs();
     let beacon = beacon_px_discs(&cam, reg.get("r1").unwrap(), 2.5, 0.0, 0.3, LEVEL);
     let c = beacon[2].centre;
     let window = schemas::messages::PixelWindow {

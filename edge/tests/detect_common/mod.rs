@@ -4,9 +4,10 @@
 //! The disc positions are the truth the detector is measured against.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
 
+use edge::sim::Spot;
 use nalgebra::{Matrix2, Point2, Point3};
-use schemas::beacon::BeaconDesign;
-use schemas::camera::Camera;
+use schemas::beacon::{BeaconDesign, BeaconRegistry, t_design};
+use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
 
 /// Samples per pixel along each axis for the coverage.
 pub const SUPERSAMPLE: usize = 8;
@@ -263,24 +264,64 @@ pub fn beacon_px_discs(
     })
 }
 
-/// A wall camera of the paper's kind: 768×576, f = 740 px, at `centre` looking at `target`.
-pub fn wall_camera(centre: Point3<f64>, target: Point3<f64>) -> Camera {
-    use schemas::camera::{Distortion, Intrinsics, look_at};
-    let intr = Intrinsics {
+/// Intrinsics of a wall camera of the paper's kind: 768×576, f = 740 px, principal point at the
+/// image centre, with `distortion` (`[k1, k2, p1, p2, k3]`).
+pub fn intrinsics_740(distortion: [f64; 5]) -> Intrinsics {
+    Intrinsics {
         fx: 740.0,
         fy: 740.0,
         cx: 383.5,
         cy: 287.5,
-        distortion: Distortion::from_array([-0.05, 0.01, 0.0, 0.0, 0.0]),
-    };
+        distortion: Distortion::from_array(distortion),
+    }
+}
+
+/// A wall camera of the paper's kind with mild distortion, at `centre` looking at `target`.
+pub fn wall_camera(centre: Point3<f64>, target: Point3<f64>) -> Camera {
     let pose = look_at(&centre, &target, &nalgebra::Vector3::z()).unwrap();
-    Camera::new("c1", 768, 576, intr).with_pose(pose)
+    Camera::new("c1", 768, 576, intrinsics_740([-0.05, 0.01, 0.0, 0.0, 0.0])).with_pose(pose)
+}
+
+/// Distortion of the lighting scenes' camera: moderate barrel plus a little tangential.
+pub const LIGHTING_DISTORTION: [f64; 5] = [-0.2, 0.08, 0.0005, -0.0003, 0.0];
+
+/// The camera of the lighting scenes and the detection benchmark: 2.5 m up, looking at
+/// (2.5, 0, 0.3) m, [`LIGHTING_DISTORTION`].
+pub fn lighting_camera() -> Camera {
+    let pose = look_at(
+        &Point3::new(0.0, 0.0, 2.5),
+        &Point3::new(2.5, 0.0, 0.3),
+        &nalgebra::Vector3::z(),
+    )
+    .unwrap();
+    Camera::new("c1", 768, 576, intrinsics_740(LIGHTING_DISTORTION)).with_pose(pose)
+}
+
+/// A luminous patch on the floor (a lamp's reflection, a sun spot), `level` grey levels at its
+/// centre.
+pub fn floor_spot(x: f64, y: f64, radius_m: f64, level: f64) -> Spot {
+    Spot {
+        centre_world: Point3::new(x, y, 0.0),
+        normal_world: nalgebra::Vector3::z_axis(),
+        radius_m,
+        level,
+    }
+}
+
+/// Five bright floor spots among the robots of the lighting scenes (paper Fig. 17).
+pub fn bright_spots() -> Vec<Spot> {
+    vec![
+        floor_spot(2.8, 0.4, 0.03, 230.0),
+        floor_spot(2.2, 0.5, 0.015, 200.0),
+        floor_spot(3.6, -0.5, 0.2, 180.0),
+        floor_spot(1.8, 0.2, 0.01, 240.0),
+        floor_spot(2.9, -0.3, 0.012, 220.0),
+    ]
 }
 
 /// A camera of any size: focal length `f` px, principal point at the centre, mild barrel
 /// distortion, at `centre` looking at `target`.
 pub fn small_camera(w: u32, h: u32, f: f64, centre: Point3<f64>, target: Point3<f64>) -> Camera {
-    use schemas::camera::{Distortion, Intrinsics, look_at};
     let intr = Intrinsics {
         fx: f,
         fy: f,
@@ -364,42 +405,16 @@ pub type Truth = Vec<(String, [Point2<f64>; 4])>;
 /// three robots 2–3.6 m away, artificial light with five bright spots, rendered by `edge::sim`
 /// with seed 42. Returns the camera, the frame and each robot's true projected centres.
 pub fn bench_scene() -> (Camera, image::GrayImage, Truth) {
-    use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
-    use schemas::camera::{Distortion, Intrinsics, look_at};
+    use edge::sim::{RenderSettings, SimCamera, beacon_discs};
     use schemas::messages::Pose2;
-    let intr = Intrinsics {
-        fx: 740.0,
-        fy: 740.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion::from_array([-0.2, 0.08, 0.0005, -0.0003, 0.0]),
-    };
-    let pose = look_at(
-        &Point3::new(0.0, 0.0, 2.5),
-        &Point3::new(2.5, 0.0, 0.3),
-        &nalgebra::Vector3::z(),
-    )
-    .unwrap();
-    let cam = Camera::new("c1", 768, 576, intr).with_pose(pose);
-    let spot = |x: f64, y: f64, r: f64, level: f64| Spot {
-        centre_world: Point3::new(x, y, 0.0),
-        normal_world: nalgebra::Vector3::z_axis(),
-        radius_m: r,
-        level,
-    };
+    let cam = lighting_camera();
     let settings = RenderSettings {
         ambient: 20.0,
         read_noise_sigma: 2.0,
-        spots: vec![
-            spot(2.8, 0.4, 0.03, 230.0),
-            spot(2.2, 0.5, 0.015, 200.0),
-            spot(3.6, -0.5, 0.2, 180.0),
-            spot(1.8, 0.2, 0.01, 240.0),
-            spot(2.9, -0.3, 0.012, 220.0),
-        ],
+        spots: bright_spots(),
         ..RenderSettings::default()
     };
-    let reg = bench_registry();
+    let reg = three_designs();
     let robots = [
         ("r1", 2.5, 0.0, 0.3),
         ("r2", 3.2, 0.9, 2.0),
@@ -427,10 +442,10 @@ pub fn bench_scene() -> (Camera, image::GrayImage, Truth) {
     (cam, img, truth)
 }
 
-/// The three designs of the benchmark and scene tests.
-pub fn bench_registry() -> schemas::beacon::BeaconRegistry {
-    use schemas::beacon::t_design;
-    schemas::beacon::BeaconRegistry {
+/// The three designs of the detection tests and benchmark: r2's stem and r3's bar are longer
+/// than r1's.
+pub fn three_designs() -> BeaconRegistry {
+    BeaconRegistry {
         designs: vec![
             t_design("r1", 0.10, 0.06, 0.30),
             t_design("r2", 0.14, 0.06, 0.30),
