@@ -3,45 +3,21 @@
 //! second camera chained through a target placement both see.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
+use std::path::{Path, PathBuf};
+
+use common::{camera_768x576, lps, s};
 use edge::sim::{RenderSettings, SimCamera, target_discs};
 use nalgebra::{IsometryMatrix3, Matrix3, Point3, Rotation3, Translation3, Vector3};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::camera::{Camera, look_at};
 use schemas::target::{Pattern, TargetPose};
 
-fn lps(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lps"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
+/// A strongly distorted camera with unequal focal lengths, for calibration to recover.
 fn truth() -> Camera {
-    Camera::new(
-        "truth",
-        768,
-        576,
-        Intrinsics {
-            fx: 740.0,
-            fy: 745.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.35,
-                k2: 0.12,
-                p1: 0.001,
-                p2: -0.0015,
-                k3: 0.0,
-            },
-        },
-    )
+    let mut cam = camera_768x576("truth", [-0.35, 0.12, 0.001, -0.0015, 0.0]);
+    cam.intrinsics.fy = 745.0;
+    cam
 }
 
 const LAB: &str = r#"{"type": "asymmetric_circles", "rows": 9, "cols": 8, "spacing": 0.025, "dot_diameter": 0.01}"#;
@@ -119,10 +95,6 @@ fn standing_target(at: Point3<f64>, yaw_rad: f64) -> IsometryMatrix3<f64> {
     let y = -Vector3::z();
     let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, x.cross(&y)]));
     IsometryMatrix3::from_parts(Translation3::from(at.coords), r)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]

@@ -1,19 +1,9 @@
-//! `lps camera check` on good and bad camera files.
+//! `lps camera check` on good and bad camera files, and `lps --help`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::process::Command;
+mod common;
 
-fn lps(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lps"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::lps;
 
 const GOOD: &str = r#"{ "camera_name": "c1", "image_width": 768, "image_height": 576,
   "camera_matrix": {"rows": 3, "cols": 3, "data": [740, 0, 383.5, 0, 740, 287.5, 0, 0, 1]},
@@ -48,9 +38,41 @@ fn check_names_the_file_and_field_of_a_bad_camera() {
     assert!(err.contains("fx must be positive"), "{err}");
 }
 
+/// Every subcommand of `lps`, as `lps --help` must list it.
+const SUBCOMMANDS: [&str; 12] = [
+    "camera",
+    "status",
+    "demo",
+    "goto",
+    "up",
+    "fleet",
+    "edge",
+    "robot",
+    "detect",
+    "calibrate",
+    "locate",
+    "sim",
+];
+
 #[test]
 fn help_lists_the_subcommands() {
-    let (ok, out, _) = lps(&["--help"]);
-    assert!(ok);
-    assert!(out.contains("camera"), "{out}");
+    let (ok, out, err) = lps(&["--help"]);
+    assert!(ok, "{err}");
+    // clap lists each subcommand on its own line under "Commands:", indented, name first.
+    let commands = out
+        .split_once("Commands:")
+        .map(|(_, rest)| rest)
+        .unwrap_or_else(|| panic!("no Commands section: {out}"));
+    let listed: Vec<&str> = commands
+        .lines()
+        .skip(1)
+        .take_while(|l| l.starts_with(' '))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    for name in SUBCOMMANDS {
+        assert!(
+            listed.contains(&name),
+            "`{name}` missing from: {listed:?}\n{out}"
+        );
+    }
 }

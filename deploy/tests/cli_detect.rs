@@ -2,27 +2,17 @@
 //! paper's method, and bad images named while the others are still processed.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
+use std::path::PathBuf;
+
+use common::{camera_768x576, lps, s};
 use edge::sim::{RenderSettings, SimCamera, beacon_discs};
 use nalgebra::{Point2, Point3, Vector3};
 use schemas::beacon::{BeaconRegistry, t_design};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::camera::look_at;
 use schemas::messages::Pose2;
 use serde_json::Value;
-
-fn lps(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lps"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 struct Fixture {
     _dir: tempfile::TempDir,
@@ -36,20 +26,13 @@ struct Fixture {
 
 fn fixture() -> Fixture {
     let dir = tempfile::tempdir().unwrap();
-    let intr = Intrinsics {
-        fx: 740.0,
-        fy: 740.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion::from_array([-0.2, 0.08, 0.0, 0.0, 0.0]),
-    };
     let pose = look_at(
         &Point3::new(0.0, 0.0, 2.5),
         &Point3::new(2.5, 0.0, 0.3),
         &Vector3::z(),
     )
     .unwrap();
-    let cam = Camera::new("c1", 768, 576, intr).with_pose(pose);
+    let cam = camera_768x576("c1", [-0.2, 0.08, 0.0, 0.0, 0.0]).with_pose(pose);
     let reg = BeaconRegistry {
         designs: vec![
             t_design("r1", 0.10, 0.06, 0.30),
@@ -96,10 +79,6 @@ fn fixture() -> Fixture {
         frame,
         truth,
     }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 fn check_beacons(line: &Value, truth: &[(String, Point2<f64>)], tol: f64) {

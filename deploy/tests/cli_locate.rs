@@ -1,28 +1,18 @@
 //! `lps locate` on rendered frames of the paper's room, and its refusals.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
+use std::path::{Path, PathBuf};
+
+use common::{camera_768x576, lps};
 use edge::sim::render::BEACON_RADIANCE;
 use edge::sim::{RenderSettings, beacon_discs, render_frame};
 use nalgebra::{Point3, Vector3};
 use schemas::beacon::{BeaconRegistry, t_design};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::camera::{Camera, look_at};
 use schemas::messages::Pose2;
 use serde_json::Value;
-
-fn lps(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_lps"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 /// Cameras C1 and C2 of the paper's §6, aimed at the middle of the room.
 fn camera(name: &str, centre: [f64; 3]) -> Camera {
@@ -32,25 +22,7 @@ fn camera(name: &str, centre: [f64; 3]) -> Camera {
         &Vector3::z(),
     )
     .unwrap();
-    Camera::new(
-        name,
-        768,
-        576,
-        Intrinsics {
-            fx: 740.0,
-            fy: 740.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.2,
-                k2: 0.05,
-                p1: 0.0,
-                p2: 0.0,
-                k3: 0.0,
-            },
-        },
-    )
-    .with_pose(pose)
+    camera_768x576(name, [-0.2, 0.05, 0.0, 0.0, 0.0]).with_pose(pose)
 }
 
 struct Scene {

@@ -1,0 +1,43 @@
+//! What the `lps` command-line tests share: running the binary, and the 768×576 camera they
+//! render with (a PAL frame like the paper's cameras, f = 740 px, principal point at the image
+//! centre).
+#![allow(dead_code)] // each test binary uses its own part
+
+use std::path::Path;
+use std::process::Command;
+
+use schemas::camera::{Camera, Distortion, Intrinsics};
+
+/// Runs `lps` with `args`: whether it succeeded, its stdout, its stderr.
+pub fn lps(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_lps"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A path as a command-line argument.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Intrinsics of the tests' 768×576 camera with `distortion` (OpenCV's order `[k1, k2, p1, p2, k3]`).
+pub fn intrinsics_768x576(distortion: [f64; 5]) -> Intrinsics {
+    Intrinsics {
+        fx: 740.0,
+        fy: 740.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion: Distortion::from_array(distortion),
+    }
+}
+
+/// The tests' 768×576 camera named `name`, intrinsics only.
+pub fn camera_768x576(name: &str, distortion: [f64; 5]) -> Camera {
+    Camera::new(name, 768, 576, intrinsics_768x576(distortion))
+}
