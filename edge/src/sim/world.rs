@@ -8,7 +8,7 @@
 //!
 //! [`TruthBoard`] holds the robots' ground truth the cameras render from.
 //!
-//! Frames and units: world metres; poses as DESIGN.md; time `u64` ns of sim time.
+//! Frames and units: world metres; poses as docs/DESIGN.md; time `u64` ns of sim time.
 
 use std::collections::BTreeMap;
 
