@@ -9,7 +9,7 @@
 //! [`grid`] orders the target's dots among bright blob centres; [`target`] finds them in a frame.
 //!
 //! Frames: the target frame is the pattern file's (dot (i, j) at ((2j + i mod 2)·s, i·s, 0),
-//! metres); camera and pixels are OpenCV's (DESIGN.md). Poses are rigid transforms named
+//! metres); camera and pixels are OpenCV's (docs/DESIGN.md). Poses are rigid transforms named
 //! `a_from_b`. Rotation increments and rotation uncertainties are rotation vectors (radians) of a
 //! left perturbation: `R ← exp([δ]×)·R`.
 //!

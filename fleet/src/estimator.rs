@@ -1,7 +1,7 @@
 //! The fleet's estimator, without any transport: cameras and robots known, the observations of
 //! each trigger instant grouped and fused (§4) into vision poses, one EKF per robot fed with
 //! odometry and vision (§5), predictions for the edges' windows of interest, and the state
-//! replies of DESIGN.md. [`crate::service`] drives it.
+//! replies of docs/DESIGN.md. [`crate::service`] drives it.
 //!
 //! Times: `stamp_ns` of messages is the physical event's (capture, encoder read). [`Now`] carries
 //! two readings, both passed in explicitly: `clock_ns`, the service's clock (host or sim: the

@@ -2,7 +2,7 @@
 //! one [`Guidance`] per robot with a mission, and each control tick's wheel setpoints from the
 //! EKF poses (paper §5), with the traffic rule between robots.
 //!
-//! World frame, metres, radians, m/s; times are the fleet clock's nanoseconds (DESIGN.md).
+//! World frame, metres, radians, m/s; times are the fleet clock's nanoseconds (docs/DESIGN.md).
 //! [`MissionControl::tick`] is called at the control rate; it returns the setpoints to publish (seq
 //! increasing, deadline a few control periods ahead) and the mission progress of each robot.
 

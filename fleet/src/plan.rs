@@ -13,7 +13,7 @@
 //! - [`guide`]: one robot's mission from start to end (plan, follow, wait, re-plan, progress).
 //!
 //! [`plan_path`] and [`plan_mission`] chain the first four; [`validate_mission`] refuses a goal
-//! in a wall or off the map with the reason. World frame, metres, radians from +X (DESIGN.md);
+//! in a wall or off the map with the reason. World frame, metres, radians from +X (docs/DESIGN.md);
 //! everything is pure: no clock, no transport.
 
 pub mod guide;

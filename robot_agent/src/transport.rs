@@ -22,7 +22,7 @@ use crate::intake::{SetpointIntake, WheelLimits};
 
 /// The drive's integration step: 200 Hz (the simulated robot integrates at 200 Hz or more).
 pub const DEFAULT_STEP_NS: u64 = 5_000_000;
-/// Odometry every other step: 100 Hz (DESIGN.md: at least 50 Hz).
+/// Odometry every other step: 100 Hz (docs/DESIGN.md: at least 50 Hz).
 pub const DEFAULT_ODOMETRY_EVERY: u64 = 2;
 
 /// How to run one robot agent.

@@ -1,4 +1,4 @@
-//! The T beacon (paper §2.1) and the beacon registry file of DESIGN.md.
+//! The T beacon (paper §2.1) and the beacon registry file of docs/DESIGN.md.
 //!
 //! Four IR discs A, B, C, D in a "T": the crossbar B–C–D (B on the robot's left, +y), the stem
 //! C→A pointing forward (+x). C's centre is the robot's position, C→A its heading. Element
@@ -34,7 +34,7 @@ impl Element {
 }
 
 /// C must sit on the robot's vertical axis and A on its +x axis to within this (metres): the
-/// registry's positions define the robot's origin and heading (DESIGN.md), so an offset here
+/// registry's positions define the robot's origin and heading (docs/DESIGN.md), so an offset here
 /// would silently shift every pose.
 pub const ORIGIN_TOLERANCE_M: f64 = 1e-4;
 /// All four discs at one height to within this (metres): single-camera localization
@@ -46,7 +46,7 @@ pub const COLLINEAR_TOLERANCE_M: f64 = 1e-3;
 /// discs closer than that merge in the image at the paper's 8 m range.
 pub const MIN_ARM_DIAMETERS: f64 = 2.0;
 /// Two designs closer than this in every arm (stem, left bar, right bar) are the same design,
-/// shared by several robots (told apart by tracking, DESIGN.md).
+/// shared by several robots (told apart by tracking, docs/DESIGN.md).
 pub const SAME_DESIGN_TOLERANCE_M: f64 = 1e-3;
 /// Two different designs must differ by at least this in one arm to be told apart by their
 /// metric shape. At the paper's worst range (8 m, f ≈ 1000 px) a pixel is 8 mm and centroids are

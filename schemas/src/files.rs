@@ -1,8 +1,8 @@
-//! Reading the JSON (and YAML) files of DESIGN.md field by field, so that every error names the
+//! Reading the JSON (and YAML) files of docs/DESIGN.md field by field, so that every error names the
 //! file and the field that was wrong.
 //!
 //! Files are first parsed into a `serde_json::Value` (YAML is converted to the same tree), then
-//! each field is taken with the helpers below. Unknown keys are left alone (DESIGN.md: "unknown
+//! each field is taken with the helpers below. Unknown keys are left alone (docs/DESIGN.md: "unknown
 //! keys are ignored").
 
 use std::path::{Path, PathBuf};

@@ -1,4 +1,4 @@
-//! Key expressions of the LPS wire (DESIGN.md, "Wire: keys and messages").
+//! Key expressions of the LPS wire (docs/DESIGN.md, "Wire: keys and messages").
 //!
 //! Every key is built here, never by `format!` at a call site. Builders take ids that have
 //! already passed [`validate_id`] (each role checks its own ids once, at start, and

@@ -13,7 +13,7 @@
 //!    cameras, robots, lighting, missions, sim settings); `net` (feature `zenoh`): the role
 //!    set-up shared by every transport.
 //!
-//! Frames and units are DESIGN.md's: world right-handed, metres, Z up; camera and pixels as in
+//! Frames and units are docs/DESIGN.md's: world right-handed, metres, Z up; camera and pixels as in
 //! OpenCV; time in `u64` nanoseconds.
 
 pub mod beacon;

@@ -1,5 +1,5 @@
 //! Finding the target among an image's bright blobs and ordering its dots as the pattern file
-//! defines (DESIGN.md: OpenCV's asymmetric circle grid, dot (i, j) at ((2j + i mod 2)·s, i·s)).
+//! defines (docs/DESIGN.md: OpenCV's asymmetric circle grid, dot (i, j) at ((2j + i mod 2)·s, i·s)).
 //!
 //! The dots of the asymmetric grid are a subset of a square lattice turned by 45° (basis
 //! (1, 1)·s and (−1, 1)·s in the target frame). Starting from a dot near the middle and two of

@@ -4,7 +4,7 @@
 //!
 //! Call [`Guidance::start`] with a mission and the current pose, then [`Guidance::tick`] at the
 //! control rate with the EKF pose and the other robots; each tick gives the wheel speeds
-//! (V_L, V_R) for the next period. World frame, metres, radians, m/s, seconds (DESIGN.md).
+//! (V_L, V_R) for the next period. World frame, metres, radians, m/s, seconds (docs/DESIGN.md).
 
 use std::sync::Arc;
 

@@ -1,7 +1,7 @@
 //! The map (free space as polygons, minus obstacles) and its occupancy grid inflated by the
 //! robot's radius.
 //!
-//! World frame, metres (DESIGN.md). The free space is the union of the [`RegionKind::Free`]
+//! World frame, metres (docs/DESIGN.md). The free space is the union of the [`RegionKind::Free`]
 //! polygons (rooms, corridors) minus the [`RegionKind::Obstacle`] polygons (furniture,
 //! pillars); everything else is wall. Grid cell (i, j) covers
 //! `[origin.x + i·res, origin.x + (i+1)·res) × [origin.y + j·res, origin.y + (j+1)·res)` and is

@@ -17,7 +17,7 @@
 //! [`PathFollowerConfig::goal_tolerance_m`] along its heading, then turns in place to the final
 //! heading if the mission asked for one.
 //!
-//! Units: metres, radians, m/s, rad/s, seconds; world frame (DESIGN.md).
+//! Units: metres, radians, m/s, rad/s, seconds; world frame (docs/DESIGN.md).
 
 use std::f64::consts::PI;
 

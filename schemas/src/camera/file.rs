@@ -1,4 +1,4 @@
-//! The camera file of DESIGN.md: JSON with ROS `camera_info` keys (ROS YAML read too), and
+//! The camera file of docs/DESIGN.md: JSON with ROS `camera_info` keys (ROS YAML read too), and
 //! the pose object it shares with the pose file. Unknown keys are kept for the round trip.
 
 use std::path::Path;
@@ -10,7 +10,7 @@ use super::{Camera, Distortion, Intrinsics, ROTATION_TOLERANCE};
 use crate::files::{self, Fields, FileError};
 
 impl Camera {
-    /// Read a camera file: JSON (DESIGN.md), or a ROS `camera_info` YAML file (`.yaml`, `.yml`).
+    /// Read a camera file: JSON (docs/DESIGN.md), or a ROS `camera_info` YAML file (`.yaml`, `.yml`).
     pub fn load(path: &Path) -> Result<Camera, FileError> {
         let text = files::read_text(path)?;
         let is_yaml = path
@@ -154,7 +154,7 @@ impl Camera {
         })
     }
 
-    /// The camera file (DESIGN.md), with the extra keys it was read with.
+    /// The camera file (docs/DESIGN.md), with the extra keys it was read with.
     pub fn to_value(&self) -> Value {
         let i = &self.intrinsics;
         let mut m = Map::new();

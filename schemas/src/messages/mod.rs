@@ -1,4 +1,4 @@
-//! The messages of the LPS wire, one type per key of DESIGN.md.
+//! The messages of the LPS wire, one type per key of docs/DESIGN.md.
 //!
 //! Hot-path messages are postcard ([`crate::codec::WireMessage`]): [`Observation`],
 //! [`Prediction`], [`Odometry`], [`Setpoint`], [`SimTruth`], [`SimClock`]. On the wire each is
@@ -9,7 +9,7 @@
 //! JSON_VERSION` (optional on input) and unknown keys are ignored.
 //!
 //! Units are in the field names (`_m`, `_rad`, `_ns`, `_px`, `_mps`, `_hz`) or, for the small
-//! value types ([`crate::geometry::Pose2`], [`PixelCov`], [`PoseCov`]), on the type. Frames are DESIGN.md's:
+//! value types ([`crate::geometry::Pose2`], [`PixelCov`], [`PoseCov`]), on the type. Frames are docs/DESIGN.md's:
 //! world right-handed, metres, Z up, yaw from +X counter-clockwise; pixels (u, v) as in OpenCV,
 //! origin at the centre of the top-left pixel. Times are `u64` nanoseconds of the physical
 //! event (capture, encoder read), on the host clock or the sim clock.

@@ -2,7 +2,7 @@
 //! reads its map and missions, edges their cameras, lighting and sensor settings, robot agents
 //! their robots. `deploy/scenarios/README.md` documents every field.
 //!
-//! Frames and units: world frame of DESIGN.md (metres, Z up, yaw from +X counter-clockwise).
+//! Frames and units: world frame of docs/DESIGN.md (metres, Z up, yaw from +X counter-clockwise).
 //! Angles in files are degrees (`*_deg`), converted to radians here; times in seconds.
 //!
 //! Errors name the file, the line and the field (`robots[1].wheel_base_m`): syntax and type
