@@ -11,7 +11,7 @@ use edge::calib::{
     IntrinsicsOptions, calibrate_intrinsics, chain_camera, detect_target, place_camera,
 };
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use edge::sim::{RenderSettings, SimCamera, beacon_discs, target_discs};
+use edge::sim::{RenderSettings, SimCamera, beacon_discs, render_settings, target_discs};
 use fleet::localize::{BeaconView, Centroid, Method, locate};
 use nalgebra::{IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Translation3, Vector3};
 use schemas::camera::Camera;
@@ -70,16 +70,11 @@ fn middle(p: &Pattern) -> Vector3<f64> {
     )
 }
 
+/// The scenario's sensor without its bright spots.
 fn settings(s: &Scenario) -> RenderSettings {
     RenderSettings {
-        ambient: s.lighting.ambient,
-        read_noise_sigma: s.sensor.read_noise_sigma,
-        shot_noise_gain: s.sensor.shot_noise_gain,
-        blur_sigma_px: s.sensor.blur_sigma_px,
-        exposure_s: s.sim.exposure_s,
-        supersample: s.sensor.supersample,
-        saturation: s.sensor.saturation,
         spots: vec![],
+        ..render_settings(s)
     }
 }
 

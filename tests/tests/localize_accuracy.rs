@@ -10,7 +10,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use edge::sim::{RenderSettings, SimCamera, Spot, beacon_discs};
+use edge::sim::{SimCamera, beacon_discs, render_settings};
 use fleet::localize::{BeaconView, Centroid, Method, RobotPose, locate, wrap_angle};
 use std::path::Path;
 
@@ -43,30 +43,6 @@ const MARGIN_PX: f64 = 10.0;
 
 /// Candidate positions for the poses are on a grid of this step, metres.
 const GRID_STEP_M: f64 = 0.1;
-
-/// The scenario's sensor and lighting as render settings.
-fn render_settings(s: &Scenario) -> RenderSettings {
-    RenderSettings {
-        ambient: s.lighting.ambient,
-        read_noise_sigma: s.sensor.read_noise_sigma,
-        shot_noise_gain: s.sensor.shot_noise_gain,
-        blur_sigma_px: s.sensor.blur_sigma_px,
-        exposure_s: s.sim.exposure_s,
-        supersample: s.sensor.supersample,
-        saturation: s.sensor.saturation,
-        spots: s
-            .lighting
-            .spots
-            .iter()
-            .map(|l| Spot {
-                centre_world: l.centre,
-                normal_world: l.normal,
-                radius_m: l.radius_m,
-                level: l.level,
-            })
-            .collect(),
-    }
-}
 
 /// Whether camera `k` has all four discs at `pose` in view (range, walls, field of view,
 /// margin).
