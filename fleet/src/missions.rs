@@ -18,7 +18,7 @@ use crate::plan::{
     Region, RegionKind, SpeedLimits, TrafficRobot,
 };
 
-/// Default control rate, Hz (the issue's; the paper's period was 0.6 s).
+/// Default control rate, Hz (the scenarios' default `sim.control_rate_hz`; the paper's period was 0.6 s).
 pub const DEFAULT_CONTROL_RATE_HZ: f64 = 20.0;
 /// Setpoints are valid for this many control periods (a lost one is covered by the next).
 pub const SETPOINT_VALID_PERIODS: u64 = 3;

@@ -1,5 +1,5 @@
 //! Closed-loop tracking (`fleet::plan::track`) on a kinematic differential drive simulated here:
-//! the path follower's wheel speeds are held for each 50 ms control period (20 Hz, the issue's
+//! the path follower's wheel speeds are held for each 50 ms control period (20 Hz, the live system's
 //! default) and integrated exactly; the pose fed back is the true pose.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]

@@ -35,7 +35,7 @@ pub const DEFAULT_K_Y_PER_M2: f64 = 64.0;
 /// See [`DEFAULT_K_X_PER_S`].
 pub const DEFAULT_K_THETA_PER_M: f64 = 16.0;
 
-/// Default goal tolerance along the heading, metres (the target: waypoints within a
+/// Default goal tolerance along the heading, metres (the guidance target: waypoints within a
 /// few mm).
 pub const DEFAULT_GOAL_TOLERANCE_M: f64 = 0.002;
 
