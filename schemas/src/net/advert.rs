@@ -32,7 +32,8 @@ mod tests {
 
     #[test]
     fn learns_an_advert_only_on_its_own_robots_key() {
-        let advert = BeaconAdvert::from_design(&crate::beacon::t_design("r1", 0.10, 0.06, 0.30), Some(0.35));
+        let advert =
+            BeaconAdvert::from_design(&crate::beacon::t_design("r1", 0.10, 0.06, 0.30), Some(0.35));
         let design = learn_advert(&keys::beacon("r1"), &advert).unwrap();
         assert_eq!(design.robot, "r1");
         assert!(matches!(
