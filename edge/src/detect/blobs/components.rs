@@ -1,0 +1,230 @@
+//! From pixels to components: the threshold level, the runs of samples above it (with a dark
+//! pre-scan), and their 8-connected components (union-find on row runs).
+
+use schemas::messages::PixelWindow;
+
+use super::{Background, Threshold};
+use crate::detect::frame::{FrameView, Sample};
+
+/// A horizontal run of pixels of one row: columns `u0..u1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Run {
+    pub v: u32,
+    pub u0: u32,
+    pub u1: u32,
+}
+
+/// The threshold grey level: pixels strictly above it are blob pixels.
+pub fn threshold_level<T: Sample>(threshold: &Threshold, background: &Background) -> u32 {
+    match *threshold {
+        Threshold::Fixed(t) => t,
+        Threshold::Auto {
+            k_sigma,
+            min_contrast_fraction,
+        } => {
+            let above =
+                (k_sigma * background.noise_sigma).max(min_contrast_fraction * T::MAX as f64);
+            (background.level + above).floor().clamp(0.0, T::MAX as f64) as u32
+        }
+    }
+}
+
+/// Chunk of samples checked at once by the dark pre-scan: most chunks of a frame are dark, and
+/// one max over 32 samples is far cheaper than 32 branches.
+const PRESCAN_CHUNK: usize = 32;
+
+/// Runs of samples above `level` in `window`, row by row, columns increasing.
+pub(crate) fn threshold_runs<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    level: u32,
+) -> Vec<Run> {
+    let mut runs = Vec::new();
+    let (u_min, u_max) = (window.u_min_px as usize, window.u_max_px as usize);
+    for v in window.v_min_px..window.v_max_px {
+        let row = &frame.row(v)[u_min..u_max];
+        let mut base = 0;
+        let mut open: Option<usize> = None;
+        for chunk in row.chunks(PRESCAN_CHUNK) {
+            let max = chunk.iter().fold(0u32, |m, s| m.max(s.value()));
+            if max <= level && open.is_none() {
+                base += chunk.len();
+                continue;
+            }
+            for (i, s) in chunk.iter().enumerate() {
+                let on = s.value() > level;
+                match (on, open) {
+                    (true, None) => open = Some(base + i),
+                    (false, Some(start)) => {
+                        runs.push(Run {
+                            v,
+                            u0: (u_min + start) as u32,
+                            u1: (u_min + base + i) as u32,
+                        });
+                        open = None;
+                    }
+                    _ => {}
+                }
+            }
+            base += chunk.len();
+        }
+        if let Some(start) = open {
+            runs.push(Run {
+                v,
+                u0: (u_min + start) as u32,
+                u1: u_max as u32,
+            });
+        }
+    }
+    runs
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[i as usize];
+        parent[i as usize] = parent[p as usize];
+        i = p;
+    }
+    i
+}
+
+/// Group runs (sorted by row, then column) into 8-connected components.
+pub(crate) fn components(runs: &[Run]) -> Vec<Vec<Run>> {
+    let n = runs.len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let (mut prev_start, mut prev_end) = (0usize, 0usize);
+    let mut i = 0;
+    while i < n {
+        let v = runs[i].v;
+        let cur_start = i;
+        while i < n && runs[i].v == v {
+            i += 1;
+        }
+        let cur_end = i;
+        if prev_end > prev_start && runs[prev_start].v + 1 == v {
+            let mut k0 = prev_start;
+            for j in cur_start..cur_end {
+                let cur = runs[j];
+                while k0 < prev_end && runs[k0].u1 < cur.u0 {
+                    k0 += 1;
+                }
+                let mut k = k0;
+                while k < prev_end && runs[k].u0 <= cur.u1 {
+                    let (a, b) = (find(&mut parent, k as u32), find(&mut parent, j as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
+                    }
+                    k += 1;
+                }
+            }
+        }
+        prev_start = cur_start;
+        prev_end = cur_end;
+    }
+    let mut index_of_root = vec![u32::MAX; n];
+    let mut out: Vec<Vec<Run>> = Vec::new();
+    for (j, run) in runs.iter().enumerate() {
+        let r = find(&mut parent, j as u32) as usize;
+        if index_of_root[r] == u32::MAX {
+            index_of_root[r] = out.len() as u32;
+            out.push(Vec::new());
+        }
+        out[index_of_root[r] as usize].push(*run);
+    }
+    out
+}
+
+pub(super) fn area_of(runs: &[Run]) -> u32 {
+    runs.iter().map(|r| r.u1 - r.u0).sum()
+}
+
+/// The bounding box (half-open) of a component's runs and its area, px; `None` for no runs.
+pub(super) fn extent(runs: &[Run]) -> Option<(PixelWindow, u32)> {
+    let first = runs.first()?;
+    let mut b = PixelWindow {
+        u_min_px: first.u0,
+        v_min_px: first.v,
+        u_max_px: first.u1,
+        v_max_px: first.v + 1,
+    };
+    for r in runs {
+        b.u_min_px = b.u_min_px.min(r.u0);
+        b.u_max_px = b.u_max_px.max(r.u1);
+        b.v_min_px = b.v_min_px.min(r.v);
+        b.v_max_px = b.v_max_px.max(r.v + 1);
+    }
+    Some((b, area_of(runs)))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use crate::detect::blobs::tests::frame_with;
+
+    #[test]
+    fn runs_join_diagonally_into_one_component() {
+        // An X of five pixels: 8-connected, one blob; and a separate pixel far away.
+        let px = [
+            (5, 5, 200),
+            (6, 6, 200),
+            (7, 7, 200),
+            (7, 5, 200),
+            (5, 7, 200),
+            (20, 3, 200),
+        ];
+        let d = frame_with(40, 12, &px);
+        let f = FrameView::new(40, 12, &d).unwrap();
+        let runs = threshold_runs(&f, &f.full_window(), 100);
+        let comps = components(&runs);
+        assert_eq!(comps.len(), 2);
+        let sizes: Vec<u32> = comps
+            .iter()
+            .map(|c| c.iter().map(|r| r.u1 - r.u0).sum())
+            .collect();
+        assert!(sizes.contains(&5) && sizes.contains(&1), "{sizes:?}");
+    }
+
+    #[test]
+    fn u_shape_merges_two_branches() {
+        let mut px = vec![];
+        for v in 2..8 {
+            px.push((3, v, 200));
+            px.push((8, v, 200));
+        }
+        for u in 3..=8 {
+            px.push((u, 8, 200));
+        }
+        let d = frame_with(12, 10, &px);
+        let f = FrameView::new(12, 10, &d).unwrap();
+        let comps = components(&threshold_runs(&f, &f.full_window(), 100));
+        assert_eq!(comps.len(), 1);
+    }
+
+    #[test]
+    fn prescan_finds_runs_across_chunk_boundaries_and_row_ends() {
+        let w = 100;
+        let px: Vec<_> = (28..40)
+            .map(|u| (u, 1, 255))
+            .chain([(99, 2, 255)])
+            .collect();
+        let d = frame_with(w, 4, &px);
+        let f = FrameView::new(w, 4, &d).unwrap();
+        let runs = threshold_runs(&f, &f.full_window(), 100);
+        assert_eq!(
+            runs,
+            vec![
+                Run {
+                    v: 1,
+                    u0: 28,
+                    u1: 40
+                },
+                Run {
+                    v: 2,
+                    u0: 99,
+                    u1: 100
+                }
+            ]
+        );
+    }
+}
