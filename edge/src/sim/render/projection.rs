@@ -15,11 +15,13 @@ pub(super) const NEAR_PLANE_M: f64 = 0.01;
 
 impl SimCamera {
     /// Whether a camera-frame point is within the rendered field of view.
+    #[inline]
     pub(super) fn in_view(&self, p: &Point3<f64>) -> bool {
         p.z > NEAR_PLANE_M && (p.x * p.x + p.y * p.y) / (p.z * p.z) <= self.max_r2
     }
 
     /// Project a camera-frame point (in front of the camera) to pixels.
+    #[inline]
     pub(super) fn pixel(&self, p: &Point3<f64>) -> Point2<f64> {
         self.camera
             .intrinsics
@@ -158,6 +160,7 @@ impl NormalizedGrid {
     }
 
     /// The normalized point at offset (fx, fy) pixels from the lattice's first point.
+    #[inline]
     pub(super) fn at_corner(&self, fx: f64, fy: f64) -> Option<Vector2<f64>> {
         let (gx, gy) = (fx / self.step, fy / self.step);
         let (i, j) = (gx.floor().max(0.0) as usize, gy.floor().max(0.0) as usize);
@@ -179,6 +182,7 @@ impl NormalizedGrid {
     }
 
     /// The normalized point at the centre of pixel (x0 + dx, y0 + dy).
+    #[inline]
     pub(super) fn at(&self, dx: f64, dy: f64) -> Option<Vector2<f64>> {
         self.at_corner(dx + 0.5, dy + 0.5)
     }
