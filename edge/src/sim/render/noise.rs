@@ -101,13 +101,11 @@ impl NoiseModel {
 
     /// The noise σ of a pixel whose expected signal is `s` grey levels.
     #[inline]
-    #[inline]
     pub(super) fn sigma(&self, s: f32) -> f32 {
         (self.read2 + self.gain * s.max(0.0)).sqrt()
     }
 
     /// The 8-bit value of a pixel of signal `s`, noise σ `sigma`, drawn z (already signed).
-    #[inline]
     #[inline]
     pub(super) fn pixel(&self, s: f32, sigma: f32, z: f32) -> u8 {
         round_to_u8((s + sigma * z).clamp(0.0, self.clip))
