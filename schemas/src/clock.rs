@@ -1,5 +1,5 @@
 //! Clocks every role reads its time from (u64 nanoseconds), injected rather than read behind
-//! the caller's back (CONVENTIONS.md).
+//! the caller's back (docs/DESIGN.md, "Clocks").
 //!
 //! - [`HostClock`]: the host's clock, nanoseconds since the Unix epoch (real deployments).
 //! - [`SimTime`]: the simulation's clock as announced on `lps/sim/clock` (ROS's `use_sim_time`
