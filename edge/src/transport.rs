@@ -139,7 +139,7 @@ async fn serve(
         net::subscribe_json(
             session,
             keys::all_beacons(),
-            BEACONS_STREAM,
+            net::BEACONS_STREAM,
             &intake,
             move |key, a: BeaconAdvert| learn(&counters, &shared, key, &a),
         )
@@ -226,8 +226,6 @@ async fn serve(
 }
 
 /// The counters' stream of beacon adverts, by subscription and by query alike.
-const BEACONS_STREAM: &str = "beacons";
-
 /// Learn a robot's design from an advert by the rule every role follows
 /// ([`net::learn_advert`]); a refused advert is counted.
 fn learn(intake: &Intake, shared: &Mutex<Shared>, key: &str, advert: &BeaconAdvert) {
@@ -237,7 +235,7 @@ fn learn(intake: &Intake, shared: &Mutex<Shared>, key: &str, advert: &BeaconAdve
                 sh.designs.push(design);
             }
         }
-        Err(why) => intake.refuse(BEACONS_STREAM, key, &why.to_string()),
+        Err(why) => intake.refuse(net::BEACONS_STREAM, key, &why.to_string()),
     }
 }
 
@@ -255,7 +253,8 @@ fn spawn_advert_queries(
             keys::all_beacons(),
             QUERY_TIMEOUT,
             |key, bytes| {
-                if let Some(a) = intake.decode_json::<BeaconAdvert>(BEACONS_STREAM, key, bytes) {
+                if let Some(a) = intake.decode_json::<BeaconAdvert>(net::BEACONS_STREAM, key, bytes)
+                {
                     learn(&intake, &shared, key, &a);
                 }
             },

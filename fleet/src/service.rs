@@ -21,15 +21,13 @@ use schemas::messages::{
     BeaconAdvert, FleetState, MessageCounters, Mission, MissionProgress, MissionStatus,
     Observation, Odometry, Prediction, RobotState, Setpoint,
 };
+use schemas::net;
 
 use crate::estimator::{Estimator, EstimatorConfig, EstimatorError, GroupOutcome, Now};
 use crate::missions::{MissionControl, MissionOptions};
 
 /// Wheel base assumed for a robot whose advert does not give one (the paper's robot, §6).
 pub const DEFAULT_WHEEL_BASE_M: f64 = 0.35;
-
-/// The counters' stream of beacon adverts (the transport counts the same stream's payloads).
-pub const BEACONS_STREAM: &str = "beacons";
 
 /// An adapter's handle on a query it holds while the service answers it.
 pub type QueryId = u64;
@@ -244,16 +242,16 @@ impl FleetService {
     }
 
     fn on_advert(&mut self, key: &str, advert: &BeaconAdvert) {
-        let design = match schemas::net::learn_advert(key, advert) {
+        let design = match net::learn_advert(key, advert) {
             Ok(d) => d,
             Err(why) => {
-                self.refuse(BEACONS_STREAM, &why.to_string());
+                self.refuse(net::BEACONS_STREAM, &why.to_string());
                 return;
             }
         };
         let wheel_base_m = advert.wheel_base_m.unwrap_or(DEFAULT_WHEEL_BASE_M);
         if let Err(e) = self.estimator.add_robot(design, wheel_base_m) {
-            self.refuse(BEACONS_STREAM, &e.to_string());
+            self.refuse(net::BEACONS_STREAM, &e.to_string());
         }
     }
 
@@ -430,7 +428,7 @@ mod tests {
         );
         assert_eq!(s.robot_ids(), ["r1"]);
         let state = fleet_state(&mut s);
-        assert_eq!(state.counters[BEACONS_STREAM].dropped, 1);
+        assert_eq!(state.counters[net::BEACONS_STREAM].dropped, 1);
         s.handle(
             Input::Advert {
                 key: keys::beacon("r2"),

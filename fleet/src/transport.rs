@@ -220,14 +220,14 @@ async fn declare(
         net::subscribe_json(
             session,
             keys::all_beacons(),
-            crate::service::BEACONS_STREAM,
+            net::BEACONS_STREAM,
             intake,
             move |key, advert: BeaconAdvert| {
                 let input = Input::Advert {
                     key: key.to_string(),
                     advert,
                 };
-                queue(&tx, &counters, crate::service::BEACONS_STREAM, key, input);
+                queue(&tx, &counters, net::BEACONS_STREAM, key, input);
             },
         )
         .await?
@@ -468,7 +468,7 @@ fn spawn_advert_queries(
 ) {
     let (session, tx, intake) = (session.clone(), tx.clone(), intake.clone());
     tokio::spawn(async move {
-        let stream = crate::service::BEACONS_STREAM;
+        let stream = net::BEACONS_STREAM;
         let got = net::get_each(&session, &selector, QUERY_TIMEOUT, |key, bytes| {
             if let Some(advert) = intake.decode_json::<BeaconAdvert>(stream, key, bytes) {
                 let input = Input::Advert {

@@ -4,6 +4,9 @@ use crate::beacon::BeaconDesign;
 use crate::keys;
 use crate::messages::{AdvertError, BeaconAdvert};
 
+/// The intake stream beacon adverts are counted under, by subscription and query alike.
+pub const BEACONS_STREAM: &str = "beacons";
+
 /// Why a beacon advert was not learned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AdvertRefused {

@@ -18,7 +18,7 @@ mod intake;
 mod options;
 mod wire;
 
-pub use advert::{AdvertRefused, learn_advert};
+pub use advert::{AdvertRefused, BEACONS_STREAM, learn_advert};
 pub use intake::{Intake, LOG_INTERVAL};
 pub use options::{DEFAULT_LISTEN, LOOPBACK_ANY_PORT, NetError, NetMode, NetOptions, run_role};
 pub use wire::{
