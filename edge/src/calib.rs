@@ -18,6 +18,8 @@
 
 pub mod bundle;
 pub mod extrinsics;
+#[cfg(test)]
+pub(crate) mod fixtures;
 pub mod geometry;
 pub mod grid;
 pub mod intrinsics;

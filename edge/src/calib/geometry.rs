@@ -387,22 +387,6 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
 
-    fn strong() -> Intrinsics {
-        Intrinsics {
-            fx: 740.0,
-            fy: 745.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.35,
-                k2: 0.12,
-                p1: 0.001,
-                p2: -0.0015,
-                k3: -0.02,
-            },
-        }
-    }
-
     #[test]
     fn homography_recovers_a_known_projective_map() {
         let h = Matrix3::new(700.0, 30.0, 300.0, -20.0, 650.0, 200.0, 0.1, -0.2, 1.0);
@@ -429,12 +413,14 @@ mod tests {
 
     #[test]
     fn intrinsic_jacobian_matches_finite_differences() {
-        let k = strong();
+        let k = crate::calib::fixtures::lab_intrinsics();
         let a = intrinsics_to_array(&k);
         for p in [Point3::new(0.3, -0.2, 1.5), Point3::new(-0.4, 0.35, 1.0)] {
             let (_, ji, jp) = project_with_jacobians(&k, &p).unwrap();
             for c in 0..N_INTRINSICS {
-                let h = 1e-6 * a[c].abs().max(1e-3);
+                // A pixel is linear in each intrinsic, so the step only sets the rounding
+                // error: not below 1e-6 even where the parameter is zero.
+                let h = 1e-6 * a[c].abs().max(1.0);
                 let (mut ap, mut am) = (a, a);
                 ap[c] += h;
                 am[c] -= h;

@@ -300,7 +300,6 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
     use nalgebra::{Point3, Rotation3, Vector3};
-    use schemas::camera::{Camera, Distortion, Intrinsics};
 
     fn pattern() -> Pattern {
         Pattern {
@@ -311,29 +310,8 @@ mod tests {
         }
     }
 
-    fn camera() -> Camera {
-        Camera::new(
-            "lab",
-            768,
-            576,
-            Intrinsics {
-                fx: 740.0,
-                fy: 745.0,
-                cx: 383.5,
-                cy: 287.5,
-                distortion: Distortion {
-                    k1: -0.35,
-                    k2: 0.12,
-                    p1: 0.001,
-                    p2: -0.0015,
-                    k3: 0.0,
-                },
-            },
-        )
-    }
-
     fn view(pattern: &Pattern, rotation: Vector3<f64>, centre: Vector3<f64>) -> Vec<Point2<f64>> {
-        let cam = camera();
+        let cam = crate::calib::fixtures::lab_camera();
         let r = Rotation3::new(rotation);
         let middle = Vector3::new(0.165 / 2.0, 0.06, 0.0);
         pattern

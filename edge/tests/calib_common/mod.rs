@@ -6,31 +6,18 @@ use edge::calib::detect_target;
 use edge::detect::GrayFrame;
 use edge::sim::{RenderSettings, SimCamera, target_discs};
 use nalgebra::{IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Translation3, Vector3};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::camera::{Camera, look_at};
 use schemas::target::Pattern;
 
 /// Grey level of a fully covered pixel of a target dot (bright, below saturation).
 pub const DOT_RADIANCE: f64 = 200.0;
 
+#[path = "../../src/calib/fixtures.rs"]
+mod lab;
+
+/// The lab camera the calibration scenes are rendered with.
 pub fn truth() -> Camera {
-    Camera::new(
-        "lab",
-        768,
-        576,
-        Intrinsics {
-            fx: 740.0,
-            fy: 745.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion: Distortion {
-                k1: -0.35,
-                k2: 0.12,
-                p1: 0.001,
-                p2: -0.0015,
-                k3: 0.0,
-            },
-        },
-    )
+    lab::lab_camera()
 }
 
 pub fn lab_pattern() -> Pattern {
