@@ -9,45 +9,16 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fleet::localize::{BeaconView, Centroid, Method, locate};
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Point2, Point3};
 use schemas::beacon::t_design;
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use synthetic::paper_cameras;
 
-/// Cameras C1–C3 of the paper's §6, 768×576, 988/1024 px, barrel distortion.
-fn cameras() -> Vec<Camera> {
-    let intrinsics = Intrinsics {
-        fx: 988.0,
-        fy: 1024.0,
-        cx: 383.5,
-        cy: 287.5,
-        distortion: Distortion {
-            k1: -0.25,
-            k2: 0.12,
-            p1: 0.0008,
-            p2: -0.0005,
-            k3: 0.0,
-        },
-    };
-    [
-        ("c1", [-1.8, 1.8, 2.6]),
-        ("c2", [1.1, -4.4, 2.6]),
-        ("c3", [4.8, -1.3, 2.5]),
-    ]
-    .iter()
-    .map(|(name, c)| {
-        let pose = look_at(
-            &Point3::new(c[0], c[1], c[2]),
-            &Point3::new(1.2, -1.0, 0.3),
-            &Vector3::z(),
-        )
-        .unwrap();
-        Camera::new(*name, 768, 576, intrinsics).with_pose(pose)
-    })
-    .collect()
-}
+#[path = "../tests/common/synthetic.rs"]
+#[allow(dead_code)]
+mod synthetic;
 
 fn bench(c: &mut Criterion) {
-    let cams = cameras();
+    let cams = paper_cameras();
     let design = t_design("r1", 0.12, 0.07, 0.30);
     let (x, y, yaw) = (1.2_f64, -0.7_f64, 0.6_f64);
     let (s, co) = yaw.sin_cos();

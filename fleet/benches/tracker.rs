@@ -17,6 +17,7 @@ use schemas::messages::{Observation, Odometry};
 use synthetic::{camera, observation};
 
 #[path = "../tests/common/synthetic.rs"]
+#[allow(dead_code)]
 mod synthetic;
 
 const PERIOD_NS: u64 = 33_333_333;

@@ -403,50 +403,14 @@ fn ray_direction_jacobian(
 }
 
 #[cfg(test)]
-pub(crate) mod testkit {
-    //! The paper's room for unit tests: cameras C1–C3 at the positions of §6, aimed at the
-    //! middle of the room, 768×576 with an 8.5 mm lens on a 2/3" CCD (≈ 740 px focal length).
-    #![allow(clippy::unwrap_used, clippy::expect_used)]
-    use nalgebra::{Point3, Vector3};
-    use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
-
-    pub fn paper_camera(name: &str, centre: [f64; 3], distortion: Distortion) -> Camera {
-        let intr = Intrinsics {
-            fx: 740.0,
-            fy: 740.0,
-            cx: 383.5,
-            cy: 287.5,
-            distortion,
-        };
-        let pose = look_at(
-            &Point3::new(centre[0], centre[1], centre[2]),
-            &Point3::new(1.4, -0.8, 0.0),
-            &Vector3::z(),
-        )
-        .unwrap();
-        Camera::new(name, 768, 576, intr).with_pose(pose)
-    }
-
-    pub fn paper_cameras() -> Vec<Camera> {
-        let d = Distortion {
-            k1: -0.25,
-            k2: 0.08,
-            p1: 0.0008,
-            p2: -0.0005,
-            k3: 0.0,
-        };
-        vec![
-            paper_camera("c1", [-1.8, 1.8, 2.6], d),
-            paper_camera("c2", [1.1, -4.4, 2.6], d),
-            paper_camera("c3", [4.8, -1.3, 2.5], d),
-        ]
-    }
-}
+#[path = "../tests/common/synthetic.rs"]
+#[allow(dead_code)]
+pub(crate) mod synthetic;
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
-    use super::testkit::paper_cameras;
+    use super::synthetic::paper_cameras;
     use super::*;
     use schemas::beacon::t_design;
     use schemas::camera::Camera;

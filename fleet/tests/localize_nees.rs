@@ -4,65 +4,20 @@
 //! Gaussian noise of the stated σ, so this tests the fusion alone (no image, no detector).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::synthetic::{design_world, paper_cameras};
 use fleet::localize::{BeaconView, Centroid, Method, locate};
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Point2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use schemas::beacon::{BeaconDesign, t_design};
-use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
+use schemas::beacon::t_design;
 use schemas::geometry::wrap_angle;
-
-/// Cameras C1–C3 of the paper's §6 (positions), 768×576, ≈ 740 px focal length, aimed at the
-/// middle of the room.
-fn cameras() -> Vec<Camera> {
-    let d = Distortion {
-        k1: -0.25,
-        k2: 0.08,
-        p1: 0.0008,
-        p2: -0.0005,
-        k3: 0.0,
-    };
-    [
-        ("c1", [-1.8, 1.8, 2.6]),
-        ("c2", [1.1, -4.4, 2.6]),
-        ("c3", [4.8, -1.3, 2.5]),
-    ]
-    .iter()
-    .map(|(name, c)| {
-        let pose = look_at(
-            &Point3::new(c[0], c[1], c[2]),
-            &Point3::new(1.4, -0.8, 0.0),
-            &Vector3::z(),
-        )
-        .unwrap();
-        Camera::new(
-            *name,
-            768,
-            576,
-            Intrinsics {
-                fx: 740.0,
-                fy: 740.0,
-                cx: 383.5,
-                cy: 287.5,
-                distortion: d,
-            },
-        )
-        .with_pose(pose)
-    })
-    .collect()
-}
-
-fn world(design: &BeaconDesign, x: f64, y: f64, yaw: f64) -> [Point3<f64>; 4] {
-    let (s, c) = yaw.sin_cos();
-    design
-        .elements
-        .map(|e| Point3::new(x + c * e.x - s * e.y, y + s * e.x + c * e.y, e.z))
-}
 
 /// Mean NEES of (x, y, yaw) over `poses` × `frames`, with anisotropic per-disc noise.
 fn mean_nees(method: Method, n_cameras: usize, seed: u64) -> f64 {
-    let cams = cameras();
+    let cams = paper_cameras();
     let design = t_design("r1", 0.10, 0.06, 0.30);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let unit = Normal::new(0.0, 1.0).unwrap();
@@ -75,7 +30,7 @@ fn mean_nees(method: Method, n_cameras: usize, seed: u64) -> f64 {
             rng.random_range(-1.6..0.0),
             rng.random_range(-3.1..3.1),
         );
-        let truth = world(&design, x, y, yaw);
+        let truth = design_world(&design, x, y, yaw);
         // Per camera and disc: σ between 0.03 and 0.1 px, a little anisotropic (what a detector
         // reports for discs of different sizes).
         let sigmas: Vec<[(f64, f64); 4]> = (0..n_cameras)
@@ -148,7 +103,7 @@ fn plane_method_covariance_is_consistent_with_one_camera() {
 fn fitting_all_four_discs_gives_a_better_yaw_than_c_to_a_alone() {
     use fleet::localize::{PointView, fit_t_3d, triangulate};
     use schemas::beacon::Element;
-    let cams = cameras();
+    let cams = paper_cameras();
     let design = t_design("r1", 0.10, 0.06, 0.30);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let sigma = 0.05;
@@ -160,7 +115,7 @@ fn fitting_all_four_discs_gives_a_better_yaw_than_c_to_a_alone() {
             rng.random_range(-1.6..0.0),
             rng.random_range(-3.1..3.1),
         );
-        let truth = world(&design, x, y, yaw);
+        let truth = design_world(&design, x, y, yaw);
         for _ in 0..100 {
             let mut points = Vec::new();
             for p in &truth {

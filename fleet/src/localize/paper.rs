@@ -162,7 +162,7 @@ fn pinv(m: &Matrix3<f64>) -> Result<Matrix3<f64>, LocalizeError> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::super::Centroid;
-    use super::super::testkit::paper_cameras;
+    use super::super::synthetic::paper_cameras;
     use super::*;
     use nalgebra::Point2;
 

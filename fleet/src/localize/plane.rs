@@ -111,7 +111,7 @@ pub fn fuse_plane(points: &[PlanePoint]) -> Result<PlanePoint, LocalizeError> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::super::Centroid;
-    use super::super::testkit::paper_cameras;
+    use super::super::synthetic::paper_cameras;
     use super::*;
     use nalgebra::Point2;
 

@@ -189,7 +189,7 @@ fn cost_at(
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
-    use super::super::testkit::{paper_camera, paper_cameras};
+    use super::super::synthetic::{paper_camera, paper_cameras};
     use super::super::{Centroid, triangulate_paper};
     use super::*;
     use nalgebra::{Matrix2, Point2};

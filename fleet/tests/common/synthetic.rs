@@ -1,5 +1,7 @@
 //! Synthetic observations for the fleet's tests and benchmarks: a design at a pose, projected
-//! through cameras, with Gaussian pixel noise of `sigma_px` (0 for exact centroids).
+//! through cameras, with Gaussian pixel noise of `sigma_px` (0 for exact centroids); and the
+//! paper's room (cameras C1–C3 of §6). One home for the fleet's unit tests (`localize` includes
+//! this file by path), integration tests and benchmarks.
 
 use nalgebra::{Point3, Vector3};
 use rand::Rng;
@@ -27,6 +29,48 @@ pub fn camera(name: &str, centre: [f64; 3], target: [f64; 3]) -> Camera {
         Some(p) => cam.with_pose(p),
         None => cam,
     }
+}
+
+/// A camera of the paper's room at `centre`, aimed at the middle of the room: 768×576 with an
+/// 8.5 mm lens on a 2/3" CCD (≈ 740 px focal length).
+pub fn paper_camera(name: &str, centre: [f64; 3], distortion: Distortion) -> Camera {
+    let intrinsics = Intrinsics {
+        fx: 740.0,
+        fy: 740.0,
+        cx: 383.5,
+        cy: 287.5,
+        distortion,
+    };
+    let cam = Camera::new(name, 768, 576, intrinsics);
+    match look_at(
+        &Point3::from(centre),
+        &Point3::new(1.4, -0.8, 0.0),
+        &Vector3::z(),
+    ) {
+        Some(pose) => cam.with_pose(pose),
+        None => cam,
+    }
+}
+
+/// Cameras C1–C3 of the paper's §6 at their positions, with barrel distortion.
+pub fn paper_cameras() -> Vec<Camera> {
+    let d = Distortion {
+        k1: -0.25,
+        k2: 0.08,
+        p1: 0.0008,
+        p2: -0.0005,
+        k3: 0.0,
+    };
+    vec![
+        paper_camera("c1", [-1.8, 1.8, 2.6], d),
+        paper_camera("c2", [1.1, -4.4, 2.6], d),
+        paper_camera("c3", [4.8, -1.3, 2.5], d),
+    ]
+}
+
+/// The world positions of a design's four elements for a robot at (x, y, yaw), in A–D order.
+pub fn design_world(design: &BeaconDesign, x: f64, y: f64, yaw: f64) -> [Point3<f64>; 4] {
+    Element::ALL.map(|e| element_world(design, e, x, y, yaw))
 }
 
 /// The world position of a design's element for a robot at (x, y, yaw).
