@@ -11,14 +11,22 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use fleet::localize::{BeaconView, Centroid, Method, locate};
 use nalgebra::{Point2, Point3};
 use schemas::beacon::t_design;
-use synthetic::paper_cameras;
+use synthetic::camera;
 
 #[path = "../tests/common/synthetic.rs"]
 #[allow(dead_code)]
 mod synthetic;
 
 fn bench(c: &mut Criterion) {
-    let cams = paper_cameras();
+    // Cameras C1–C3 of the paper's §6 at f = 988 px, aimed at the robot's side of the room.
+    let cams: Vec<_> = [
+        ("c1", [-1.8, 1.8, 2.6]),
+        ("c2", [1.1, -4.4, 2.6]),
+        ("c3", [4.8, -1.3, 2.5]),
+    ]
+    .iter()
+    .map(|(name, centre)| camera(name, *centre, [1.2, -1.0, 0.3]))
+    .collect();
     let design = t_design("r1", 0.12, 0.07, 0.30);
     let (x, y, yaw) = (1.2_f64, -0.7_f64, 0.6_f64);
     let (s, co) = yaw.sin_cos();
