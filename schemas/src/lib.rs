@@ -7,7 +7,7 @@
 //!    undistortion) and the camera file (JSON, ROS `camera_info` keys; ROS YAML read too);
 //!    [`beacon`]: the T beacon (paper §2.1) and the beacon registry file.
 //! 3. [`messages`], [`codec`]: the wire (postcard messages with a wire version, one
-//!    `encode`/`decode` pair).
+//!    `encode`/`decode` pair); [`ros2`]: ROS 2's wire (CDR messages, rmw_zenoh's keys).
 //! 4. [`simclock`], [`clock`]: sim time with a time scale; [`target`]: the calibration target
 //!    pattern file and the pose file; [`scenario`]: scenario files (the simulated world: map,
 //!    cameras, robots, lighting, missions, sim settings); `net` (feature `zenoh`): the role
@@ -26,6 +26,7 @@ pub mod keys;
 pub mod messages;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod ros2;
 pub mod scenario;
 pub mod simclock;
 pub mod target;

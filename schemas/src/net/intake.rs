@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use crate::codec::{DecodeError, JsonMessage, WireMessage};
+use crate::codec::{JsonMessage, WireMessage};
 use crate::messages::MessageCounters;
 
 /// At most one warning per stream this often about malformed payloads (the counters keep the
@@ -40,6 +40,17 @@ impl Intake {
         self.take(stream, key, crate::codec::decode_json::<T>(bytes))
     }
 
+    /// Count a payload decoded by another codec (ROS 2's CDR): `Some` (received) when it
+    /// decoded, `None` (received, malformed, logged) with the reason when it did not.
+    pub fn take_decoded<T, E: std::fmt::Display>(
+        &self,
+        stream: &str,
+        key: &str,
+        r: Result<T, E>,
+    ) -> Option<T> {
+        self.take(stream, key, r)
+    }
+
     /// Count a message that decoded (and was counted as received then) but is refused for
     /// another reason (an id that does not match its key, a stale setpoint, a full queue, ...).
     pub fn refuse(&self, stream: &str, key: &str, reason: &str) {
@@ -59,7 +70,7 @@ impl Intake {
         }
     }
 
-    fn take<T>(&self, stream: &str, key: &str, r: Result<T, DecodeError>) -> Option<T> {
+    fn take<T, E: std::fmt::Display>(&self, stream: &str, key: &str, r: Result<T, E>) -> Option<T> {
         match r {
             Ok(v) => {
                 self.with(stream, |s| s.counters.received += 1);

@@ -12,10 +12,13 @@
 //!   real-time priority), [`serve_json`] (a queryable answering a fixed JSON document),
 //!   [`token`] (liveliness), [`get_each`] (a bounded query); and [`publish`] / [`reply_json`].
 //! - [`learn_advert`]: the one rule by which every role learns a robot's beacon from an advert.
+//! - [`ros2`]: a ROS 2 node as rmw_zenoh makes one: its publishers and subscriptions, with
+//!   their keys, attachments and liveliness tokens.
 
 mod advert;
 mod intake;
 mod options;
+pub mod ros2;
 mod wire;
 
 pub use advert::{AdvertRefused, BEACONS_STREAM, learn_advert};
