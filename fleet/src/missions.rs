@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use nalgebra::{Point2, Vector2, Vector3};
+use schemas::geometry::Pose2;
 use schemas::messages::{Mission, MissionProgress, MissionStatus, Setpoint};
 
 use crate::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_TRAFFIC_HORIZON_M};
@@ -147,6 +148,8 @@ struct RobotGuide {
     last_tick_ns: Option<u64>,
     /// Whether setpoints are being sent (a mission is under way, or its final stop is due).
     driving: bool,
+    /// The plan id of the last path handed out by [`MissionControl::new_paths`].
+    shown_plan: u64,
 }
 
 /// One setpoint to publish.
@@ -157,6 +160,10 @@ pub struct TickOutput {
 }
 
 /// Every robot's guidance. See the module docs.
+/// Spacing of the poses of a path handed out for display (RViz, the console): 5 cm, ten times
+/// the planner's sampling, fine enough for any curve the robots can follow.
+pub const SHOWN_PATH_STEP_M: f64 = 0.05;
+
 #[derive(Debug)]
 pub struct MissionControl {
     options: MissionOptions,
@@ -269,6 +276,7 @@ impl MissionControl {
                 last_seq: 0,
                 last_tick_ns: None,
                 driving: false,
+                shown_plan: 0,
             });
         match pose {
             None => {
@@ -290,6 +298,36 @@ impl MissionControl {
                 entry.guidance.progress()
             }
         }
+    }
+
+    /// The paths planned since the last call (a mission started or re-planned), each robot's
+    /// as poses (x, y, tangent heading) at least [`SHOWN_PATH_STEP_M`] apart, ends included.
+    pub fn new_paths(&mut self) -> Vec<(String, Vec<Pose2>)> {
+        let mut out = Vec::new();
+        for (id, r) in self.robots.iter_mut() {
+            let Some((plan_id, path)) = r.guidance.plan() else {
+                continue;
+            };
+            if plan_id == r.shown_plan {
+                continue;
+            }
+            r.shown_plan = plan_id;
+            let mut poses: Vec<Pose2> = Vec::new();
+            let mut last_s = f64::NEG_INFINITY;
+            let n = path.samples.len();
+            for (i, p) in path.samples.iter().enumerate() {
+                if p.s_m - last_s >= SHOWN_PATH_STEP_M || i + 1 == n {
+                    poses.push(Pose2 {
+                        x_m: p.point.x,
+                        y_m: p.point.y,
+                        yaw_rad: p.heading_rad,
+                    });
+                    last_s = p.s_m;
+                }
+            }
+            out.push((id.clone(), poses));
+        }
+        out
     }
 
     /// The mission progress of `robot`, if it ever had a mission.

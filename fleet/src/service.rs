@@ -16,6 +16,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
+use schemas::geometry::Pose2;
 use schemas::keys;
 use schemas::messages::{
     BeaconAdvert, FleetState, MessageCounters, Mission, MissionProgress, MissionStatus,
@@ -91,6 +92,12 @@ pub enum Output {
     },
     /// Answer a state query with an error.
     ReplyError { query: QueryId, reason: String },
+    /// A robot's newly planned path (a mission started or re-planned), for display.
+    PlannedPath {
+        robot: String,
+        stamp_ns: u64,
+        poses: Vec<Pose2>,
+    },
     /// A mission was refused (for the log; the robot's state reply carries it too when the
     /// robot is known).
     MissionRefused {
@@ -276,11 +283,11 @@ impl FleetService {
             }
         };
         self.estimator.set_mission(&robot, progress.clone());
+        let mut out = self.planned_paths(now);
         if progress.status == MissionStatus::Refused {
-            vec![Output::MissionRefused { robot, progress }]
-        } else {
-            vec![]
+            out.push(Output::MissionRefused { robot, progress });
         }
+        out
     }
 
     fn control_tick(&mut self, now: Now) -> Vec<Output> {
@@ -294,9 +301,23 @@ impl FleetService {
         for (robot, p) in progress {
             self.estimator.set_mission(&robot, p);
         }
-        setpoints
+        let mut out: Vec<Output> = setpoints
             .into_iter()
             .map(|s| Output::Setpoint(s.setpoint))
+            .collect();
+        out.extend(self.planned_paths(now));
+        out
+    }
+
+    fn planned_paths(&mut self, now: Now) -> Vec<Output> {
+        self.missions
+            .new_paths()
+            .into_iter()
+            .map(|(robot, poses)| Output::PlannedPath {
+                robot,
+                stamp_ns: now.clock_ns,
+                poses,
+            })
             .collect()
     }
 

@@ -29,7 +29,9 @@ use zenoh::sample::SampleKind;
 
 use crate::estimator::{EstimatorConfig, Now};
 use crate::missions::MissionOptions;
+use crate::ros2::Ros2Bridge;
 use crate::service::{FleetService, Input, Output, QueryId, ServiceError, StateReply};
+use schemas::ros2::rmw::HashMode;
 
 /// Inputs queued by the callbacks for the service task. Beyond this many, messages are dropped
 /// (and counted; a dropped query gets an error reply): a flood must not grow memory without
@@ -52,6 +54,15 @@ pub struct FleetOptions {
     pub clock: Arc<dyn Clock>,
     /// Map, robot limits and control rate for guiding robots on missions.
     pub missions: MissionOptions,
+    /// Speak ROS 2 too (poses, paths, `/tf`, goals), in this domain and key format.
+    pub ros2: Option<Ros2Options>,
+}
+
+/// The fleet's ROS 2 endpoints: which domain, which distribution's keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Ros2Options {
+    pub domain: u32,
+    pub mode: HashMode,
 }
 
 /// Errors that stop the fleet service.
@@ -90,15 +101,20 @@ pub async fn run(opts: FleetOptions, shutdown: impl Future<Output = ()>) -> Resu
         robots,
         clock,
         missions,
+        ros2,
     } = opts;
     let service = FleetService::new(estimator, missions, cameras, robots)?;
-    net::run_role(&net, |session| serve(session, service, clock, shutdown)).await
+    net::run_role(&net, |session| {
+        serve(session, service, clock, ros2, shutdown)
+    })
+    .await
 }
 
 async fn serve(
     session: Session,
     mut service: FleetService,
     clock: Arc<dyn Clock>,
+    ros2: Option<Ros2Options>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), FleetError> {
     let session = &session;
@@ -107,6 +123,27 @@ async fn serve(
     let wall = Wall(Instant::now());
 
     let _declared = declare(session, &tx, &intake).await?;
+    let mut bridge = match ros2 {
+        None => None,
+        Some(o) => {
+            let (tx, counters) = (tx.clone(), intake.clone());
+            let on_goal = Arc::new(move |robot: String, mission| {
+                let key = crate::ros2::goal_topic(&robot);
+                queue(
+                    &tx,
+                    &counters,
+                    crate::ros2::GOALS_STREAM,
+                    &key,
+                    Input::Mission { robot, mission },
+                );
+            });
+            let mut b = Ros2Bridge::new(session, o.domain, o.mode, intake.clone(), on_goal).await?;
+            for robot in service.robot_ids() {
+                b.announce(&robot).await?;
+            }
+            Some(b)
+        }
+    };
     spawn_control_ticks(&tx, clock.wall_duration(service.control_period_ns()));
 
     let mut setpoints = SetpointPublishers::default();
@@ -116,7 +153,14 @@ async fn serve(
         wall_ns: wall.ns(),
     };
     let outputs = service.handle(Input::Start, now(&clock));
-    send(session, &tx, &intake, &mut setpoints, None, outputs).await;
+    let mut out = Adapters {
+        session,
+        tx: &tx,
+        intake: &intake,
+        setpoints: &mut setpoints,
+        ros2: bridge.as_mut(),
+    };
+    out.send(None, outputs).await;
     tokio::pin!(shutdown);
     loop {
         let wait = service
@@ -154,15 +198,7 @@ async fn serve(
             }
         };
         let outputs = service.handle(input, now);
-        send(
-            session,
-            &tx,
-            &intake,
-            &mut setpoints,
-            query.as_ref(),
-            outputs,
-        )
-        .await;
+        out.send(query.as_ref(), outputs).await;
     }
     Ok(())
 }
@@ -351,47 +387,68 @@ fn spawn_control_ticks(tx: &mpsc::Sender<Wire>, period: Duration) {
     });
 }
 
-/// Carry out the service's outputs; `query` is the query the input came with, if any.
-async fn send(
-    session: &Session,
-    tx: &mpsc::Sender<Wire>,
-    intake: &Arc<Intake>,
-    setpoints: &mut SetpointPublishers,
-    query: Option<&Query>,
-    outputs: Vec<Output>,
-) {
-    for output in outputs {
-        match output {
-            Output::Prediction(p) => {
-                if let Err(e) = net::put(session, &keys::prediction(&p.robot), &p).await {
-                    tracing::warn!("{e}");
-                }
-            }
-            Output::Setpoint(sp) => setpoints.send(session, &sp).await,
-            Output::QueryCameras { selector } => {
-                spawn_camera_queries(session, tx, intake, selector)
-            }
-            Output::QueryAdverts { selector } => {
-                spawn_advert_queries(session, tx, intake, selector)
-            }
-            Output::Reply { key, reply, .. } => {
-                if let Some(q) = query {
-                    match reply.as_ref() {
-                        StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
-                        StateReply::Robot(s) => net::reply_json(q, &key, s).await,
+/// Where the service's outputs go: the LPS wire, and ROS 2 when asked for.
+struct Adapters<'a> {
+    session: &'a Session,
+    tx: &'a mpsc::Sender<Wire>,
+    intake: &'a Arc<Intake>,
+    setpoints: &'a mut SetpointPublishers,
+    ros2: Option<&'a mut Ros2Bridge>,
+}
+
+impl Adapters<'_> {
+    /// Carry out the service's outputs; `query` is the query the input came with, if any.
+    async fn send(&mut self, query: Option<&Query>, outputs: Vec<Output>) {
+        let session = self.session;
+        for output in outputs {
+            match output {
+                Output::Prediction(p) => {
+                    if let Err(e) = net::put(session, &keys::prediction(&p.robot), &p).await {
+                        tracing::warn!("{e}");
+                    }
+                    if let Some(b) = self.ros2.as_deref_mut()
+                        && let Err(e) = b.prediction(&p).await
+                    {
+                        tracing::warn!("ROS 2: {e}");
                     }
                 }
-            }
-            Output::ReplyError { reason, .. } => {
-                if let Some(q) = query {
-                    net::reply_error(q, &reason);
+                Output::Setpoint(sp) => self.setpoints.send(session, &sp).await,
+                Output::PlannedPath {
+                    robot,
+                    stamp_ns,
+                    poses,
+                } => {
+                    if let Some(b) = self.ros2.as_deref_mut()
+                        && let Err(e) = b.path(&robot, stamp_ns, &poses).await
+                    {
+                        tracing::warn!("ROS 2: {e}");
+                    }
                 }
+                Output::QueryCameras { selector } => {
+                    spawn_camera_queries(session, self.tx, self.intake, selector)
+                }
+                Output::QueryAdverts { selector } => {
+                    spawn_advert_queries(session, self.tx, self.intake, selector)
+                }
+                Output::Reply { key, reply, .. } => {
+                    if let Some(q) = query {
+                        match reply.as_ref() {
+                            StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
+                            StateReply::Robot(s) => net::reply_json(q, &key, s).await,
+                        }
+                    }
+                }
+                Output::ReplyError { reason, .. } => {
+                    if let Some(q) = query {
+                        net::reply_error(q, &reason);
+                    }
+                }
+                Output::MissionRefused { robot, progress } => tracing::info!(
+                    robot,
+                    "mission refused: {}",
+                    progress.reason.as_deref().unwrap_or("")
+                ),
             }
-            Output::MissionRefused { robot, progress } => tracing::info!(
-                robot,
-                "mission refused: {}",
-                progress.reason.as_deref().unwrap_or("")
-            ),
         }
     }
 }

@@ -338,6 +338,7 @@ async fn fleet_fed_over_zenoh(late: Option<u64>) -> schemas::messages::RobotStat
         robots: vec![(design.clone(), robot.wheel_base_m)],
         clock: clock.clone(),
         missions: fleet::missions::MissionOptions::from_scenario(&sc).unwrap(),
+        ros2: None,
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let fleet = tokio::spawn(fleet::transport::run(opts, async {

@@ -79,6 +79,8 @@ pub struct Guidance {
     mission: Option<Mission>,
     state: State,
     replans: u32,
+    /// +1 each time a path is planned (a start or a re-plan): tells a new path from the last.
+    plan_id: u64,
 }
 
 impl Guidance {
@@ -90,6 +92,7 @@ impl Guidance {
             mission: None,
             state: State::Idle,
             replans: 0,
+            plan_id: 0,
         }
     }
 
@@ -113,6 +116,7 @@ impl Guidance {
         match planned {
             Ok(plan) => {
                 let via_s = self.via_positions(&plan.path);
+                self.plan_id += 1;
                 self.state = State::Active {
                     follower: Box::new(PathFollower::new(
                         self.config.follower,
@@ -155,6 +159,15 @@ impl Guidance {
                     .map(|(_, s, _)| s)
             })
             .collect()
+    }
+
+    /// The path being followed, with its plan id (+1 per start or re-plan); `None` without an
+    /// active mission.
+    pub fn plan(&self) -> Option<(u64, &super::Path)> {
+        match &self.state {
+            State::Active { follower, .. } => Some((self.plan_id, follower.path())),
+            _ => None,
+        }
     }
 
     /// Re-plans made for the current mission.
@@ -314,6 +327,7 @@ impl Guidance {
             Ok(plan) => {
                 let via_s = self.via_positions(&plan.path);
                 let via_s = via_s[skip.min(via_s.len())..].to_vec();
+                self.plan_id += 1;
                 self.state = State::Active {
                     follower: Box::new(PathFollower::new(self.config.follower, plan.path, wheels)),
                     via_s,
