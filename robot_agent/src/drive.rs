@@ -1,6 +1,6 @@
 //! The seam between the robot agent and its wheels: a [`Drive`] takes wheel-speed commands and
-//! gives encoder readings. The simulated differential drive is one backend; a real motor
-//! controller is another, one trait away.
+//! gives encoder readings. The simulated differential drive is one backend, a ROS 2 robot
+//! ([`crate::ros2_drive`]) another; a local motor controller is one more, one trait away.
 //!
 //! Units: wheel speeds m/s at the wheel rim, distances metres (cumulative since start), times ns
 //! on the agent's clock.
@@ -16,6 +16,19 @@ pub enum DriveError {
     Fault(String),
 }
 
+/// When the reading [`Drive::wheel_distances_m`] last returned was taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReadingStamp {
+    /// At the step the agent just ran the drive to (a drive read on each step: the simulated
+    /// drive, a local encoder): the agent stamps it with that step's time.
+    Step,
+    /// At this time, ns on the agent's clock: the drive's own stamp (a ROS 2 odometry header's).
+    /// The agent publishes a reading once, not again while the stamp stays the same.
+    At(u64),
+    /// No reading yet (a remote robot that has not reported): nothing to publish.
+    NotYet,
+}
+
 /// A robot's wheels.
 pub trait Drive: Send + std::fmt::Debug {
     /// Command wheel speeds from now on (the drive applies its own acceleration limits).
@@ -25,6 +38,10 @@ pub trait Drive: Send + std::fmt::Debug {
     /// Cumulative wheel distances as the encoders measure them now, metres (a read: noisy
     /// encoders give a fresh reading each time).
     fn wheel_distances_m(&mut self) -> (f64, f64);
+    /// When the reading `wheel_distances_m` last returned was taken: by default at the step.
+    fn reading_stamp(&self) -> ReadingStamp {
+        ReadingStamp::Step
+    }
     /// Ground truth pose and wheel speeds, for simulated drives only.
     fn truth(&self) -> Option<(Pose2, f64, f64)> {
         None

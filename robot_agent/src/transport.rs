@@ -4,7 +4,9 @@
 //! callback; no network call there), runs the drive on a fixed step of the agent's clock,
 //! publishes cumulative wheel odometry (express, real-time priority) and, for a simulated drive,
 //! the ground truth on `lps/sim/truth/{id}`; answers `lps/robots/{id}/beacon` with the beacon
-//! design and holds the liveliness token `lps/alive/robot/{id}`.
+//! design and holds the liveliness token `lps/alive/robot/{id}`. A ROS 2 robot
+//! ([`DriveSpec::Ros2`]) is driven over the same session; its odometry is counted in the same
+//! intake as the setpoints.
 
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -17,13 +19,24 @@ use schemas::messages::{BeaconAdvert, Odometry, Setpoint, SimTruth};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use zenoh::bytes::Encoding;
 
-use crate::drive::Drive;
+use crate::drive::{Drive, ReadingStamp};
 use crate::intake::{SetpointIntake, WheelLimits};
+use crate::ros2_drive::{Ros2Drive, Ros2DriveConfig};
 
 /// The drive's integration step: 200 Hz (the simulated robot integrates at 200 Hz or more).
 pub const DEFAULT_STEP_NS: u64 = 5_000_000;
 /// Odometry every other step: 100 Hz (docs/DESIGN.md: at least 50 Hz).
 pub const DEFAULT_ODOMETRY_EVERY: u64 = 2;
+
+/// The wheels a robot agent drives.
+#[derive(Debug)]
+pub enum DriveSpec {
+    /// A drive of its own (the simulated drive, a local motor controller).
+    Local(Box<dyn Drive>),
+    /// A ROS 2 robot reached over the agent's Zenoh session: `cmd_vel` out, `odom` in
+    /// ([`crate::ros2_drive`]).
+    Ros2(Ros2DriveConfig),
+}
 
 /// How to run one robot agent.
 #[derive(Debug)]
@@ -32,7 +45,7 @@ pub struct RobotOptions {
     pub beacon: BeaconDesign,
     pub wheel_base_m: f64,
     pub limits: WheelLimits,
-    pub drive: Box<dyn Drive>,
+    pub drive: DriveSpec,
     pub net: NetOptions,
     pub clock: Arc<dyn Clock>,
     pub step_ns: u64,
@@ -77,7 +90,7 @@ async fn serve(
         beacon,
         wheel_base_m,
         limits,
-        mut drive,
+        drive,
         clock,
         step_ns,
         odometry_every,
@@ -130,6 +143,19 @@ async fn serve(
             message: e.to_string(),
         })?;
 
+    let mut wheels = match drive {
+        DriveSpec::Local(d) => Wheels::Local(d),
+        DriveSpec::Ros2(config) => Wheels::Ros2(Box::new(
+            Ros2Drive::connect(session, &config, clock.clone(), &intake_counters)
+                .await
+                .map_err(|e| RobotError::Setup {
+                    id: id.clone(),
+                    reason: e.to_string(),
+                })?,
+        )),
+    };
+    let drive = wheels.drive();
+
     let odometry_pub = net::publisher(session, keys::odometry(&id), Urgency::RealTime).await?;
     let truth_pub = net::publisher(session, keys::sim_truth(&id), Urgency::Express).await?;
 
@@ -137,6 +163,7 @@ async fn serve(
     let mut next_ns = clock.now_ns();
     let mut step: u64 = 0;
     let mut odo_seq: u64 = 0;
+    let mut last_reading: Option<u64> = None;
     loop {
         next_ns += step_ns;
         let now = clock.now_ns();
@@ -169,16 +196,25 @@ async fn serve(
         step += 1;
         if step.is_multiple_of(odometry_every.max(1)) {
             let (left_m, right_m) = drive.wheel_distances_m();
-            odo_seq += 1;
-            let odo = Odometry {
-                robot: id.clone(),
-                seq: odo_seq,
-                stamp_ns: next_ns,
-                left_m,
-                right_m,
+            // A drive with its own stamps: each reading once, at its time.
+            let stamp_ns = match drive.reading_stamp() {
+                ReadingStamp::Step => Some(next_ns),
+                ReadingStamp::At(t) => (last_reading != Some(t)).then_some(t),
+                ReadingStamp::NotYet => None,
             };
-            if let Err(e) = net::publish(&odometry_pub, &odo).await {
-                tracing::warn!(robot = id, "{e}");
+            if let Some(stamp_ns) = stamp_ns {
+                last_reading = Some(stamp_ns);
+                odo_seq += 1;
+                let odo = Odometry {
+                    robot: id.clone(),
+                    seq: odo_seq,
+                    stamp_ns,
+                    left_m,
+                    right_m,
+                };
+                if let Err(e) = net::publish(&odometry_pub, &odo).await {
+                    tracing::warn!(robot = id, "{e}");
+                }
             }
         }
         if publish_truth && let Some((pose, v_left_mps, v_right_mps)) = drive.truth() {
@@ -195,5 +231,29 @@ async fn serve(
         }
     }
     drive.command(0.0, 0.0);
+    wheels.close().await;
     Ok(())
+}
+
+/// The drive being run, owned.
+#[derive(Debug)]
+enum Wheels {
+    Local(Box<dyn Drive>),
+    Ros2(Box<Ros2Drive>),
+}
+
+impl Wheels {
+    fn drive(&mut self) -> &mut dyn Drive {
+        match self {
+            Wheels::Local(d) => d.as_mut(),
+            Wheels::Ros2(d) => d.as_mut(),
+        }
+    }
+
+    /// Let a remote drive send its last stop before the session closes.
+    async fn close(self) {
+        if let Wheels::Ros2(d) = self {
+            d.close().await;
+        }
+    }
 }
