@@ -1,11 +1,19 @@
 //! The edge agent on the wire: the one module of `edge` that knows Zenoh.
 //!
-//! Captures frames (the simulated camera on the common trigger, or a directory replayed at a
-//! rate), detects with windows of interest driven by `lps/robots/*/prediction`, publishes each
-//! frame's observation on `lps/cameras/{cam}/observations` stamped with its capture time,
-//! answers `lps/cameras/{cam}/info` with the camera file, learns robots' beacon designs from
+//! Captures frames (the simulated camera on the common trigger, a directory replayed at a
+//! rate, or a ROS 2 camera's `sensor_msgs/msg/Image` topic as its frames come), detects with
+//! windows of interest driven by `lps/robots/*/prediction`, publishes each frame's observation
+//! on `lps/cameras/{cam}/observations` stamped with its capture time, answers
+//! `lps/cameras/{cam}/info` with the camera file, learns robots' beacon designs from
 //! `lps/robots/*/beacon`, and holds the liveliness token `lps/alive/edge/{cam}`.
+//!
+//! A ROS 2 camera's images are decoded in the subscription's callback and queued (at most
+//! [`ROS2_QUEUE_DEPTH`]: when the edge falls behind the oldest is dropped for the newest, and
+//! counted); the capture loop converts them ([`crate::source::gray_from_ros_image`]) and stamps
+//! each with its header's stamp. A frame refused (encoding, size, layout, stamp) is counted
+//! under [`ROS2_IMAGE_STREAM`] and logged at a limited rate; the edge runs on.
 
+use std::collections::VecDeque;
 use std::future::Future;
 use std::path::PathBuf;
 use std::pin::Pin;
@@ -18,12 +26,16 @@ use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::keys::{self, Role};
 use schemas::messages::{BeaconAdvert, Prediction, SimTruth};
+use schemas::net::ros2::{RosNode, RosSubscription};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
+use schemas::ros2::msg::Image;
+use schemas::ros2::rmw::HashMode;
+use tokio::sync::Notify;
 
 use crate::agent::EdgeCore;
 use crate::detect::{DetectConfig, FrameView};
 use crate::sim::TruthBoard;
-use crate::source::{DirSource, SimFrameRenderer};
+use crate::source::{DirSource, SimFrameRenderer, gray_from_ros_image, ros_image_stamp_ns};
 
 /// The trigger is approached with the runtime's timer (1 ms resolution: it woke the capture
 /// 1 ms late on average) until this close, then with a precise thread sleep.
@@ -33,6 +45,10 @@ const PRECISE_WAKE: Duration = Duration::from_millis(2);
 const TRUTH_WAIT: Duration = Duration::from_millis(200);
 /// How long to wait for the robots' beacon adverts when asked.
 const QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+/// ROS 2 images waiting for the capture loop, at most: only the newest is kept.
+pub const ROS2_QUEUE_DEPTH: usize = 1;
+/// The counters' stream of a ROS 2 camera's images (decoded, refused, dropped for newer ones).
+pub const ROS2_IMAGE_STREAM: &str = "ros2_image";
 
 /// Where an edge's frames come from.
 #[derive(Debug)]
@@ -50,6 +66,13 @@ pub enum SourceSpec {
         dir: PathBuf,
         rate_hz: f64,
         looping: bool,
+    },
+    /// A ROS 2 camera: `sensor_msgs/msg/Image` (`mono8`, `mono16`) on `topic` (fully qualified,
+    /// `/camera/image_raw`) in ROS 2 domain `domain`, each frame stamped with its header stamp.
+    Ros2 {
+        topic: String,
+        domain: u32,
+        mode: HashMode,
     },
 }
 
@@ -171,44 +194,22 @@ async fn serve(
     spawn_advert_queries(session, &intake, &shared);
 
     let mut core = EdgeCore::new(camera, registry, detect).with_full_scan_every(full_scan_every);
-    let mut frames = Frames::open(source, core.camera())?;
-    let period_ns = frames.period_ns();
+    let mut frames = Frames::open(source, core.camera(), session, &intake, clock.now_ns()).await?;
     tokio::pin!(shutdown);
-    // Frame k is captured at k·period on the clock (the common trigger).
-    let mut k = clock.now_ns() / period_ns + 1;
     let mut seq: u64 = 0;
     loop {
-        let stamp = k * period_ns;
-        let now = clock.now_ns();
-        if now < stamp {
-            let left = clock.wall_duration(stamp - now);
-            if left > PRECISE_WAKE {
-                tokio::select! {
-                    _ = &mut shutdown => break,
-                    _ = tokio::time::sleep(left - PRECISE_WAKE) => {}
-                }
-            } else {
-                tokio::task::block_in_place(|| std::thread::sleep(left));
-            }
-            continue;
-        }
-        k += 1;
-        // Skip frames the host fell behind on rather than piling them up.
-        let latest = clock.now_ns() / period_ns;
-        if latest > k + 1 {
-            tracing::debug!(camera = cam_name, "{} frames skipped", latest - k);
-            k = latest;
-        }
-        take_gathered(&shared, &mut core);
-
-        let image = match frames.capture(stamp, &shared, &mut shutdown).await {
-            Capture::Frame(image) => image,
+        let (stamp, image) = match frames
+            .next(clock.as_ref(), &shared, &intake, &mut shutdown)
+            .await
+        {
+            Capture::Frame(stamp, image) => (stamp, image),
             Capture::Skip(why) => {
                 tracing::warn!(camera = cam_name, "{why}");
                 continue;
             }
             Capture::End => break,
         };
+        take_gathered(&shared, &mut core);
         let Ok(frame) = FrameView::new(image.width(), image.height(), image.as_raw()) else {
             continue;
         };
@@ -291,26 +292,143 @@ fn take_gathered(shared: &Mutex<Shared>, core: &mut EdgeCore) {
 enum Frames {
     Sim {
         renderer: Box<dyn SimFrameRenderer>,
-        period_ns: u64,
+        trigger: Trigger,
         wheel_base_m: f64,
     },
     Dir {
         source: DirSource,
-        period_ns: u64,
+        trigger: Trigger,
     },
+    Ros2(Ros2Frames),
 }
 
 /// What one capture gave.
 enum Capture {
-    Frame(GrayImage),
+    /// A frame and its capture time, ns.
+    Frame(u64, GrayImage),
     /// No frame this time: why (a render or file error).
     Skip(String),
     /// The source ran out, or shut down while waiting.
     End,
 }
 
+/// The common trigger: frame k is captured at k·period on the clock.
+struct Trigger {
+    period_ns: u64,
+    k: u64,
+}
+
+impl Trigger {
+    /// The trigger of `period_ns`, its first frame the first one after `now_ns`.
+    fn new(period_ns: u64, now_ns: u64) -> Trigger {
+        let period_ns = period_ns.max(1);
+        Trigger {
+            period_ns,
+            k: now_ns / period_ns + 1,
+        }
+    }
+
+    /// Wait for the next trigger and give its time; frames the host fell behind on are skipped
+    /// rather than piled up. `None` when shut down while waiting.
+    async fn wait(
+        &mut self,
+        clock: &dyn Clock,
+        shutdown: &mut Pin<&mut impl Future<Output = ()>>,
+    ) -> Option<u64> {
+        loop {
+            let stamp = self.k * self.period_ns;
+            let now = clock.now_ns();
+            if now < stamp {
+                let left = clock.wall_duration(stamp - now);
+                if left > PRECISE_WAKE {
+                    tokio::select! {
+                        _ = shutdown.as_mut() => return None,
+                        _ = tokio::time::sleep(left - PRECISE_WAKE) => {}
+                    }
+                } else {
+                    tokio::task::block_in_place(|| std::thread::sleep(left));
+                }
+                continue;
+            }
+            self.k += 1;
+            let latest = clock.now_ns() / self.period_ns;
+            if latest > self.k + 1 {
+                tracing::debug!("{} frames skipped", latest - self.k);
+                self.k = latest;
+            }
+            return Some(stamp);
+        }
+    }
+}
+
+/// A ROS 2 camera's images, newest kept, as the subscription's callback queued them.
+struct Ros2Frames {
+    queue: Arc<ImageQueue>,
+    width: u32,
+    height: u32,
+    _subscription: RosSubscription,
+    _node: RosNode,
+}
+
+/// At most `depth` images with their keys; a push beyond drops the oldest.
+#[derive(Debug)]
+struct ImageQueue {
+    images: Mutex<VecDeque<(String, Image)>>,
+    ready: Notify,
+    depth: usize,
+}
+
+impl ImageQueue {
+    fn new(depth: usize) -> ImageQueue {
+        ImageQueue {
+            images: Mutex::new(VecDeque::with_capacity(depth.max(1))),
+            ready: Notify::new(),
+            depth: depth.max(1),
+        }
+    }
+
+    /// Queue an image; the images dropped to make room for it.
+    fn push(&self, key: &str, image: Image) -> usize {
+        let mut dropped = 0;
+        if let Ok(mut q) = self.images.lock() {
+            while q.len() >= self.depth {
+                q.pop_front();
+                dropped += 1;
+            }
+            q.push_back((key.to_string(), image));
+        }
+        self.ready.notify_one();
+        dropped
+    }
+
+    /// The oldest image queued, waiting for one.
+    async fn pop(&self) -> (String, Image) {
+        loop {
+            if let Some(next) = self.images.lock().ok().and_then(|mut q| q.pop_front()) {
+                return next;
+            }
+            self.ready.notified().await;
+        }
+    }
+}
+
+/// The ROS 2 node name `lps_edge_{camera}`, every character a ROS name cannot hold as `_`.
+fn ros2_node_name(camera: &str) -> String {
+    let id: String = camera
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("lps_edge_{id}")
+}
+
 impl Frames {
-    fn open(spec: SourceSpec, camera: &Camera) -> Result<Frames, EdgeError> {
+    async fn open(
+        spec: SourceSpec,
+        camera: &Camera,
+        session: &zenoh::Session,
+        intake: &Arc<Intake>,
+        now_ns: u64,
+    ) -> Result<Frames, EdgeError> {
         Ok(match spec {
             SourceSpec::Sim {
                 renderer,
@@ -318,7 +436,7 @@ impl Frames {
                 wheel_base_m,
             } => Frames::Sim {
                 renderer,
-                period_ns: frame_period_ns.max(1),
+                trigger: Trigger::new(frame_period_ns, now_ns),
                 wheel_base_m,
             },
             SourceSpec::Dir {
@@ -335,31 +453,64 @@ impl Frames {
                 };
                 Frames::Dir {
                     source,
-                    period_ns: period_ns.max(1),
+                    trigger: Trigger::new(period_ns, now_ns),
                 }
+            }
+            SourceSpec::Ros2 {
+                topic,
+                domain,
+                mode,
+            } => {
+                let mut node =
+                    RosNode::new(session, domain, &ros2_node_name(&camera.name), mode).await?;
+                let queue = Arc::new(ImageQueue::new(ROS2_QUEUE_DEPTH));
+                let subscription = {
+                    let (queue, counters) = (queue.clone(), intake.clone());
+                    node.subscribe::<Image, _>(
+                        &topic,
+                        ROS2_IMAGE_STREAM,
+                        intake,
+                        move |key, image, _attachment| {
+                            for _ in 0..queue.push(key, image) {
+                                counters.refuse(
+                                    ROS2_IMAGE_STREAM,
+                                    key,
+                                    "the edge fell behind: an older frame was dropped for this one",
+                                );
+                            }
+                        },
+                    )
+                    .await?
+                };
+                Frames::Ros2(Ros2Frames {
+                    queue,
+                    width: camera.width,
+                    height: camera.height,
+                    _subscription: subscription,
+                    _node: node,
+                })
             }
         })
     }
 
-    fn period_ns(&self) -> u64 {
-        match self {
-            Frames::Sim { period_ns, .. } | Frames::Dir { period_ns, .. } => *period_ns,
-        }
-    }
-
-    /// The frame captured at `stamp_ns`.
-    async fn capture(
+    /// The next frame: the simulated camera and a directory on the trigger, a ROS 2 camera as
+    /// its frames come.
+    async fn next(
         &mut self,
-        stamp_ns: u64,
+        clock: &dyn Clock,
         shared: &Mutex<Shared>,
+        intake: &Intake,
         shutdown: &mut Pin<&mut impl Future<Output = ()>>,
     ) -> Capture {
         match self {
             Frames::Sim {
                 renderer,
+                trigger,
                 wheel_base_m,
-                ..
             } => {
+                let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
+                    return Capture::End;
+                };
                 let Some(truth) = wait_for_truth(shared, stamp_ns, *wheel_base_m, shutdown).await
                 else {
                     return Capture::End;
@@ -367,14 +518,34 @@ impl Frames {
                 // Rendering is CPU work: hand this worker's other tasks to the runtime's other
                 // threads while it runs.
                 match tokio::task::block_in_place(|| renderer.render(stamp_ns, &truth)) {
-                    Ok(img) => Capture::Frame(img),
+                    Ok(img) => Capture::Frame(stamp_ns, img),
                     Err(e) => Capture::Skip(format!("frame at {stamp_ns} not rendered: {e}")),
                 }
             }
-            Frames::Dir { source, .. } => match source.next_frame(stamp_ns) {
-                None => Capture::End,
-                Some(Ok(f)) => Capture::Frame(f.image),
-                Some(Err(e)) => Capture::Skip(e.to_string()),
+            Frames::Dir { source, trigger } => {
+                let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
+                    return Capture::End;
+                };
+                match source.next_frame(stamp_ns) {
+                    None => Capture::End,
+                    Some(Ok(f)) => Capture::Frame(stamp_ns, f.image),
+                    Some(Err(e)) => Capture::Skip(e.to_string()),
+                }
+            }
+            Frames::Ros2(ros) => loop {
+                let (key, image) = tokio::select! {
+                    _ = shutdown.as_mut() => return Capture::End,
+                    next = ros.queue.pop() => next,
+                };
+                // A refused frame is counted and logged at a limited rate; wait for the next.
+                let frame = ros_image_stamp_ns(&image).and_then(|stamp_ns| {
+                    let gray = gray_from_ros_image(&image, ros.width, ros.height)?;
+                    Ok((stamp_ns, gray))
+                });
+                match frame {
+                    Ok((stamp_ns, gray)) => return Capture::Frame(stamp_ns, gray),
+                    Err(e) => intake.refuse(ROS2_IMAGE_STREAM, &key, &e.to_string()),
+                }
             },
         }
     }
@@ -404,4 +575,35 @@ async fn wait_for_truth(
     }
     let sh = shared.lock().ok()?;
     Some(sh.truth.truth_at(stamp_ns, wheel_base_m))
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn image(sec: i32) -> Image {
+        let mut img = Image::default();
+        img.header.stamp.sec = sec;
+        img
+    }
+
+    #[tokio::test]
+    async fn the_image_queue_keeps_the_newest_and_counts_the_rest() {
+        let q = ImageQueue::new(1);
+        assert_eq!(q.push("k", image(1)), 0);
+        assert_eq!(q.push("k", image(2)), 1);
+        assert_eq!(q.push("k", image(3)), 1);
+        assert_eq!(q.pop().await.1.header.stamp.sec, 3);
+        // Waits for the next one.
+        let q = Arc::new(q);
+        let waiter = tokio::spawn({
+            let q = q.clone();
+            async move { q.pop().await.1.header.stamp.sec }
+        });
+        tokio::task::yield_now().await;
+        q.push("k", image(4));
+        assert_eq!(waiter.await.unwrap(), 4);
+        assert_eq!(ros2_node_name("cam-1.a"), "lps_edge_cam_1_a");
+    }
 }

@@ -296,7 +296,8 @@ impl TruthBoard {
     pub fn ready_for(&self, t_ns: u64) -> bool {
         self.history.values().all(|v| {
             v.last().is_some_and(|l| {
-                l.stamp_ns + TRUTH_EXTRAPOLATE_NS >= t_ns || l.stamp_ns + TRUTH_STALE_NS < t_ns
+                l.stamp_ns.saturating_add(TRUTH_EXTRAPOLATE_NS) >= t_ns
+                    || l.stamp_ns.saturating_add(TRUTH_STALE_NS) < t_ns
             })
         })
     }
@@ -309,7 +310,7 @@ impl TruthBoard {
             .values()
             .filter(|v| {
                 v.last()
-                    .is_some_and(|l| l.stamp_ns + TRUTH_STALE_NS >= t_ns)
+                    .is_some_and(|l| l.stamp_ns.saturating_add(TRUTH_STALE_NS) >= t_ns)
             })
             .filter_map(|v| truth_at(v, t_ns, wheel_base_m))
             .collect()
