@@ -408,7 +408,7 @@ impl Estimator {
                 }
             }
         }
-        let next = group.stamp_ns + self.config.frame_period_ns;
+        let next = group.stamp_ns.saturating_add(self.config.frame_period_ns);
         out.predictions = self.predictions(next);
         out
     }

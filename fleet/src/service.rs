@@ -181,6 +181,10 @@ impl FleetService {
                 },
             ],
             Input::Observation(obs) => {
+                if let Err(why) = stamp_in_reach(obs.stamp_ns, now) {
+                    self.refuse("observations", &why);
+                    return vec![];
+                }
                 let groups = self.estimator.on_observation(obs, now);
                 predictions(groups)
             }
@@ -188,7 +192,13 @@ impl FleetService {
                 let groups = self.estimator.poll(now);
                 predictions(groups)
             }
-            Input::Odometry(odo) => self.on_odometry(&odo, now),
+            Input::Odometry(odo) => {
+                if let Err(why) = stamp_in_reach(odo.stamp_ns, now) {
+                    self.refuse("odometry", &why);
+                    return vec![];
+                }
+                self.on_odometry(&odo, now)
+            }
             Input::Advert { key, advert } => {
                 self.on_advert(&key, &advert);
                 vec![]
@@ -341,6 +351,26 @@ impl FleetService {
         }
         replies
     }
+}
+
+/// A received stamp further ahead of the fleet's clock than this is refused: a capture or an
+/// encoder read cannot come from the future, and a quarter of the EKF's 1 s history
+/// ([`crate::ekf::DEFAULT_HISTORY_NS`]) keeps one such message from pushing the history past the
+/// messages that arrive on time (NTP keeps a LAN's clocks within milliseconds).
+pub const MAX_STAMP_AHEAD_NS: u64 = 250_000_000;
+
+/// `Ok` when `stamp_ns` is no further than [`MAX_STAMP_AHEAD_NS`] ahead of the fleet's clock;
+/// otherwise the reason, for the counters. No arithmetic on the stamp itself can overflow.
+pub fn stamp_in_reach(stamp_ns: u64, now: Now) -> Result<(), String> {
+    let limit = now.clock_ns.saturating_add(MAX_STAMP_AHEAD_NS);
+    if stamp_ns > limit {
+        return Err(format!(
+            "stamped {:.3} s ahead of the fleet's clock (at most {:.3} s)",
+            (stamp_ns - now.clock_ns) as f64 * 1e-9,
+            MAX_STAMP_AHEAD_NS as f64 * 1e-9
+        ));
+    }
+    Ok(())
 }
 
 /// The predictions of the groups an input completed (the rejected vision poses are counted in
@@ -511,5 +541,49 @@ mod tests {
         assert!(s.handle(Input::Odometry(odo), Now::default()).is_empty());
         let state = fleet_state(&mut s);
         assert_eq!(state.counters["odometry_unknown_robot"].dropped, 2);
+    }
+
+    #[test]
+    fn refuses_stamps_from_the_future_and_keeps_taking_the_real_ones() {
+        let mut s = service();
+        let now = Now {
+            clock_ns: 5_000_000_000,
+            wall_ns: 0,
+        };
+        let odo = |seq, stamp_ns| Odometry {
+            robot: "r1".into(),
+            seq,
+            stamp_ns,
+            left_m: 0.0,
+            right_m: 0.0,
+        };
+        for stamp in [
+            u64::MAX,
+            now.clock_ns + 3_600_000_000_000,
+            now.clock_ns + 300_000_000,
+        ] {
+            assert!(s.handle(Input::Odometry(odo(1, stamp)), now).is_empty());
+        }
+        let obs = Observation {
+            camera: "c1".into(),
+            seq: 1,
+            stamp_ns: u64::MAX,
+            image_width_px: 768,
+            image_height_px: 576,
+            scan: schemas::messages::Scan::FullFrame,
+            beacons: vec![],
+            blobs: vec![],
+        };
+        assert!(s.handle(Input::Observation(obs), now).is_empty());
+        let state = fleet_state(&mut s);
+        assert_eq!(state.counters["odometry"].dropped, 3);
+        assert_eq!(state.counters["observations"].dropped, 1);
+        // The robot's history was never touched: readings on time are still taken.
+        for (seq, stamp) in [(2, now.clock_ns - 20_000_000), (3, now.clock_ns)] {
+            s.handle(Input::Odometry(odo(seq, stamp)), now);
+        }
+        let robot = s.estimator().robot_state("r1", now.clock_ns).unwrap();
+        let c = robot.counters["odometry"];
+        assert_eq!((c.received, c.dropped), (2, 0), "{c:?}");
     }
 }
