@@ -39,6 +39,8 @@ pub struct RunOptions {
     pub listen: String,
     /// Print progress lines on stderr.
     pub progress: bool,
+    /// The fleet speaks ROS 2 too.
+    pub ros2: Option<fleet::transport::Ros2Options>,
 }
 
 fn status_word(s: MissionStatus) -> &'static str {
@@ -80,7 +82,7 @@ async fn states(session: &Session) -> Vec<RobotState> {
 
 /// Run `scenario` (at its own time scale) and return what was recorded.
 pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
-    let world = World::start(scenario, &opts.listen).await?;
+    let world = World::start_with(scenario, &opts.listen, opts.ros2).await?;
     let result = record(scenario, &world, opts).await;
     let stopped = world.stop().await;
     let rec = result?;

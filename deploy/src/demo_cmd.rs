@@ -25,6 +25,11 @@ pub struct DemoArgs {
     /// Sim time per host time (default: the scenario's).
     #[arg(long)]
     pub time_scale: Option<f64>,
+    /// The fleet speaks ROS 2 too (see `lps fleet --ros2`).
+    #[arg(long)]
+    pub ros2: bool,
+    #[command(flatten)]
+    pub ros2_args: crate::roles_cmd::Ros2Args,
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
@@ -50,6 +55,7 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let opts = RunOptions {
         listen: args.listen.clone(),
         progress: true,
+        ros2: args.ros2_args.options(args.ros2),
     };
     let rec = run(&scenario, &opts).await?;
     let report = rec.report(&scenario);

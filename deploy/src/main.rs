@@ -46,7 +46,7 @@ enum Command {
     Fleet(roles_cmd::FleetArgs),
     /// Run an edge agent for one camera (detect beacons, publish observations).
     Edge(roles_cmd::EdgeArgs),
-    /// Run a robot agent (setpoints in, odometry out; simulated drive).
+    /// Run a robot agent (setpoints in, odometry out; the simulated drive or a ROS 2 robot).
     Robot(roles_cmd::RobotArgs),
     /// Detect and tag beacons in grey images (paper §3).
     Detect(detect_cmd::DetectArgs),

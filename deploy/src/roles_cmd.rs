@@ -13,6 +13,7 @@ use schemas::beacon::{BeaconDesign, BeaconRegistry};
 use schemas::camera::Camera;
 use schemas::clock::HostClock;
 use schemas::net::{DEFAULT_LISTEN, NetMode, NetOptions};
+use schemas::ros2::rmw::{self, HashMode};
 use schemas::scenario::Scenario;
 
 use deploy::world::{self, World};
@@ -55,6 +56,54 @@ impl NetArgs {
     }
 }
 
+/// How a role speaks ROS 2 (rmw_zenoh's keys on the role's own Zenoh session).
+#[derive(Debug, Clone, Args)]
+pub struct Ros2Args {
+    /// ROS 2 domain id
+    #[arg(long, default_value_t = 0)]
+    pub ros2_domain: u32,
+    /// Humble's keys (TypeHashNotSupported) instead of Jazzy's RIHS01 hashes
+    #[arg(long)]
+    pub ros2_humble: bool,
+}
+
+impl Ros2Args {
+    /// The fleet's ROS 2 options when `on` (`--ros2` given).
+    pub fn options(&self, on: bool) -> Option<fleet::transport::Ros2Options> {
+        on.then(|| fleet::transport::Ros2Options {
+            domain: self.ros2_domain,
+            mode: self.mode(),
+        })
+    }
+
+    /// The key format to speak: Humble's or Jazzy's.
+    pub fn mode(&self) -> HashMode {
+        if self.ros2_humble {
+            HashMode::Humble
+        } else {
+            HashMode::Rihs01
+        }
+    }
+}
+
+/// A ROS 2 topic given to `what` (a flag) as a fully qualified name: a relative one
+/// (`camera/image_raw`) is taken in the root namespace, as `ros2 topic` does; an empty or
+/// invalid one is refused, naming it and why.
+fn ros2_topic(what: &str, topic: &str) -> Result<String> {
+    if topic.is_empty() {
+        bail!("{what}: no ROS 2 topic given (e.g. /camera/image_raw)");
+    }
+    let full = if topic.starts_with('/') {
+        topic.to_string()
+    } else {
+        format!("/{topic}")
+    };
+    if let Err(e) = rmw::check_name(&full) {
+        bail!("{what}: {e}");
+    }
+    Ok(full)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum FuseMethod {
     Default,
@@ -89,6 +138,11 @@ pub struct FleetArgs {
     /// The cameras' frame rate, for the predictions of the next capture.
     #[arg(long, default_value_t = 30.0)]
     pub frame_rate: f64,
+    /// Speak ROS 2 too: poses, /tf and paths out, goal poses in (rmw_zenoh's format).
+    #[arg(long)]
+    pub ros2: bool,
+    #[command(flatten)]
+    pub ros2_args: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -100,10 +154,13 @@ pub enum SourceKind {
 
 #[derive(Debug, Args)]
 pub struct EdgeArgs {
-    /// The camera file (with extrinsics, to name robots by their metric T).
+    /// The camera file (with extrinsics, to name robots by their metric T), or with --scenario
+    /// the name of one of the scenario's cameras (`--camera C1`).
     #[arg(long)]
     pub camera: PathBuf,
-    /// `sim` (render from the simulator's truth; needs --scenario) or a directory of images.
+    /// `sim` (render from the simulator's truth; needs --scenario), a directory of images, or
+    /// `ros2:TOPIC`: a ROS 2 camera's sensor_msgs/msg/Image (mono8 or mono16, the camera file's
+    /// size), each frame stamped with its header stamp, e.g. `ros2:/camera/image_raw`.
     #[arg(long, default_value = "sim")]
     pub source: String,
     /// The scenario, for the simulated camera (lighting, sensor) and its robots.
@@ -124,6 +181,9 @@ pub struct EdgeArgs {
     /// The camera's noise (a simulated camera takes its scenario's sensor unless told).
     #[command(flatten)]
     pub sensor: crate::detect_cmd::SensorArgs,
+    /// The ROS 2 camera of `--source ros2:TOPIC`.
+    #[command(flatten)]
+    pub ros2: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -136,11 +196,30 @@ pub struct RobotArgs {
     /// The robot's beacon design (one registry entry, or a registry holding only it).
     #[arg(long)]
     pub beacon: Option<PathBuf>,
-    /// `sim`: the simulated differential drive (needs --scenario, which has the robot).
+    /// `sim`: the simulated differential drive (needs --scenario, which has the robot);
+    /// `ros2`: a ROS 2 robot base, geometry_msgs/msg/Twist out on --cmd-vel and
+    /// nav_msgs/msg/Odometry in on --odom (its header stamps must be on this host's clock).
     #[arg(long, default_value = "sim")]
     pub drive: String,
+    /// The scenario with the robot: the simulated robot (--drive sim); for --drive ros2, its
+    /// beacon, wheel base and limits.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// --drive ros2: the topic of the velocity commands [default: /cmd_vel]
+    #[arg(long)]
+    pub cmd_vel: Option<String>,
+    /// --drive ros2: the topic of the robot's odometry [default: /odom]
+    #[arg(long)]
+    pub odom: Option<String>,
+    /// --drive ros2: send geometry_msgs/msg/TwistStamped (frame base_link) instead of Twist.
+    #[arg(long)]
+    pub twist_stamped: bool,
+    /// --drive ros2: the wheel base, metres [default: the scenario's robot's, else 0.35]
+    #[arg(long)]
+    pub wheel_base: Option<f64>,
+    /// The ROS 2 robot of `--drive ros2`.
+    #[command(flatten)]
+    pub ros2: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
 }
@@ -159,6 +238,11 @@ pub struct UpArgs {
     /// Stop after this many seconds of sim time (default: run until Ctrl-C).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// The fleet speaks ROS 2 too (see `lps fleet --ros2`).
+    #[arg(long)]
+    pub ros2: bool,
+    #[command(flatten)]
+    pub ros2_args: Ros2Args,
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
@@ -203,13 +287,39 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         robots,
         clock: Arc::new(HostClock),
         missions,
+        ros2: args.ros2_args.options(args.ros2),
     };
     fleet::transport::run(opts, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--camera`: a camera file, or (with a scenario) one of its cameras by name.
+fn edge_camera(arg: &std::path::Path, scenario: Option<&std::path::Path>) -> Result<Camera> {
+    if arg.is_file() {
+        return Ok(Camera::load(arg)?);
+    }
+    let name = arg.to_string_lossy();
+    let Some(path) = scenario else {
+        bail!(
+            "--camera {name}: no such camera file (a scenario's camera is named with --scenario FILE)"
+        );
+    };
+    let sc = load_scenario(path)?;
+    match sc.camera(&name) {
+        Some(cam) => Ok(cam.clone()),
+        None => {
+            let names: Vec<&str> = sc.cameras.iter().map(|c| c.name.as_str()).collect();
+            bail!(
+                "--camera {name}: neither a camera file nor a camera of {} (its cameras: {})",
+                path.display(),
+                names.join(", ")
+            )
+        }
+    }
+}
+
 pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
-    let camera = Camera::load(&args.camera)?;
+    let camera = edge_camera(&args.camera, args.scenario.as_deref())?;
     let mut registry = match &args.beacons {
         Some(p) => BeaconRegistry::load(p)?,
         None => BeaconRegistry::default(),
@@ -226,11 +336,17 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         }
         detect = world::detect_config(&sc);
         world::sim_source(&sc, &camera)?
+    } else if let Some(topic) = args.source.strip_prefix("ros2:") {
+        edge::transport::SourceSpec::Ros2 {
+            topic: ros2_topic(&format!("--source {:?}", args.source), topic)?,
+            domain: args.ros2.ros2_domain,
+            mode: args.ros2.mode(),
+        }
     } else {
         let dir = PathBuf::from(&args.source);
         if !dir.is_dir() {
             bail!(
-                "--source {}: neither `sim` nor a directory of images",
+                "--source {}: neither `sim`, `ros2:TOPIC` nor a directory of images",
                 args.source
             );
         }
@@ -255,11 +371,21 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
 }
 
 pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
-    if args.drive != "sim" {
-        bail!(
-            "--drive {}: only `sim` (the simulated differential drive) exists here",
-            args.drive
-        );
+    match args.drive.as_str() {
+        "sim" => {}
+        "ros2" => return robot_ros2(args).await,
+        other => bail!(
+            "--drive {other}: `sim` (the simulated differential drive) or `ros2` (a ROS 2 robot base)"
+        ),
+    }
+    let ros2_only = [
+        ("--cmd-vel", args.cmd_vel.is_some()),
+        ("--odom", args.odom.is_some()),
+        ("--twist-stamped", args.twist_stamped),
+        ("--wheel-base", args.wheel_base.is_some()),
+    ];
+    if let Some((flag, _)) = ros2_only.iter().find(|(_, given)| *given) {
+        bail!("{flag} is for --drive ros2; --drive sim takes its robot from --scenario");
     }
     let Some(path) = &args.scenario else {
         bail!("--drive sim needs --scenario FILE (the robot's start pose and error model)");
@@ -285,6 +411,81 @@ pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `lps robot --drive ros2`: the robot agent driving a ROS 2 base over the agent's session.
+async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
+    let spec = match &args.scenario {
+        Some(path) => {
+            let sc = load_scenario(path)?;
+            let Some(spec) = sc.robot(&args.id) else {
+                bail!("{}: no robot {:?} in the scenario", path.display(), args.id);
+            };
+            Some(spec.clone())
+        }
+        None => None,
+    };
+    let beacon = match (&args.beacon, &spec) {
+        (Some(b), _) => {
+            let design = BeaconDesign::load(b)?;
+            if design.robot != args.id {
+                bail!(
+                    "{}: the design is robot {}'s, not {}'s",
+                    b.display(),
+                    design.robot,
+                    args.id
+                );
+            }
+            design
+        }
+        (None, Some(spec)) => spec.beacon.clone(),
+        (None, None) => bail!(
+            "--drive ros2 needs the robot's beacon design: --beacon FILE, or --scenario FILE with robot {:?}",
+            args.id
+        ),
+    };
+    let wheel_base_m = args
+        .wheel_base
+        .or(spec.as_ref().map(|s| s.wheel_base_m))
+        .unwrap_or(fleet::service::DEFAULT_WHEEL_BASE_M);
+    if !(wheel_base_m.is_finite() && wheel_base_m > 0.0) {
+        bail!("--wheel-base must be a number of metres > 0, not {wheel_base_m}");
+    }
+    let limits = match &spec {
+        Some(s) => robot_agent::intake::WheelLimits {
+            max_speed_mps: s.max_speed_mps,
+            max_accel_mps2: s.max_accel_mps2,
+        },
+        None => robot_agent::intake::WheelLimits {
+            max_speed_mps: fleet::missions::DEFAULT_MAX_SPEED_MPS,
+            max_accel_mps2: fleet::missions::DEFAULT_MAX_ACCEL_MPS2,
+        },
+    };
+    let mut config = robot_agent::ros2_drive::Ros2DriveConfig::new(&args.id, wheel_base_m);
+    if let Some(t) = &args.cmd_vel {
+        config.cmd_vel_topic = ros2_topic("--cmd-vel", t)?;
+    }
+    if let Some(t) = &args.odom {
+        config.odom_topic = ros2_topic("--odom", t)?;
+    }
+    config.twist_stamped = args.twist_stamped;
+    config.domain = args.ros2.ros2_domain;
+    config.mode = args.ros2.mode();
+    config.validate()?;
+    let opts = robot_agent::transport::RobotOptions {
+        id: args.id.clone(),
+        beacon,
+        wheel_base_m,
+        limits,
+        drive: robot_agent::transport::DriveSpec::Ros2(config),
+        net: args.net.options(),
+        clock: Arc::new(HostClock),
+        step_ns: robot_agent::transport::DEFAULT_STEP_NS,
+        odometry_every: robot_agent::transport::DEFAULT_ODOMETRY_EVERY,
+        publish_truth: false,
+    };
+    robot_agent::transport::run(opts, ctrl_c()).await?;
+    Ok(ExitCode::SUCCESS)
+}
+
 pub async fn up(args: UpArgs) -> Result<ExitCode> {
     let mut sc = load_scenario(&args.scenario)?;
     if let Some(s) = args.time_scale {
@@ -293,7 +494,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         }
         sc.sim.time_scale = s;
     }
-    let world = World::start(&sc, &args.listen)
+    let world = World::start_with(&sc, &args.listen, args.ros2_args.options(args.ros2))
         .await
         .with_context(|| format!("starting {}", args.scenario.display()))?;
     eprintln!(
@@ -323,4 +524,48 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
     }
     world.stop().await?;
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        ros2: Ros2Args,
+    }
+
+    #[test]
+    fn ros2_args_choose_the_domain_and_key_format() {
+        let c = Cli::try_parse_from(["x"]).unwrap();
+        assert_eq!((c.ros2.ros2_domain, c.ros2.mode()), (0, HashMode::Rihs01));
+        let c = Cli::try_parse_from(["x", "--ros2-domain", "7", "--ros2-humble"]).unwrap();
+        assert_eq!((c.ros2.ros2_domain, c.ros2.mode()), (7, HashMode::Humble));
+    }
+
+    #[test]
+    fn ros2_topics_are_checked_and_named() {
+        assert_eq!(ros2_topic("--odom", "/odom").unwrap(), "/odom");
+        assert_eq!(
+            ros2_topic("--source", "camera/image_raw").unwrap(),
+            "/camera/image_raw"
+        );
+        let e = ros2_topic("--source \"ros2:\"", "")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--source \"ros2:\": no ROS 2 topic"), "{e}");
+        let e = ros2_topic("--cmd-vel", "/r1/cmd-vel")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--cmd-vel") && e.contains("/r1/cmd-vel"),
+            "{e}"
+        );
+        assert!(e.contains("other than a letter, digit or _"), "{e}");
+        let e = ros2_topic("--odom", "/odom/").unwrap_err().to_string();
+        assert!(e.contains("empty token"), "{e}");
+    }
 }

@@ -75,7 +75,7 @@ pub fn robot_options(
             max_speed_mps: spec.max_speed_mps,
             max_accel_mps2: spec.max_accel_mps2,
         },
-        drive: Box::new(drive),
+        drive: robot_agent::transport::DriveSpec::Local(Box::new(drive)),
         net,
         clock,
         step_ns,
@@ -111,6 +111,15 @@ fn stopper(rx: &watch::Receiver<bool>) -> impl std::future::Future<Output = ()> 
 impl World {
     /// Start every role of `scenario`, the hub listening on `listen`.
     pub async fn start(scenario: &Scenario, listen: &str) -> Result<World> {
+        World::start_with(scenario, listen, None).await
+    }
+
+    /// [`World::start`], the fleet also speaking ROS 2 when `ros2` is given.
+    pub async fn start_with(
+        scenario: &Scenario,
+        listen: &str,
+        ros2: Option<fleet::transport::Ros2Options>,
+    ) -> Result<World> {
         let clock = Arc::new(SimClockSource::new(SIM_START_NS, scenario.sim.time_scale));
         let (stop, stop_rx) = watch::channel(false);
         let mut roles: Vec<(String, JoinHandle<Result<()>>)> = Vec::new();
@@ -173,6 +182,7 @@ impl World {
             clock: clock.clone(),
             missions: fleet::missions::MissionOptions::from_scenario(scenario)
                 .with_context(|| format!("scenario {}: the map", scenario.name))?,
+            ros2,
         };
         let stopped = stopper(&stop_rx);
         roles.push((

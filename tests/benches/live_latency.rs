@@ -5,7 +5,9 @@
 //! from the stamp, so the render time is included: it is the simulated camera's readout.
 //!
 //! `cargo bench -p lps-tests --bench live_latency` (about 30 s; `LPS_LATENCY_SECONDS` changes
-//! the measuring time).
+//! the measuring time). With `LPS_LATENCY_ROS2=1` the fleet speaks ROS 2 too, and the extra
+//! hop is measured: each LPS prediction's arrival at a client → the same estimate's
+//! `/lps/{id}/pose` sample arriving there.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
@@ -52,8 +54,41 @@ fn main() {
         sc.sim.frame_rate_hz = 30.0;
         sc.robots.truncate(3);
         let ep = free_endpoint();
-        let world = deploy::world::World::start(&sc, &ep).await.unwrap();
+        let ros2 = std::env::var("LPS_LATENCY_ROS2").is_ok_and(|v| v == "1");
+        let world = deploy::world::World::start_with(
+            &sc,
+            &ep,
+            ros2.then_some(fleet::transport::Ros2Options::default()),
+        )
+        .await
+        .unwrap();
         let session = client(&ep).await;
+        // The ROS 2 hop: (robot, stamp) → when its LPS prediction arrived; then the ROS pose.
+        let lps_arrivals: Arc<Mutex<BTreeMap<(String, u64), Instant>>> = Arc::default();
+        let ros_ms: Arc<Mutex<Vec<f64>>> = Arc::default();
+        if ros2 {
+            let (arrivals, ros_ms) = (lps_arrivals.clone(), ros_ms.clone());
+            session
+                .declare_subscriber("0/lps/*/pose/**")
+                .callback(move |s| {
+                    let t = Instant::now();
+                    let robot = s.key_expr().as_str().split('/').nth(2).unwrap_or("").to_string();
+                    let Ok(m) = schemas::ros2::msg::PoseWithCovarianceStamped::decode(
+                        &s.payload().to_bytes(),
+                    ) else {
+                        return;
+                    };
+                    let Some(stamp) = m.header.stamp.to_ns() else {
+                        return;
+                    };
+                    if let Some(t0) = arrivals.lock().unwrap().remove(&(robot, stamp)) {
+                        ros_ms.lock().unwrap().push((t - t0).as_secs_f64() * 1e3);
+                    }
+                })
+                .background()
+                .await
+                .unwrap();
+        }
         // Where the time goes, seen from a client: capture → the last camera's observation
         // arriving (the edges: simulated readout, i.e. rendering, then detection), and that
         // arrival → the fleet's prediction for the next capture arriving (grouping, fusion, EKF,
@@ -83,11 +118,20 @@ fn main() {
         }
         {
             let (last_obs, fleet_ms) = (last_obs.clone(), fleet_ms.clone());
+            let arrivals = lps_arrivals.clone();
             let seen: Arc<Mutex<std::collections::BTreeSet<u64>>> = Arc::default();
             session
                 .declare_subscriber(keys::all_predictions())
                 .callback(move |s| {
                     if let Ok(p) = schemas::decode::<Prediction>(&s.payload().to_bytes()) {
+                        if ros2 {
+                            let mut a = arrivals.lock().unwrap();
+                            a.insert((p.robot.clone(), p.stamp_ns), Instant::now());
+                            // Forget estimates whose ROS sample never came (keeps it small).
+                            while a.len() > 4096 {
+                                a.pop_first();
+                            }
+                        }
                         let group = p.stamp_ns.saturating_sub(period_ns);
                         if !seen.lock().unwrap().insert(group) {
                             return;
@@ -107,6 +151,7 @@ fn main() {
         tokio::time::sleep(Duration::from_secs(3)).await;
         edge_ms.lock().unwrap().clear();
         fleet_ms.lock().unwrap().clear();
+        ros_ms.lock().unwrap().clear();
         let t0 = Instant::now();
         let mut last = None;
         while t0.elapsed() < Duration::from_secs(seconds) {
@@ -118,6 +163,7 @@ fn main() {
         let state = last.expect("the fleet answered");
         let (e50, e99, en) = percentiles(edge_ms.lock().unwrap().clone());
         let (f50, f99, fnn) = percentiles(fleet_ms.lock().unwrap().clone());
+        let (r50, r99, rn) = percentiles(ros_ms.lock().unwrap().clone());
         world.stop().await.unwrap();
         let l = state.latency.expect("latency samples");
         let online = state.cameras.iter().filter(|c| c.online).count();
@@ -146,5 +192,10 @@ fn main() {
         println!(
             "  last camera's observation → prediction at a client (fleet: group, fuse, EKF, publish): p50 {f50:.2} ms, p99 {f99:.2} ms ({fnn} triggers)"
         );
+        if ros2 {
+            println!(
+                "  LPS prediction → the same estimate's ROS 2 pose sample, at a client: p50 {r50:.3} ms, p99 {r99:.3} ms ({rn} estimates)"
+            );
+        }
     });
 }

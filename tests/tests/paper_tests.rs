@@ -44,6 +44,7 @@ async fn run_paper_test(name: &str) -> RobotReport {
     let opts = RunOptions {
         listen: free_port(),
         progress: false,
+        ros2: None,
     };
     let wall = std::time::Instant::now();
     let rec = run(&sc, &opts).await.unwrap();
