@@ -188,6 +188,14 @@ async fn serve(
     };
     let info = camera.to_json_string().into_bytes();
     let _info_q = net::serve_json(session, keys::camera_info(&cam_name), info).await?;
+    let _counters_q = net::serve_counters(
+        session,
+        keys::camera_counters(&cam_name),
+        Role::Edge,
+        &cam_name,
+        intake.clone(),
+    )
+    .await?;
     let _token = net::token(session, Role::Edge, &cam_name).await?;
     let publisher =
         net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;

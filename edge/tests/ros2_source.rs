@@ -142,6 +142,21 @@ async fn ros2_images_become_observations_stamped_by_their_headers() {
     let last = observations.lock().unwrap().last().cloned().unwrap();
     assert_eq!((last.image_width_px, last.image_height_px), (W, H));
     assert!(last.beacons.is_empty());
+    // The four refusals show in the edge's own counters.
+    let replies = hub
+        .get(keys::camera_counters("rc1"))
+        .timeout(Duration::from_secs(2))
+        .await
+        .unwrap();
+    let reply = replies.recv_async().await.unwrap();
+    let counters: schemas::messages::AgentCounters =
+        schemas::codec::decode_json(&reply.result().unwrap().payload().to_bytes()).unwrap();
+    let images_seen = counters.counters[edge::transport::ROS2_IMAGE_STREAM];
+    assert_eq!(
+        (counters.role.as_str(), counters.id.as_str()),
+        ("edge", "rc1")
+    );
+    assert!(images_seen.dropped >= 4, "{images_seen:?}");
 
     stop.send(()).unwrap();
     edge.await.unwrap().unwrap();

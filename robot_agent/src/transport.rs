@@ -132,6 +132,14 @@ async fn serve(
                 reason: e.to_string(),
             })?;
     let _beacon_q = net::serve_json(session, keys::beacon(&id), advert_json.clone()).await?;
+    let _counters_q = net::serve_counters(
+        session,
+        keys::robot_counters(&id),
+        Role::Robot,
+        &id,
+        intake_counters.clone(),
+    )
+    .await?;
     let _token = net::token(session, Role::Robot, &id).await?;
     let advert_key = keys::beacon(&id);
     session

@@ -472,6 +472,24 @@ async fn the_agent_drives_a_ros2_base() {
     let moved = last.left_m - first.left_m;
     assert!(moved > 0.02, "moved {moved} m");
     assert!((last.left_m - last.right_m).abs() < 1e-9);
+    // The agent's own counters: the base's odometry and the setpoint, none refused.
+    let replies = hub
+        .get(keys::robot_counters("r1"))
+        .timeout(Duration::from_secs(2))
+        .await
+        .unwrap();
+    let reply = replies.recv_async().await.unwrap();
+    let counters: schemas::messages::AgentCounters =
+        schemas::codec::decode_json(&reply.result().unwrap().payload().to_bytes()).unwrap();
+    assert_eq!(
+        (counters.role.as_str(), counters.id.as_str()),
+        ("robot", "r1")
+    );
+    let odom = counters.counters[ODOM_STREAM];
+    assert!(
+        odom.received >= odo.len() as u64 && odom.malformed == 0,
+        "{odom:?}"
+    );
     stop.send(()).unwrap();
     agent.await.unwrap().unwrap();
     base.shut().await;

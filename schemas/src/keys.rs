@@ -154,6 +154,16 @@ pub fn camera_info(cam: &str) -> String {
     camera_key(cam, "info")
 }
 
+/// `lps/cameras/{cam}/counters`: the edge's own message counters (queryable, JSON).
+pub fn camera_counters(cam: &str) -> String {
+    camera_key(cam, "counters")
+}
+
+/// `lps/robots/{id}/counters`: the robot agent's own message counters (queryable, JSON).
+pub fn robot_counters(robot: &str) -> String {
+    robot_key(robot, "counters")
+}
+
 /// `lps/robots/{robot}/prediction`: postcard [`crate::messages::Prediction`].
 pub fn prediction(robot: &str) -> String {
     robot_key(robot, "prediction")

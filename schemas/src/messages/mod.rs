@@ -38,8 +38,8 @@ pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};
 pub use state::{
-    CameraStatus, FleetState, LatencyStats, LocalizationMode, MessageCounters, MissionProgress,
-    MissionStatus, PoseEstimate, RobotState,
+    AgentCounters, CameraStatus, FleetState, LatencyStats, LocalizationMode, MessageCounters,
+    MissionProgress, MissionStatus, PoseEstimate, RobotState,
 };
 pub use validate::{Invalid, InvalidReason};
 pub use values::{PixelCov, PoseCov};

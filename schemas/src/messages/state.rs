@@ -112,6 +112,28 @@ pub struct MessageCounters {
     pub dropped: u64,
 }
 
+/// `lps/cameras/{cam}/counters` and `lps/robots/{id}/counters` (JSON, queryable): an edge's or a
+/// robot agent's own message counters by stream (its inputs: predictions, setpoints, ROS 2
+/// images and odometry, ...), what the fleet's state cannot see.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct AgentCounters {
+    /// `edge` or `robot`.
+    pub role: String,
+    /// The camera's or the robot's id.
+    pub id: String,
+    /// Message counters by stream.
+    #[serde(default)]
+    pub counters: BTreeMap<String, MessageCounters>,
+}
+
+impl AgentCounters {
+    /// A valid role and id.
+    pub fn validate(&self) -> Check {
+        id("role", &self.role)?;
+        id("id", &self.id)
+    }
+}
+
 /// A pose estimate with its time and covariance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseEstimate {

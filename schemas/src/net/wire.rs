@@ -15,6 +15,7 @@ use zenoh::query::{Query, Queryable};
 use super::{Intake, NetError};
 use crate::codec::{JSON_ENCODING, JsonMessage, POSTCARD_ENCODING, WireMessage};
 use crate::keys::{self, Role};
+use crate::messages::AgentCounters;
 
 /// How a publisher's messages travel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,6 +97,41 @@ pub async fn serve_json(
             );
             if let Err(e) = sent {
                 tracing::debug!("reply on {reply_key} failed: {e}");
+            }
+        })
+        .await
+        .map_err(|e| NetError::declare("queryable", &key, e))
+}
+
+/// Declare a queryable on `key` answering each query with `intake`'s counters as they are then
+/// ([`AgentCounters`] of `role` and `id`, JSON).
+pub async fn serve_counters(
+    session: &Session,
+    key: String,
+    role: Role,
+    id: &str,
+    intake: Arc<Intake>,
+) -> Result<Queryable<()>, NetError> {
+    let (reply_key, role, id) = (key.clone(), role.as_str().to_string(), id.to_string());
+    session
+        .declare_queryable(key.clone())
+        .callback(move |q| {
+            let msg = AgentCounters {
+                role: role.clone(),
+                id: id.clone(),
+                counters: intake.counters(),
+            };
+            match crate::codec::encode_json(&msg) {
+                Ok(bytes) => {
+                    let sent = zenoh::Wait::wait(
+                        q.reply(reply_key.clone(), bytes)
+                            .encoding(Encoding::from(JSON_ENCODING)),
+                    );
+                    if let Err(e) = sent {
+                        tracing::debug!("reply on {reply_key} failed: {e}");
+                    }
+                }
+                Err(e) => reply_error(&q, &e.to_string()),
             }
         })
         .await
