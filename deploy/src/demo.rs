@@ -51,6 +51,7 @@ fn status_word(s: MissionStatus) -> &'static str {
         MissionStatus::Reached => "reached",
         MissionStatus::Aborted => "aborted",
         MissionStatus::Refused => "refused",
+        MissionStatus::Cancelled => "cancelled",
     }
 }
 

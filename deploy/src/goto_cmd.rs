@@ -3,13 +3,13 @@
 //! A Zenoh client like any other. World frame, metres, radians (docs/DESIGN.md).
 
 use std::process::ExitCode;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use schemas::codec::{JSON_ENCODING, decode_json, encode_json};
 use schemas::keys;
-use schemas::messages::{Mission, MissionStatus, RobotState};
+use schemas::messages::{Mission, MissionCancel, MissionRequest, MissionStatus, RobotState};
 use schemas::net::NetOptions;
 use zenoh::Session;
 use zenoh::bytes::Encoding;
@@ -24,11 +24,14 @@ pub struct GotoArgs {
     /// The robot's id.
     pub robot: String,
     /// Goal x, metres.
-    #[arg(allow_hyphen_values = true)]
-    pub x: f64,
+    #[arg(allow_hyphen_values = true, required_unless_present = "cancel")]
+    pub x: Option<f64>,
     /// Goal y, metres.
-    #[arg(allow_hyphen_values = true)]
-    pub y: f64,
+    #[arg(allow_hyphen_values = true, required_unless_present = "cancel")]
+    pub y: Option<f64>,
+    /// Cancel the robot's mission instead (only mission --id, when given): it stops where it is.
+    #[arg(long, conflicts_with_all = ["x", "y", "heading", "via", "speed", "no_wait"])]
+    pub cancel: bool,
     /// Final heading, radians from +X.
     #[arg(long, allow_hyphen_values = true)]
     pub heading: Option<f64>,
@@ -96,10 +99,55 @@ pub async fn put_mission(session: &Session, robot: &str, mission: &Mission) -> R
         .map_err(|e| anyhow!("put {key}: {e}"))
 }
 
+/// Put a cancel of `robot`'s mission (of mission `id` only, when given).
+pub async fn put_cancel(session: &Session, robot: &str, id: Option<String>) -> Result<()> {
+    let key = keys::mission(robot);
+    let request = MissionRequest::Cancel(MissionCancel { cancel: true, id });
+    session
+        .put(&key, encode_json(&request)?)
+        .encoding(Encoding::from(JSON_ENCODING))
+        .await
+        .map_err(|e| anyhow!("put {key}: {e}"))
+}
+
+/// `lps goto ROBOT --cancel`: put the cancel, then wait for the robot's mission to say so.
+async fn cancel(session: &Session, args: &GotoArgs) -> Result<ExitCode> {
+    if robot_state(session, &args.robot).await?.is_none() {
+        bail!("no fleet answered for robot {}", args.robot);
+    }
+    put_cancel(session, &args.robot, args.id.clone()).await?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < deadline {
+        if let Some(s) = robot_state(session, &args.robot).await?
+            && s.mission.status == MissionStatus::Cancelled
+        {
+            eprintln!("{}: mission cancelled; the robot stops", args.robot);
+            return Ok(ExitCode::SUCCESS);
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    bail!(
+        "robot {}'s mission did not end within 5 s: it had none under way, or not that --id \
+         (the fleet's counters count the refused cancel under `missions`)",
+        args.robot
+    )
+}
+
 pub async fn run(args: GotoArgs) -> Result<ExitCode> {
     keys::validate_id(&args.robot).map_err(|e| anyhow!("robot id `{}`: {e}", args.robot))?;
-    if !args.x.is_finite() || !args.y.is_finite() {
-        bail!("the goal ({}, {}) is not finite", args.x, args.y);
+    if args.cancel {
+        let mut net = NetOptions::client_of(args.connect.clone());
+        net.config_file = args.config.clone();
+        let session = net.open().await?;
+        let result = cancel(&session, &args).await;
+        let _ = session.close().await;
+        return result;
+    }
+    let (Some(x), Some(y)) = (args.x, args.y) else {
+        bail!("a goal needs X and Y (or --cancel)");
+    };
+    if !x.is_finite() || !y.is_finite() {
+        bail!("the goal ({x}, {y}) is not finite");
     }
     if let Some(h) = args.heading
         && !h.is_finite()
@@ -112,7 +160,7 @@ pub async fn run(args: GotoArgs) -> Result<ExitCode> {
         bail!("--speed must be a positive speed in m/s, not {s}");
     }
     let mission = Mission {
-        goal: [args.x, args.y],
+        goal: [x, y],
         heading_rad: args.heading,
         via: args.via.clone(),
         speed_mps: args.speed,
@@ -178,12 +226,15 @@ async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result
             })
             .unwrap_or_else(|| "(no pose)".to_string());
         let line = format!(
-            "{} {:?} at {pose} remaining {} {:?}{}",
+            "{} {:?} at {pose} remaining {}{} {:?}{}",
             args.robot,
             m.status,
             m.remaining_m
                 .map(|r| format!("{r:.2} m"))
                 .unwrap_or_else(|| "-".into()),
+            m.eta_s
+                .map(|t| format!(", ETA {t:.1} s"))
+                .unwrap_or_default(),
             state.mode,
             m.reason
                 .as_ref()
@@ -196,7 +247,9 @@ async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result
         }
         match m.status {
             MissionStatus::Reached => return Ok(ExitCode::SUCCESS),
-            MissionStatus::Aborted | MissionStatus::Refused => return Ok(ExitCode::FAILURE),
+            MissionStatus::Aborted | MissionStatus::Refused | MissionStatus::Cancelled => {
+                return Ok(ExitCode::FAILURE);
+            }
             _ => {}
         }
     }

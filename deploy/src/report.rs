@@ -223,6 +223,7 @@ fn status_name(s: Option<MissionStatus>) -> String {
         Some(MissionStatus::Reached) => "reached",
         Some(MissionStatus::Aborted) => "aborted",
         Some(MissionStatus::Refused) => "refused",
+        Some(MissionStatus::Cancelled) => "cancelled",
     }
     .to_string()
 }

@@ -178,6 +178,7 @@ fn refused(mission: &Mission, reason: String) -> MissionProgress {
         id: mission.id.clone(),
         goal: Some(mission.goal),
         remaining_m: None,
+        eta_s: None,
         reason: Some(reason),
     }
 }
@@ -285,6 +286,7 @@ impl MissionControl {
                     id: mission.id.clone(),
                     goal: Some(mission.goal),
                     remaining_m: None,
+                    eta_s: None,
                     reason: Some("waiting for the robot's first pose".to_string()),
                 };
                 entry.pending = Some(mission);
@@ -328,6 +330,42 @@ impl MissionControl {
             out.push((id.clone(), poses));
         }
         out
+    }
+
+    /// Cancel `robot`'s mission (only if its id is `id`, when given): it stops at the next tick
+    /// (one stop setpoint) and its progress says `cancelled`. Returns that progress, or why there
+    /// was nothing to cancel.
+    pub fn cancel(&mut self, robot: &str, id: Option<&str>) -> Result<MissionProgress, String> {
+        let Some(r) = self.robots.get_mut(robot) else {
+            return Err(format!("robot {robot} has no mission to cancel"));
+        };
+        let current = match &r.pending {
+            Some(m) => m.id.clone(),
+            None => r.guidance.progress().id,
+        };
+        if let Some(want) = id
+            && current.as_deref() != Some(want)
+        {
+            return Err(format!(
+                "cancel of mission {want}, but robot {robot}'s mission is {}",
+                current.as_deref().unwrap_or("unnamed")
+            ));
+        }
+        if let Some(m) = r.pending.take() {
+            return Ok(MissionProgress {
+                status: MissionStatus::Cancelled,
+                id: m.id,
+                goal: Some(m.goal),
+                remaining_m: None,
+                eta_s: None,
+                reason: Some("cancelled by a client".to_string()),
+            });
+        }
+        if r.guidance.cancel() {
+            Ok(r.guidance.progress())
+        } else {
+            Err(format!("robot {robot}'s mission has already ended"))
+        }
     }
 
     /// The mission progress of `robot`, if it ever had a mission.

@@ -52,6 +52,8 @@ pub enum Input {
     RobotUp { robot: String },
     /// A mission sent to `robot`.
     Mission { robot: String, mission: Mission },
+    /// A client's cancel of a robot's mission (of mission `id` only, when given).
+    CancelMission { robot: String, id: Option<String> },
     /// The control rate's tick: guide the robots on missions.
     ControlTick,
     /// Time passed: release the observation groups that waited long enough for missing cameras.
@@ -70,7 +72,7 @@ pub enum Input {
 #[derive(Debug, Clone, PartialEq)]
 pub enum StateReply {
     Fleet(FleetState),
-    Robot(RobotState),
+    Robot(Box<RobotState>),
 }
 
 /// What the fleet service asks its adapter to do.
@@ -226,6 +228,13 @@ impl FleetService {
                 Some(_) => vec![],
             },
             Input::Mission { robot, mission } => self.on_mission(robot, mission, now),
+            Input::CancelMission { robot, id } => {
+                match self.missions.cancel(&robot, id.as_deref()) {
+                    Ok(progress) => self.estimator.set_mission(&robot, progress),
+                    Err(why) => self.refuse("missions", &why),
+                }
+                vec![]
+            }
             Input::ControlTick => self.control_tick(now),
             Input::FleetStateQuery {
                 query,
@@ -284,6 +293,7 @@ impl FleetService {
                 id: mission.id.clone(),
                 goal: Some(mission.goal),
                 remaining_m: None,
+                eta_s: None,
                 reason: Some(format!("robot {robot} is unknown to the fleet")),
             },
             Some(wheel_base_m) => {
@@ -339,7 +349,7 @@ impl FleetService {
                 Some(Output::Reply {
                     query,
                     key: keys::robot_state(robot),
-                    reply: Box::new(StateReply::Robot(state)),
+                    reply: Box::new(StateReply::Robot(Box::new(state))),
                 })
             })
             .collect();

@@ -17,7 +17,7 @@ use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, Mission, Observation, Odometry};
+use schemas::messages::{BeaconAdvert, MissionRequest, Observation, Odometry};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use tokio::sync::mpsc;
 use zenoh::Session;
@@ -275,14 +275,15 @@ async fn declare(
             keys::all_missions(),
             "missions",
             intake,
-            move |key, mission: Mission| {
+            move |key, request: MissionRequest| {
                 let Some(robot) = keys::robot_from_key(key) else {
                     counters.refuse("missions", key, "not a robot's mission key");
                     return;
                 };
-                let input = Input::Mission {
-                    robot: robot.to_string(),
-                    mission,
+                let robot = robot.to_string();
+                let input = match request {
+                    MissionRequest::Go(mission) => Input::Mission { robot, mission },
+                    MissionRequest::Cancel(c) => Input::CancelMission { robot, id: c.id },
                 };
                 queue(&tx, &counters, "missions", key, input);
             },
@@ -434,7 +435,7 @@ impl Adapters<'_> {
                     if let Some(q) = query {
                         match reply.as_ref() {
                             StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
-                            StateReply::Robot(s) => net::reply_json(q, &key, s).await,
+                            StateReply::Robot(s) => net::reply_json(q, &key, s.as_ref()).await,
                         }
                     }
                 }

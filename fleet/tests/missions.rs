@@ -124,3 +124,82 @@ fn waits_while_another_robot_stands_on_its_path() {
     let sp = &out[0].setpoint;
     assert_eq!((sp.v_left_mps, sp.v_right_mps), (0.0, 0.0));
 }
+
+#[test]
+fn the_eta_counts_down_with_the_drive_and_ends_near_the_time_it_took() {
+    let mut g = MissionControl::new(options());
+    let period_ns = g.control_period_ns();
+    let dt = period_ns as f64 * 1e-9;
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    let p = g.on_mission("r1", B, Mission::to([4.0, 2.0]), Some(pose));
+    assert_eq!(p.status, MissionStatus::Active);
+    let first_eta = p.eta_s.expect("an active mission has an ETA");
+    let mut now = 1_000_000_000u64;
+    let mut ticks = 0;
+    let mut last_eta = first_eta;
+    loop {
+        now += period_ns;
+        let (out, progress) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
+        let p = &progress[0].1;
+        if p.status == MissionStatus::Reached {
+            assert_eq!(p.eta_s, Some(0.0));
+            break;
+        }
+        let eta = p.eta_s.unwrap();
+        // Counting down (a little slack: the follower is a few mm ahead or behind the plan).
+        assert!(eta <= last_eta + 0.05, "ETA rose from {last_eta} to {eta}");
+        last_eta = eta;
+        let sp = &out[0].setpoint;
+        pose = drive(&pose, sp.v_left_mps, sp.v_right_mps, dt);
+        ticks += 1;
+        assert!(ticks < 2000, "never reached");
+    }
+    let took = ticks as f64 * dt;
+    println!("ETA at the start {first_eta:.2} s, took {took:.2} s");
+    // The plan's own time, give or take the final creep and the follower's corrections.
+    assert!(
+        (took - first_eta).abs() < 0.05 * first_eta + 0.3,
+        "{first_eta} vs {took}"
+    );
+}
+
+#[test]
+fn a_cancel_stops_the_robot_at_once_and_says_cancelled() {
+    let mut g = MissionControl::new(options());
+    let period_ns = g.control_period_ns();
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    let mut mission = Mission::to([4.0, 2.0]);
+    mission.id = Some("m7".into());
+    g.on_mission("r1", B, mission, Some(pose));
+    let mut now = 1_000_000_000u64;
+    for _ in 0..20 {
+        now += period_ns;
+        let (out, _) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
+        let sp = &out[0].setpoint;
+        pose = drive(
+            &pose,
+            sp.v_left_mps,
+            sp.v_right_mps,
+            period_ns as f64 * 1e-9,
+        );
+    }
+    // Another mission's id does not cancel this one; nor does a robot without one.
+    assert!(g.cancel("r1", Some("m8")).is_err());
+    assert!(g.cancel("r2", None).is_err());
+    let p = g.cancel("r1", Some("m7")).unwrap();
+    assert_eq!(p.status, MissionStatus::Cancelled);
+    assert_eq!(p.id.as_deref(), Some("m7"));
+    // One stop setpoint, then none; a second cancel has nothing left to end.
+    now += period_ns;
+    let (out, progress) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
+    assert_eq!(out.len(), 1);
+    assert_eq!(
+        (out[0].setpoint.v_left_mps, out[0].setpoint.v_right_mps),
+        (0.0, 0.0)
+    );
+    assert_eq!(progress[0].1.status, MissionStatus::Cancelled);
+    now += period_ns;
+    let (out, _) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
+    assert!(out.is_empty());
+    assert!(g.cancel("r1", None).is_err());
+}

@@ -19,8 +19,8 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::messages::{
-    AgentCounters, BeaconAdvert, FleetState, Invalid, JSON_VERSION, Mission, Observation, Odometry,
-    Prediction, RobotState, Setpoint, SimClock, SimTruth, WIRE_VERSION,
+    AgentCounters, BeaconAdvert, FleetState, Invalid, JSON_VERSION, Mission, MissionRequest,
+    Observation, Odometry, Prediction, RobotState, Setpoint, SimClock, SimTruth, WIRE_VERSION,
 };
 
 /// Zenoh encoding to set on postcard puts (`Encoding::from(POSTCARD_ENCODING)`), with the
@@ -59,7 +59,7 @@ macro_rules! message {
 }
 
 message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock);
-message!(JsonMessage: Mission, RobotState, FleetState, BeaconAdvert, AgentCounters);
+message!(JsonMessage: Mission, MissionRequest, RobotState, FleetState, BeaconAdvert, AgentCounters);
 
 /// Which part of a postcard payload was being read when it ended or broke.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -708,6 +708,7 @@ fn robot_state_json_reads_as_documented() {
             id: Some("m1".into()),
             goal: Some([9.0, 9.0]),
             remaining_m: None,
+            eta_s: None,
             reason: Some("goal is inside an obstacle".into()),
         },
         latency: Some(LatencyStats {

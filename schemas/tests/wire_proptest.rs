@@ -221,21 +221,26 @@ fn mission_progress() -> impl Strategy<Value = MissionProgress> {
         Just(MissionStatus::Reached),
         Just(MissionStatus::Aborted),
         Just(MissionStatus::Refused),
+        Just(MissionStatus::Cancelled),
     ];
     (
         status,
         option::of(id()),
         option::of(point()),
         option::of(variance()),
+        option::of(variance()),
         option::of(".{0,40}"),
     )
-        .prop_map(|(status, id, goal, remaining_m, reason)| MissionProgress {
-            status,
-            id,
-            goal,
-            remaining_m,
-            reason,
-        })
+        .prop_map(
+            |(status, id, goal, remaining_m, eta_s, reason)| MissionProgress {
+                status,
+                id,
+                goal,
+                remaining_m,
+                eta_s,
+                reason,
+            },
+        )
 }
 
 fn latency() -> impl Strategy<Value = LatencyStats> {

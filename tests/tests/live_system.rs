@@ -427,3 +427,62 @@ async fn an_observation_200_ms_late_gives_the_on_time_estimate_within_a_millimet
     );
     assert!(d < 1e-3, "the late observation moved the estimate by {d} m");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancel_on_the_mission_key_stops_the_robot_where_it_is() {
+    use schemas::messages::MissionStatus;
+    let _one = WORLD_LOCK.lock().await;
+    let sc = test2_from(START, 1.0);
+    let ep = free_endpoint();
+    let world = World::start(&sc, &ep).await.unwrap();
+    let session = client(&ep).await;
+    let truth = TruthLog::record(&session).await;
+    wait_state(&session, "r1", Duration::from_secs(10), |s| {
+        s.mode == LocalizationMode::Vision
+    })
+    .await
+    .expect("the robot is localized");
+    let put = |json: &'static str| {
+        let session = session.clone();
+        async move {
+            session
+                .put(keys::mission("r1"), json.as_bytes().to_vec())
+                .await
+                .unwrap()
+        }
+    };
+    put(r#"{"goal": [2.8, -1.6], "id": "far"}"#).await;
+    let driving = wait_state(&session, "r1", Duration::from_secs(5), |s| {
+        s.mission.status == MissionStatus::Active && s.mission.remaining_m.is_some_and(|r| r < 3.5)
+    })
+    .await
+    .expect("the mission is under way");
+    let eta = driving.mission.eta_s.expect("an ETA while active");
+    assert!(
+        eta > 1.0,
+        "ETA {eta} s for {:?} m",
+        driving.mission.remaining_m
+    );
+    // A cancel of another mission is refused; the robot drives on.
+    put(r#"{"cancel": true, "id": "near"}"#).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let still = robot_state(&session, "r1").await.unwrap();
+    assert_eq!(still.mission.status, MissionStatus::Active);
+    put(r#"{"cancel": true}"#).await;
+    let cancelled = wait_state(&session, "r1", Duration::from_secs(2), |s| {
+        s.mission.status == MissionStatus::Cancelled
+    })
+    .await
+    .expect("the mission is cancelled");
+    assert_eq!(cancelled.mission.id.as_deref(), Some("far"));
+    // Stopped within a control period or two, well short of the goal.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let t = truth.latest("r1").unwrap();
+    world.stop().await.unwrap();
+    println!(
+        "cancelled at ETA {eta:.1} s; truth then ({:.3}, {:.3}), wheels {:.4} / {:.4} m/s",
+        t.pose.x_m, t.pose.y_m, t.v_left_mps, t.v_right_mps
+    );
+    assert!(t.v_left_mps.abs() < 1e-3 && t.v_right_mps.abs() < 1e-3);
+    assert!((t.pose.x_m - 2.8).hypot(t.pose.y_m + 1.6) > 0.5);
+}

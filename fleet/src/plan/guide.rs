@@ -138,6 +138,19 @@ impl Guidance {
         }
     }
 
+    /// Ends the current mission at a client's request (reported as cancelled); the robot
+    /// stops. Whether there was an active mission to cancel.
+    pub fn cancel(&mut self) -> bool {
+        let active = matches!(self.state, State::Active { .. });
+        if active {
+            self.state = State::Done {
+                status: MissionStatus::Cancelled,
+                reason: Some("cancelled by a client".to_string()),
+            };
+        }
+        active
+    }
+
     /// Abandons the current mission (reported as aborted with `reason`).
     pub fn abort(&mut self, reason: &str) {
         if matches!(self.state, State::Active { .. }) {
@@ -196,6 +209,7 @@ impl Guidance {
                 id,
                 goal,
                 remaining_m: Some((follower.path().length_m() - follower.progress_m()).max(0.0)),
+                eta_s: Some(follower.path().time_left_s(follower.progress_m())),
                 reason: waiting_for.as_ref().map(|o| format!("waiting for {o}")),
             },
             State::Done { status, reason } => MissionProgress {
@@ -203,6 +217,7 @@ impl Guidance {
                 id,
                 goal,
                 remaining_m: (*status == MissionStatus::Reached).then_some(0.0),
+                eta_s: (*status == MissionStatus::Reached).then_some(0.0),
                 reason: reason.clone(),
             },
         }

@@ -13,6 +13,9 @@ use super::spline::Spline;
 
 /// Arc-length sampling step of a path, metres: 5 mm, below the few-mm goal tolerance.
 pub const PATH_STEP_M: f64 = 0.005;
+/// The slowest speed an ETA counts with, m/s: the profile's speed is zero at the very end, where
+/// the path follower creeps ([`super::track::DEFAULT_CREEP_SPEED_MPS`]).
+pub const MIN_ETA_SPEED_MPS: f64 = 0.02;
 
 /// Half-width, in samples, of the window over which the curvature's rate of change is taken
 /// (±5 samples = ±25 mm).
@@ -62,6 +65,20 @@ pub struct Path {
 }
 
 impl Path {
+    /// Time to drive from arc length `s_m` to the end at the planned speeds, seconds (each
+    /// sample step at the mean of its ends' speeds, at least [`MIN_ETA_SPEED_MPS`]).
+    pub fn time_left_s(&self, s_m: f64) -> f64 {
+        self.samples
+            .windows(2)
+            .filter(|w| w[1].s_m > s_m)
+            .map(|w| {
+                let ds = w[1].s_m - w[0].s_m.max(s_m);
+                let v = (0.5 * (w[0].speed_mps + w[1].speed_mps)).max(MIN_ETA_SPEED_MPS);
+                ds.max(0.0) / v
+            })
+            .sum()
+    }
+
     /// Samples `spline` every [`PATH_STEP_M`] (about) and computes the speed profile from
     /// `start_speed_mps` to a stop at the end.
     pub fn from_spline(

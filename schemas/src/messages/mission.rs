@@ -1,4 +1,4 @@
-//! `lps/robots/{id}/mission` (JSON): where a robot is sent.
+//! `lps/robots/{id}/mission` (JSON): where a robot is sent, or `{"cancel": true}` to stop it.
 
 use serde::{Deserialize, Serialize};
 
@@ -63,5 +63,75 @@ impl Mission {
             id("id", mission_id)?;
         }
         Ok(())
+    }
+}
+
+/// `{"cancel": true}` on `lps/robots/{id}/mission`: end the robot's mission where it is (it
+/// stops; the mission's status becomes `cancelled`). `id`, when given, must be the mission's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionCancel {
+    /// Must be `true`.
+    pub cancel: bool,
+    /// Cancel only the mission of this id.
+    #[serde(default)]
+    pub id: Option<String>,
+}
+
+/// What a client puts on `lps/robots/{id}/mission`: a cancel (any object with `"cancel"`) or a
+/// mission.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum MissionRequest {
+    Cancel(MissionCancel),
+    Go(Mission),
+}
+
+impl MissionRequest {
+    /// A cancel says `true`; a mission is valid.
+    pub fn validate(&self) -> Check {
+        match self {
+            MissionRequest::Cancel(c) => {
+                if !c.cancel {
+                    return Err(Invalid::new(
+                        "cancel",
+                        InvalidReason::Inconsistent(
+                            "is false: to cancel say true, to send a mission leave cancel out",
+                        ),
+                    ));
+                }
+                match &c.id {
+                    Some(mission_id) => id("id", mission_id),
+                    None => Ok(()),
+                }
+            }
+            MissionRequest::Go(m) => m.validate(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use crate::codec::{decode_json, encode_json};
+
+    #[test]
+    fn a_request_is_a_cancel_when_it_says_cancel_and_a_mission_otherwise() {
+        let cancel: MissionRequest = decode_json(br#"{"cancel": true}"#).unwrap();
+        assert_eq!(
+            cancel,
+            MissionRequest::Cancel(MissionCancel {
+                cancel: true,
+                id: None
+            })
+        );
+        let go: MissionRequest = decode_json(br#"{"goal": [1.0, 2.0], "id": "m1"}"#).unwrap();
+        assert!(matches!(go, MissionRequest::Go(m) if m.goal == [1.0, 2.0]));
+        let err = decode_json::<MissionRequest>(br#"{"cancel": false}"#).unwrap_err();
+        assert!(err.to_string().contains("cancel"), "{err}");
+        assert!(decode_json::<MissionRequest>(br#"{"goal": [1.0]}"#).is_err());
+        // Both round trip through the one codec.
+        let bytes = encode_json(&cancel).unwrap();
+        assert_eq!(decode_json::<MissionRequest>(&bytes).unwrap(), cancel);
     }
 }

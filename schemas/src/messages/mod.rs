@@ -33,7 +33,7 @@ mod validate;
 mod values;
 
 pub use advert::{AdvertError, BeaconAdvert, BeaconElements};
-pub use mission::Mission;
+pub use mission::{Mission, MissionCancel, MissionRequest};
 pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};

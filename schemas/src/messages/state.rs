@@ -37,6 +37,8 @@ pub enum MissionStatus {
     Aborted,
     /// Refused before starting: goal off the map, in an obstacle, unreachable (see the reason).
     Refused,
+    /// Ended by a client's `{"cancel": true}`; the robot stopped where it was.
+    Cancelled,
 }
 
 /// Progress of a robot's current (or last) mission.
@@ -53,6 +55,10 @@ pub struct MissionProgress {
     /// Path length left to the goal, metres.
     #[serde(default)]
     pub remaining_m: Option<f64>,
+    /// Time left to the goal along the planned speed profile, seconds (from now, if the robot
+    /// keeps to the plan; waiting adds to it).
+    #[serde(default)]
+    pub eta_s: Option<f64>,
     /// Why it was refused or aborted, for people.
     #[serde(default)]
     pub reason: Option<String>,
@@ -66,17 +72,21 @@ impl MissionProgress {
             id: None,
             goal: None,
             remaining_m: None,
+            eta_s: None,
             reason: None,
         }
     }
 
-    /// Finite goal, non-negative remaining distance.
+    /// Finite goal, non-negative remaining distance and time.
     pub fn validate(&self) -> Check {
         if let Some(g) = &self.goal {
             point2("goal", g)?;
         }
         if let Some(r) = self.remaining_m {
             at_least("remaining_m", r, 0.0)?;
+        }
+        if let Some(t) = self.eta_s {
+            at_least("eta_s", t, 0.0)?;
         }
         Ok(())
     }
