@@ -30,7 +30,8 @@ pub struct NetArgs {
     /// A Zenoh JSON5 config file (router endpoints, user and password, ...).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Join as a client of the routers given by --connect (the default when connecting).
+    /// Join as a peer of the endpoints given by --connect, not as a client of routers (a role
+    /// that connects is a client unless told this).
     #[arg(long, default_value_t = false)]
     pub peer: bool,
 }
