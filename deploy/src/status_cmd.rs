@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use schemas::codec::decode_json;
 use schemas::keys;
-use schemas::messages::{FleetState, LocalizationMode};
+use schemas::messages::{FleetState, LocalizationMode, MissionProgress, MissionStatus};
 use schemas::net::NetOptions;
 
 #[derive(Debug, Args)]
@@ -65,6 +65,38 @@ pub async fn run(args: StatusArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A robot's mission in words (`r1: mission m1 waiting, 1.20 m left, ETA 4.5 s — waiting for
+/// r2`); `None` when it never had one.
+fn mission_line(robot: &str, m: &MissionProgress) -> Option<String> {
+    let status = match m.status {
+        MissionStatus::Idle => return None,
+        MissionStatus::Active => "active",
+        MissionStatus::Waiting => "waiting",
+        MissionStatus::Reached => "reached",
+        MissionStatus::Aborted => "aborted",
+        MissionStatus::Refused => "refused",
+        MissionStatus::Cancelled => "cancelled",
+    };
+    let mut line = format!("{robot}: mission");
+    if let Some(id) = &m.id {
+        line += &format!(" {id}");
+    }
+    line += &format!(" {status}");
+    if let Some(g) = m.goal {
+        line += &format!(" to ({:.2}, {:.2})", g[0], g[1]);
+    }
+    if let Some(r) = m.remaining_m {
+        line += &format!(", {r:.2} m left");
+    }
+    if let Some(t) = m.eta_s {
+        line += &format!(", ETA {t:.1} s");
+    }
+    if let Some(why) = &m.reason {
+        line += &format!(" — {why}");
+    }
+    Some(line + "\n")
+}
+
 /// The fleet state as a human table.
 pub fn table(state: &FleetState) -> String {
     let mut s = format!(
@@ -105,6 +137,11 @@ pub fn table(state: &FleetState) -> String {
             r.cameras.join(",")
         );
     }
+    for r in &state.robots {
+        if let Some(line) = mission_line(&r.robot, &r.mission) {
+            s += &line;
+        }
+    }
     let online: Vec<&str> = state
         .cameras
         .iter()
@@ -129,4 +166,28 @@ pub fn table(state: &FleetState) -> String {
     let dropped: u64 = state.counters.values().map(|c| c.dropped).sum();
     s += &format!("messages: {bad} malformed, {dropped} dropped\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_waiting_mission_says_for_whom_how_far_and_how_long() {
+        let m = MissionProgress {
+            status: MissionStatus::Waiting,
+            id: Some("m1".into()),
+            goal: Some([2.0, -1.5]),
+            remaining_m: Some(1.234),
+            eta_s: Some(4.56),
+            reason: Some("waiting for r2".into()),
+        };
+        assert_eq!(
+            mission_line("r1", &m).as_deref(),
+            Some(
+                "r1: mission m1 waiting to (2.00, -1.50), 1.23 m left, ETA 4.6 s — waiting for r2\n"
+            )
+        );
+        assert_eq!(mission_line("r1", &MissionProgress::idle()), None);
+    }
 }
