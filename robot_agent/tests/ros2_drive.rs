@@ -232,8 +232,9 @@ async fn wheel_distances_follow_the_base_and_a_stop_is_a_zero_twist() {
     assert_eq!(base.received()[0].key, jazzy);
     let start = base.motion();
 
-    // An arc forwards, then one backwards while turning the other way.
-    for (vl, vr) in [(0.2, 0.3), (-0.15, -0.05)] {
+    // An arc forwards, then one backwards while turning the other way (each wheel ends some
+    // 6 cm from where it began, far from the 2 cm the check below asks for).
+    for (vl, vr) in [(0.2, 0.3), (-0.05, -0.15)] {
         drive.command(vl, vr);
         assert!(
             wait_until(2.0, || base.received().last().is_some_and(|r| {
