@@ -29,7 +29,7 @@ use schemas::messages::{BeaconAdvert, Prediction, SimTruth};
 use schemas::net::ros2::{RosNode, RosSubscription};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use schemas::ros2::msg::Image;
-use schemas::ros2::rmw::HashMode;
+use schemas::ros2::rmw::{self, HashMode};
 use tokio::sync::Notify;
 
 use crate::agent::EdgeCore;
@@ -420,15 +420,6 @@ impl ImageQueue {
     }
 }
 
-/// The ROS 2 node name `lps_edge_{camera}`, every character a ROS name cannot hold as `_`.
-fn ros2_node_name(camera: &str) -> String {
-    let id: String = camera
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
-    format!("lps_edge_{id}")
-}
-
 impl Frames {
     async fn open(
         spec: SourceSpec,
@@ -469,8 +460,13 @@ impl Frames {
                 domain,
                 mode,
             } => {
-                let mut node =
-                    RosNode::new(session, domain, &ros2_node_name(&camera.name), mode).await?;
+                let mut node = RosNode::new(
+                    session,
+                    domain,
+                    &rmw::node_name("lps_edge", &camera.name),
+                    mode,
+                )
+                .await?;
                 let queue = Arc::new(ImageQueue::new(ROS2_QUEUE_DEPTH));
                 let subscription = {
                     let (queue, counters) = (queue.clone(), intake.clone());
@@ -612,6 +608,6 @@ mod tests {
         tokio::task::yield_now().await;
         q.push("k", image(4));
         assert_eq!(waiter.await.unwrap(), 4);
-        assert_eq!(ros2_node_name("cam-1.a"), "lps_edge_cam_1_a");
+        assert_eq!(rmw::node_name("lps_edge", "cam-1.a"), "lps_edge_cam_1_a");
     }
 }

@@ -12,7 +12,7 @@
 //!   shutdown, a dropped drive) is sent at once and repeated [`STOP_SENDS`] times in all.
 //! - **In**: consecutive planar poses of the odometry (its `header.frame_id`, usually `odom`;
 //!   x, y in metres, yaw about +Z from the quaternion) are turned into wheel travel by inverting
-//!   the exact unicycle arc ([`wheel_travel`]); the first message only sets the origin. A
+//!   the exact unicycle arc ([`Pose2::wheel_travel_to`]); the first message only sets the origin. A
 //!   reading is stamped with the odometry's header stamp (ns; it must be on the agent's clock:
 //!   a robot on `use_sim_time` is not), see [`Drive::reading_stamp`]. A message that is not
 //!   finite, has no usable stamp or is not newer than the last one is refused and counted under
@@ -23,7 +23,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use schemas::clock::Clock;
-use schemas::geometry::{Pose2, wrap_angle};
+use schemas::geometry::Pose2;
 use schemas::net::ros2::{RosNode, RosPublisher, RosSubscription};
 use schemas::net::{Intake, NetError};
 use schemas::ros2::msg::{Header, Odometry, Time, Twist, TwistStamped, Vector3};
@@ -54,8 +54,6 @@ pub const STOP_SENDS: u32 = 3;
 const CLOSE_TIMEOUT: Duration = Duration::from_secs(1);
 /// An odometry stamp farther than this from the agent's clock is warned about (once).
 const CLOCK_MISMATCH_NS: u64 = 5_000_000_000;
-/// Below this half turn (radians) the arc is its straight chord.
-const STRAIGHT_HALF_TURN_RAD: f64 = 1e-9;
 
 /// How to reach the ROS 2 robot.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,7 +79,7 @@ impl Ros2DriveConfig {
     /// character of the id that a ROS name cannot hold written `_`).
     pub fn new(robot: &str, wheel_base_m: f64) -> Ros2DriveConfig {
         Ros2DriveConfig {
-            node_name: node_name_for(robot),
+            node_name: rmw::node_name("lps_robot", robot),
             domain: 0,
             mode: HashMode::default(),
             cmd_vel_topic: DEFAULT_CMD_VEL_TOPIC.to_string(),
@@ -104,15 +102,6 @@ impl Ros2DriveConfig {
         named("node name", &format!("/{}", self.node_name))?;
         Ok(())
     }
-}
-
-/// The ROS 2 node name `lps_robot_{robot}`, every character a ROS name cannot hold as `_`.
-pub fn node_name_for(robot: &str) -> String {
-    let id: String = robot
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
-    format!("lps_robot_{id}")
 }
 
 /// Errors setting up the ROS 2 drive.
@@ -168,31 +157,6 @@ pub fn twist_from_wheels(v_left_mps: f64, v_right_mps: f64, wheel_base_m: f64) -
     }
 }
 
-/// The distance rolled along the arc (metres, negative backwards) and the turn (radians,
-/// (−π, π]) of a unicycle that went from `from` to `to` at constant rates: the inverse of
-/// [`Pose2::along_arc`]. The displacement is projected on the mean heading (the chord's
-/// direction) and lengthened from the chord to the arc; any sideways part is dropped.
-pub fn arc_between(from: &Pose2, to: &Pose2) -> (f64, f64) {
-    let dtheta = wrap_angle(to.yaw_rad - from.yaw_rad);
-    let half = dtheta / 2.0;
-    let mean = from.yaw_rad + half;
-    let chord = (to.x_m - from.x_m) * mean.cos() + (to.y_m - from.y_m) * mean.sin();
-    let ds = if half.abs() < STRAIGHT_HALF_TURN_RAD {
-        chord
-    } else {
-        chord * half / half.sin()
-    };
-    (ds, dtheta)
-}
-
-/// Left and right wheel travel (metres) of a differential drive of wheel base `wheel_base_m`
-/// that went from `from` to `to` along one arc: `Δs ∓ b/2·Δθ` ([`arc_between`]).
-pub fn wheel_travel(from: &Pose2, to: &Pose2, wheel_base_m: f64) -> (f64, f64) {
-    let (ds, dtheta) = arc_between(from, to);
-    let half_turn = wheel_base_m / 2.0 * dtheta;
-    (ds - half_turn, ds + half_turn)
-}
-
 /// The planar pose (x, y, yaw) and the stamp (ns) of an odometry message, checked.
 pub fn planar_reading(odom: &Odometry) -> Result<(Pose2, u64), OdomRefusal> {
     let p = &odom.pose.pose;
@@ -246,7 +210,7 @@ impl WheelOdometry {
             if stamp_ns <= last_ns {
                 return Err(OdomRefusal::NotNewer { stamp_ns, last_ns });
             }
-            let (dl, dr) = wheel_travel(&from, &pose, self.wheel_base_m);
+            let (dl, dr) = from.wheel_travel_to(&pose, self.wheel_base_m);
             if !(dl.is_finite() && dr.is_finite()) {
                 return Err(OdomRefusal::NotFinite);
             }
@@ -511,6 +475,7 @@ async fn send_commands(
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use schemas::geometry::wrap_angle;
     use std::f64::consts::PI;
 
     const B: f64 = 0.4;
@@ -527,14 +492,14 @@ mod tests {
     fn straight_ahead_rolls_both_wheels_alike() {
         let from = pose(1.0, 2.0, PI / 3.0);
         let to = from.along_arc(0.5, 0.0);
-        assert!(close(wheel_travel(&from, &to, B), (0.5, 0.5)));
+        assert!(close(from.wheel_travel_to(&to, B), (0.5, 0.5)));
     }
 
     #[test]
     fn turning_on_the_spot_rolls_the_wheels_opposite() {
         let from = pose(1.0, 2.0, 3.0);
         let to = pose(1.0, 2.0, wrap_angle(3.0 + 0.6));
-        let (l, r) = wheel_travel(&from, &to, B);
+        let (l, r) = from.wheel_travel_to(&to, B);
         assert!(close((l, r), (-0.12, 0.12)), "{l} {r}");
     }
 
@@ -543,7 +508,7 @@ mod tests {
         let from = pose(-0.3, 0.7, 2.9);
         for (l, r) in [(0.10, 0.30), (0.25, -0.05), (-0.2, -0.1), (0.4, 0.41)] {
             let to = from.after_wheel_travel(l, r, B);
-            let got = wheel_travel(&from, &to, B);
+            let got = from.wheel_travel_to(&to, B);
             assert!(close(got, (l, r)), "({l}, {r}) gave {got:?}");
         }
     }
@@ -552,11 +517,11 @@ mod tests {
     fn reversing_gives_negative_travel() {
         let from = pose(0.0, 0.0, -PI / 2.0);
         let to = from.along_arc(-0.3, 0.0);
-        assert!(close(wheel_travel(&from, &to, B), (-0.3, -0.3)));
+        assert!(close(from.wheel_travel_to(&to, B), (-0.3, -0.3)));
         // Reversing on an arc across the ±π seam.
         let from = pose(0.0, 0.0, PI - 0.01);
         let to = from.after_wheel_travel(-0.2, -0.1, B);
-        assert!(close(wheel_travel(&from, &to, B), (-0.2, -0.1)));
+        assert!(close(from.wheel_travel_to(&to, B), (-0.2, -0.1)));
     }
 
     #[test]

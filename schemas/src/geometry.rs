@@ -55,11 +55,7 @@ impl Pose2 {
     /// `dtheta` radians at constant rates: the exact arc (its chord at the mid heading).
     pub fn along_arc(&self, ds: f64, dtheta: f64) -> Pose2 {
         let half = dtheta / 2.0;
-        let chord = if half.abs() < STRAIGHT_HALF_TURN_RAD {
-            ds
-        } else {
-            ds * half.sin() / half
-        };
+        let chord = ds * chord_per_arc(half);
         Pose2 {
             x_m: self.x_m + chord * (self.yaw_rad + half).cos(),
             y_m: self.y_m + chord * (self.yaw_rad + half).sin(),
@@ -72,6 +68,37 @@ impl Pose2 {
     /// arc of paper eq. 38–39 integrated over the step.
     pub fn after_wheel_travel(&self, left_m: f64, right_m: f64, wheel_base_m: f64) -> Pose2 {
         self.along_arc((left_m + right_m) / 2.0, (right_m - left_m) / wheel_base_m)
+    }
+
+    /// The distance rolled along the arc (metres, negative backwards) and the turn (radians,
+    /// (−π, π]) of a unicycle that went from `self` to `to` at constant rates: the inverse of
+    /// [`Pose2::along_arc`]. The displacement is projected on the mean heading (the chord's
+    /// direction) and lengthened from the chord to the arc; any sideways part is dropped.
+    pub fn arc_to(&self, to: &Pose2) -> (f64, f64) {
+        let dtheta = wrap_angle(to.yaw_rad - self.yaw_rad);
+        let half = dtheta / 2.0;
+        let mean = self.yaw_rad + half;
+        let chord = (to.x_m - self.x_m) * mean.cos() + (to.y_m - self.y_m) * mean.sin();
+        (chord / chord_per_arc(half), dtheta)
+    }
+
+    /// Left and right wheel travel (metres) of a differential drive of wheel base
+    /// `wheel_base_m` that went from `self` to `to` along one arc: `Δs ∓ b/2·Δθ`, the inverse of
+    /// [`Pose2::after_wheel_travel`].
+    pub fn wheel_travel_to(&self, to: &Pose2, wheel_base_m: f64) -> (f64, f64) {
+        let (ds, dtheta) = self.arc_to(to);
+        let half_turn = wheel_base_m / 2.0 * dtheta;
+        (ds - half_turn, ds + half_turn)
+    }
+}
+
+/// Chord over arc length of a circular arc turning by `2·half` radians: sin(half)/half, 1 for a
+/// straight step. Never below 2/π for turns of up to ±π, so dividing by it is safe.
+fn chord_per_arc(half: f64) -> f64 {
+    if half.abs() < STRAIGHT_HALF_TURN_RAD {
+        1.0
+    } else {
+        half.sin() / half
     }
 }
 

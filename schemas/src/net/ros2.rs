@@ -34,11 +34,8 @@ impl RosNode {
         name: &str,
         mode: HashMode,
     ) -> Result<RosNode, NetError> {
-        rmw::check_name(&format!("/{name}")).map_err(|e| NetError::Declare {
-            what: "ROS 2 node",
-            key: name.to_string(),
-            message: e.to_string(),
-        })?;
+        rmw::check_name(&format!("/{name}"))
+            .map_err(|e| NetError::declare("ROS 2 node", name, e))?;
         let info = NodeInfo {
             domain,
             zid: session.zid().to_string(),
@@ -78,11 +75,7 @@ impl RosNode {
             M::TYPE_HASH,
             self.mode,
         )
-        .map_err(|e| NetError::Declare {
-            what: "ROS 2 endpoint",
-            key: topic.to_string(),
-            message: e.to_string(),
-        })?;
+        .map_err(|e| NetError::declare("ROS 2 endpoint", topic, e))?;
         let id = self.next_entity;
         self.next_entity += 1;
         let token =
@@ -136,14 +129,8 @@ impl RosNode {
         F: Fn(&str, M, Attachment) + Send + Sync + 'static,
     {
         let (_, token_key) = self.endpoint::<M>(topic, EntityKind::Subscription)?;
-        let key =
-            rmw::topic_subscription_key(self.info.domain, topic, M::TYPE_NAME).map_err(|e| {
-                NetError::Declare {
-                    what: "ROS 2 subscription",
-                    key: topic.to_string(),
-                    message: e.to_string(),
-                }
-            })?;
+        let key = rmw::topic_subscription_key(self.info.domain, topic, M::TYPE_NAME)
+            .map_err(|e| NetError::declare("ROS 2 subscription", topic, e))?;
         let intake = intake.clone();
         let subscriber = self
             .session

@@ -114,6 +114,16 @@ pub fn topic_subscription_key(
     Ok(format!("{domain}/{topic}/{type_name}/*"))
 }
 
+/// A ROS 2 node name for an LPS role: `{prefix}_{id}`, every character of `id` that a ROS name
+/// cannot hold written `_` (`node_name("lps_edge", "cam-1.a")` is `lps_edge_cam_1_a`).
+pub fn node_name(prefix: &str, id: &str) -> String {
+    let id: String = id
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    format!("{prefix}_{id}")
+}
+
 /// A name as a single key chunk: `/` becomes `%`, and an empty name is `%`.
 pub fn mangle(name: &str) -> String {
     if name.is_empty() {
