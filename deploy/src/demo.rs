@@ -43,18 +43,6 @@ pub struct RunOptions {
     pub ros2: Option<fleet::transport::Ros2Options>,
 }
 
-fn status_word(s: MissionStatus) -> &'static str {
-    match s {
-        MissionStatus::Idle => "idle",
-        MissionStatus::Active => "active",
-        MissionStatus::Waiting => "waiting",
-        MissionStatus::Reached => "reached",
-        MissionStatus::Aborted => "aborted",
-        MissionStatus::Refused => "refused",
-        MissionStatus::Cancelled => "cancelled",
-    }
-}
-
 fn ended(s: MissionStatus) -> bool {
     matches!(
         s,
@@ -156,7 +144,7 @@ async fn record(scenario: &Scenario, world: &World, opts: &RunOptions) -> Result
                 lines.push(format!(
                     "{} {}{}",
                     st.robot,
-                    status_word(st.mission.status),
+                    MissionStatus::as_str(st.mission.status),
                     st.mission
                         .remaining_m
                         .filter(|_| !ended(st.mission.status))

@@ -215,17 +215,7 @@ fn stats(mut errors: Vec<f64>) -> Option<ErrorStats> {
 }
 
 fn status_name(s: Option<MissionStatus>) -> String {
-    match s {
-        None => "none",
-        Some(MissionStatus::Idle) => "idle",
-        Some(MissionStatus::Active) => "active",
-        Some(MissionStatus::Waiting) => "waiting",
-        Some(MissionStatus::Reached) => "reached",
-        Some(MissionStatus::Aborted) => "aborted",
-        Some(MissionStatus::Refused) => "refused",
-        Some(MissionStatus::Cancelled) => "cancelled",
-    }
-    .to_string()
+    s.map_or("none", MissionStatus::as_str).to_string()
 }
 
 impl RobotRecording {

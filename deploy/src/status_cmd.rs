@@ -68,15 +68,10 @@ pub async fn run(args: StatusArgs) -> Result<ExitCode> {
 /// A robot's mission in words (`r1: mission m1 waiting, 1.20 m left, ETA 4.5 s — waiting for
 /// r2`); `None` when it never had one.
 fn mission_line(robot: &str, m: &MissionProgress) -> Option<String> {
-    let status = match m.status {
-        MissionStatus::Idle => return None,
-        MissionStatus::Active => "active",
-        MissionStatus::Waiting => "waiting",
-        MissionStatus::Reached => "reached",
-        MissionStatus::Aborted => "aborted",
-        MissionStatus::Refused => "refused",
-        MissionStatus::Cancelled => "cancelled",
-    };
+    if m.status == MissionStatus::Idle {
+        return None;
+    }
+    let status = m.status.as_str();
     let mut line = format!("{robot}: mission");
     if let Some(id) = &m.id {
         line += &format!(" {id}");

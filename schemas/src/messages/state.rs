@@ -41,6 +41,21 @@ pub enum MissionStatus {
     Cancelled,
 }
 
+impl MissionStatus {
+    /// The status's JSON name (`"waiting"`), for people as well.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MissionStatus::Idle => "idle",
+            MissionStatus::Active => "active",
+            MissionStatus::Waiting => "waiting",
+            MissionStatus::Reached => "reached",
+            MissionStatus::Aborted => "aborted",
+            MissionStatus::Refused => "refused",
+            MissionStatus::Cancelled => "cancelled",
+        }
+    }
+}
+
 /// Progress of a robot's current (or last) mission.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MissionProgress {
@@ -282,6 +297,15 @@ impl FleetState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_status_word_is_its_json_name() {
+        use MissionStatus::*;
+        for st in [Idle, Active, Waiting, Reached, Aborted, Refused, Cancelled] {
+            let json = serde_json::to_string(&st).ok();
+            assert_eq!(json, Some(format!("\"{}\"", st.as_str())));
+        }
+    }
 
     #[test]
     fn localized_state_needs_an_estimate() {
