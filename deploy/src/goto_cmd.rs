@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use schemas::codec::{JSON_ENCODING, decode_json, encode_json};
+use schemas::codec::{JSON_ENCODING, JsonMessage, decode_json, encode_json};
 use schemas::keys;
 use schemas::messages::{Mission, MissionCancel, MissionRequest, MissionStatus, RobotState};
 use schemas::net::NetOptions;
@@ -89,22 +89,16 @@ pub async fn robot_state(session: &Session, robot: &str) -> Result<Option<RobotS
     Ok(None)
 }
 
-/// Put `mission` for `robot`.
-pub async fn put_mission(session: &Session, robot: &str, mission: &Mission) -> Result<()> {
+/// Put `request` (a [`Mission`], or a [`MissionRequest`] such as a cancel) on `robot`'s
+/// mission key.
+pub async fn put_mission<T: JsonMessage>(
+    session: &Session,
+    robot: &str,
+    request: &T,
+) -> Result<()> {
     let key = keys::mission(robot);
     session
-        .put(&key, encode_json(mission)?)
-        .encoding(Encoding::from(JSON_ENCODING))
-        .await
-        .map_err(|e| anyhow!("put {key}: {e}"))
-}
-
-/// Put a cancel of `robot`'s mission (of mission `id` only, when given).
-pub async fn put_cancel(session: &Session, robot: &str, id: Option<String>) -> Result<()> {
-    let key = keys::mission(robot);
-    let request = MissionRequest::Cancel(MissionCancel { cancel: true, id });
-    session
-        .put(&key, encode_json(&request)?)
+        .put(&key, encode_json(request)?)
         .encoding(Encoding::from(JSON_ENCODING))
         .await
         .map_err(|e| anyhow!("put {key}: {e}"))
@@ -115,7 +109,11 @@ async fn cancel(session: &Session, args: &GotoArgs) -> Result<ExitCode> {
     if robot_state(session, &args.robot).await?.is_none() {
         bail!("no fleet answered for robot {}", args.robot);
     }
-    put_cancel(session, &args.robot, args.id.clone()).await?;
+    let request = MissionRequest::Cancel(MissionCancel {
+        cancel: true,
+        id: args.id.clone(),
+    });
+    put_mission(session, &args.robot, &request).await?;
     let deadline = Instant::now() + Duration::from_secs(5);
     while Instant::now() < deadline {
         if let Some(s) = robot_state(session, &args.robot).await?
@@ -135,14 +133,24 @@ async fn cancel(session: &Session, args: &GotoArgs) -> Result<ExitCode> {
 
 pub async fn run(args: GotoArgs) -> Result<ExitCode> {
     keys::validate_id(&args.robot).map_err(|e| anyhow!("robot id `{}`: {e}", args.robot))?;
-    if args.cancel {
-        let mut net = NetOptions::client_of(args.connect.clone());
-        net.config_file = args.config.clone();
-        let session = net.open().await?;
-        let result = cancel(&session, &args).await;
-        let _ = session.close().await;
-        return result;
-    }
+    let mission = if args.cancel {
+        None
+    } else {
+        Some(mission_of(&args)?)
+    };
+    let mut net = NetOptions::client_of(args.connect.clone());
+    net.config_file = args.config.clone();
+    let session = net.open().await?;
+    let result = match &mission {
+        None => cancel(&session, &args).await,
+        Some(m) => follow(&session, &args, m).await,
+    };
+    let _ = session.close().await;
+    result
+}
+
+/// The mission the arguments ask for, checked.
+fn mission_of(args: &GotoArgs) -> Result<Mission> {
     let (Some(x), Some(y)) = (args.x, args.y) else {
         bail!("a goal needs X and Y (or --cancel)");
     };
@@ -159,7 +167,7 @@ pub async fn run(args: GotoArgs) -> Result<ExitCode> {
     {
         bail!("--speed must be a positive speed in m/s, not {s}");
     }
-    let mission = Mission {
+    Ok(Mission {
         goal: [x, y],
         heading_rad: args.heading,
         via: args.via.clone(),
@@ -172,13 +180,7 @@ pub async fn run(args: GotoArgs) -> Result<ExitCode> {
                 .unwrap_or(0);
             format!("goto-{}-{t}", std::process::id())
         })),
-    };
-    let mut net = NetOptions::client_of(args.connect.clone());
-    net.config_file = args.config.clone();
-    let session = net.open().await?;
-    let result = follow(&session, &args, &mission).await;
-    let _ = session.close().await;
-    result
+    })
 }
 
 async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result<ExitCode> {
