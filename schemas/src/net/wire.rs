@@ -90,15 +90,7 @@ pub async fn serve_json(
     let reply_key = key.clone();
     session
         .declare_queryable(key.clone())
-        .callback(move |q| {
-            let sent = zenoh::Wait::wait(
-                q.reply(reply_key.clone(), json.clone())
-                    .encoding(Encoding::from(JSON_ENCODING)),
-            );
-            if let Err(e) = sent {
-                tracing::debug!("reply on {reply_key} failed: {e}");
-            }
-        })
+        .callback(move |q| reply_json_now(&q, &reply_key, json.clone()))
         .await
         .map_err(|e| NetError::declare("queryable", &key, e))
 }
@@ -122,15 +114,7 @@ pub async fn serve_counters(
                 counters: intake.counters(),
             };
             match crate::codec::encode_json(&msg) {
-                Ok(bytes) => {
-                    let sent = zenoh::Wait::wait(
-                        q.reply(reply_key.clone(), bytes)
-                            .encoding(Encoding::from(JSON_ENCODING)),
-                    );
-                    if let Err(e) = sent {
-                        tracing::debug!("reply on {reply_key} failed: {e}");
-                    }
-                }
+                Ok(bytes) => reply_json_now(&q, &reply_key, bytes),
                 Err(e) => reply_error(&q, &e.to_string()),
             }
         })
@@ -165,6 +149,19 @@ pub async fn reply_json<T: JsonMessage>(query: &Query, key: &str, msg: &T) {
             }
         }
         Err(e) => tracing::warn!("reply on {key} not encodable: {e}"),
+    }
+}
+
+/// Answer `query` with the JSON `bytes` on `key` from inside a queryable's callback (local to
+/// the query); a failure is logged (the client times out).
+fn reply_json_now(query: &Query, key: &str, bytes: Vec<u8>) {
+    let sent = zenoh::Wait::wait(
+        query
+            .reply(key, bytes)
+            .encoding(Encoding::from(JSON_ENCODING)),
+    );
+    if let Err(e) = sent {
+        tracing::debug!("reply on {key} failed: {e}");
     }
 }
 
