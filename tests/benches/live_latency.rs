@@ -14,10 +14,9 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use lps_tests::{client, free_endpoint, scenario};
-use schemas::codec::decode_json;
+use lps_tests::{client, fleet_state, free_endpoint, scenario};
 use schemas::keys;
-use schemas::messages::{FleetState, Observation, Prediction};
+use schemas::messages::{Observation, Prediction};
 
 fn percentiles(mut v: Vec<f64>) -> (f64, f64, usize) {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -26,16 +25,6 @@ fn percentiles(mut v: Vec<f64>) -> (f64, f64, usize) {
     }
     let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
     (rank(0.5), rank(0.99), v.len())
-}
-
-async fn fleet_state(session: &zenoh::Session) -> Option<FleetState> {
-    let replies = session
-        .get(keys::FLEET_STATE)
-        .timeout(Duration::from_secs(2))
-        .await
-        .ok()?;
-    let reply = replies.recv_async().await.ok()?;
-    decode_json::<FleetState>(&reply.result().ok()?.payload().to_bytes()).ok()
 }
 
 fn main() {

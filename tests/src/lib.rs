@@ -9,7 +9,7 @@ use std::time::Duration;
 use schemas::codec::decode_json;
 use schemas::geometry::Pose2;
 use schemas::keys;
-use schemas::messages::{RobotState, SimTruth};
+use schemas::messages::{FleetState, RobotState, SimTruth};
 use schemas::net::NetOptions;
 
 /// A free TCP endpoint on loopback (bind port 0, read it, let it go).
@@ -58,6 +58,17 @@ pub async fn robot_state(session: &zenoh::Session, robot: &str) -> Option<RobotS
         }
     }
     None
+}
+
+/// The fleet's state, if it answers within 2 s.
+pub async fn fleet_state(session: &zenoh::Session) -> Option<FleetState> {
+    let replies = session
+        .get(keys::FLEET_STATE)
+        .timeout(Duration::from_secs(2))
+        .await
+        .ok()?;
+    let reply = replies.recv_async().await.ok()?;
+    decode_json::<FleetState>(&reply.result().ok()?.payload().to_bytes()).ok()
 }
 
 /// Every robot's ground truth as the simulated robots publish it.

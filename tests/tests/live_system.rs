@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use deploy::world::World;
-use lps_tests::{TruthLog, WORLD_LOCK, client, free_endpoint, robot_state, scenario};
+use lps_tests::{TruthLog, WORLD_LOCK, client, fleet_state, free_endpoint, robot_state, scenario};
 use schemas::geometry::Pose2;
 use schemas::keys;
 use schemas::messages::{LocalizationMode, Setpoint};
@@ -265,18 +265,7 @@ async fn garbage_on_every_key_changes_no_estimate() {
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
     let after = robot_state(&session, "r1").await.expect("still answering");
-    let fleet = {
-        let replies = session
-            .get(keys::FLEET_STATE)
-            .timeout(Duration::from_secs(2))
-            .await
-            .unwrap();
-        let reply = replies.recv_async().await.unwrap();
-        schemas::codec::decode_json::<schemas::messages::FleetState>(
-            &reply.result().unwrap().payload().to_bytes(),
-        )
-        .unwrap()
-    };
+    let fleet = fleet_state(&session).await.expect("the fleet answers");
     world.stop().await.unwrap();
 
     let e = after.estimate.unwrap();

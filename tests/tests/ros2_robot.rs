@@ -11,7 +11,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use lps_tests::{WORLD_LOCK, client, free_endpoint, robot_state, scenario};
+use lps_tests::{WORLD_LOCK, client, fleet_state, free_endpoint, robot_state, scenario};
 use schemas::clock::{Clock, HostClock};
 use schemas::geometry::{Pose2, wrap_angle};
 use schemas::messages::{MissionStatus, SimTruth};
@@ -33,16 +33,6 @@ const TRUE_SPEED_FACTOR: f64 = 1.02;
 const TRUE_TURN_FACTOR: f64 = 0.97;
 /// The camera drivers' rate.
 const FRAME_PERIOD: Duration = Duration::from_millis(50);
-
-async fn fleet_state(session: &zenoh::Session) -> Option<schemas::messages::FleetState> {
-    let replies = session
-        .get(schemas::keys::FLEET_STATE)
-        .timeout(Duration::from_secs(1))
-        .await
-        .ok()?;
-    let reply = replies.recv_async().await.ok()?;
-    schemas::codec::decode_json(&reply.result().ok()?.payload().to_bytes()).ok()
-}
 
 /// Every twist the fake robot got: (host ns, v, ω).
 static TWISTS: Mutex<Vec<(u64, f64, f64)>> = Mutex::new(Vec::new());
