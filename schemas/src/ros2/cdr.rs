@@ -154,6 +154,12 @@ impl Writer {
         self.buf.resize(self.buf.len() + pad, 0);
     }
 
+    /// `bytes`, aligned to their own size (CDR aligns each primitive so).
+    fn put_aligned<const N: usize>(&mut self, bytes: [u8; N]) {
+        self.align(N);
+        self.buf.extend_from_slice(&bytes);
+    }
+
     /// A `u8` (`uint8`, `byte`, `char`).
     pub fn write_u8(&mut self, v: u8) {
         self.buf.push(v);
@@ -166,44 +172,37 @@ impl Writer {
 
     /// A `u16`, aligned to 2.
     pub fn write_u16(&mut self, v: u16) {
-        self.align(2);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// An `i32`, aligned to 4.
     pub fn write_i32(&mut self, v: i32) {
-        self.align(4);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// A `u32`, aligned to 4.
     pub fn write_u32(&mut self, v: u32) {
-        self.align(4);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// An `f32`, aligned to 4.
     pub fn write_f32(&mut self, v: f32) {
-        self.align(4);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// An `i64`, aligned to 8.
     pub fn write_i64(&mut self, v: i64) {
-        self.align(8);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// A `u64`, aligned to 8.
     pub fn write_u64(&mut self, v: u64) {
-        self.align(8);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// An `f64`, aligned to 8.
     pub fn write_f64(&mut self, v: f64) {
-        self.align(8);
-        self.buf.extend_from_slice(&v.to_le_bytes());
+        self.put_aligned(v.to_le_bytes());
     }
 
     /// A length prefix or sequence count.
