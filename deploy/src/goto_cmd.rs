@@ -30,7 +30,7 @@ pub struct GotoArgs {
     #[arg(allow_hyphen_values = true, required_unless_present = "cancel")]
     pub y: Option<f64>,
     /// Cancel the robot's mission instead (only mission --id, when given): it stops where it is.
-    #[arg(long, conflicts_with_all = ["x", "y", "heading", "via", "speed", "no_wait"])]
+    #[arg(long, conflicts_with_all = ["x", "y", "heading", "via", "speed", "no_wait", "queue"])]
     pub cancel: bool,
     /// Final heading, radians from +X.
     #[arg(long, allow_hyphen_values = true)]
@@ -44,6 +44,10 @@ pub struct GotoArgs {
     /// A name for the mission, echoed in its progress (default: one made up from the process).
     #[arg(long)]
     pub id: Option<String>,
+    /// Queue the mission behind the robot's mission under way (and any already queued)
+    /// instead of replacing it.
+    #[arg(long)]
+    pub queue: bool,
     /// Put the mission and return without following it.
     #[arg(long)]
     pub no_wait: bool,
@@ -180,6 +184,7 @@ fn mission_of(args: &GotoArgs) -> Result<Mission> {
                 .unwrap_or(0);
             format!("goto-{}-{t}", std::process::id())
         })),
+        queue: args.queue,
     })
 }
 

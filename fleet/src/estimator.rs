@@ -229,6 +229,14 @@ impl Estimator {
         Some(e.pose)
     }
 
+    /// How long since the robot's last accepted odometry or vision update, ns (`None`: never).
+    pub fn update_age_ns(&self, robot: &str, now_ns: u64) -> Option<u64> {
+        self.robots
+            .get(robot)?
+            .last_update_ns
+            .map(|u| now_ns.saturating_sub(u))
+    }
+
     /// The wheel base the robot's filter uses, metres.
     pub fn wheel_base_m(&self, robot: &str) -> Option<f64> {
         self.robots.get(robot).map(|t| t.ekf.config().wheel_base_m)

@@ -1,22 +1,28 @@
 //! The fleet's missions, without any transport: the scenario's map turned into the planner's,
-//! one [`Guidance`] per robot with a mission, and each control tick's wheel setpoints from the
-//! EKF poses (paper §5), with the traffic rule between robots.
+//! one [`Guidance`] per robot with a mission and its queue of missions after it, every route
+//! planned together ([`crate::plan::mapf`]) whenever missions, robots or their progress change,
+//! and each control tick's wheel setpoints from the EKF poses (paper §5), each robot stopping
+//! where the plan has it let another pass first.
 //!
 //! World frame, metres, radians, m/s; times are the fleet clock's nanoseconds (docs/DESIGN.md).
 //! [`MissionControl::tick`] is called at the control rate; it returns the setpoints to publish (seq
 //! increasing, deadline a few control periods ahead) and the mission progress of each robot.
+//! A robot absent from a tick's poses (not localized, or no longer answering) stands where it
+//! was last seen, for the others to plan around, until it is back.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::sync::Arc;
 
 use nalgebra::{Point2, Vector2, Vector3};
 use schemas::geometry::Pose2;
 use schemas::messages::{Mission, MissionProgress, MissionStatus, Setpoint};
 
-use crate::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_TRAFFIC_HORIZON_M};
+use crate::plan::guide::DEFAULT_MAX_REPLANS;
+use crate::plan::mapf::schedule::Schedule;
+use crate::plan::mapf::{Agent, Held, MapfConfig, Parked, Planner};
 use crate::plan::{
-    GridMap, Guidance, GuidanceConfig, Knots, Map, MapError, PathFollowerConfig, PlannerConfig,
-    Region, RegionKind, SpeedLimits, TrafficRobot,
+    GridMap, Guidance, GuidanceConfig, Hold, Knots, Map, MapError, PathFollowerConfig,
+    PlannerConfig, Region, RegionKind, SpeedLimits,
 };
 
 /// Default control rate, Hz (the scenarios' default `sim.control_rate_hz`; the paper's period was 0.6 s).
@@ -39,6 +45,21 @@ pub const DEFAULT_MAX_ACCEL_MPS2: f64 = 0.5;
 /// Share of the robot's acceleration limit the plan uses (the rest is the path follower's, for
 /// corrections).
 const PLAN_ACCEL_SHARE: f64 = 0.8;
+/// What two robots' planned stretches keep between them beyond their two radii, metres: what
+/// the splines, the tracking and a re-plan while moving stray from the lattice's straight
+/// stretches, for both robots (7.5 cm each; in the 1.5 m corridor two robots still pass, on
+/// lattice rows 0.8 m apart).
+pub const TRAFFIC_MARGIN_M: f64 = 0.15;
+/// Robots told to wait without a route are planned again this often, ns.
+pub const RETRY_PERIOD_NS: u64 = 1_000_000_000;
+/// A goal with a final heading is approached along it over this last stretch, metres.
+const APPROACH_M: f64 = 0.3;
+/// Faster than this a robot is moving: it is planned from where it would stop, m/s.
+const MOVING_MPS: f64 = 0.05;
+/// A robot this far past a vertex of its route has left it, metres.
+const LEFT_VERTEX_M: f64 = 0.03;
+/// Most missions queued behind the one under way, per robot.
+pub const MAX_QUEUED: usize = 64;
 
 /// A robot's limits as guidance needs them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,11 +159,23 @@ pub fn plan_map(map: &schemas::scenario::Map) -> Result<Map, MapError> {
     Map::new(regions)
 }
 
+/// One robot's route in the fleet's plan.
+#[derive(Debug, Clone)]
+struct Routed {
+    /// Its index among the plan's agents.
+    agent: usize,
+    points: Vec<Point2<f64>>,
+    depart: Vec<u32>,
+    /// Arc length of each route vertex along its path.
+    vertex_s: Vec<f64>,
+}
+
 #[derive(Debug)]
 struct RobotGuide {
     guidance: Guidance,
-    /// A mission received before the robot had a pose.
-    pending: Option<Mission>,
+    limits: RobotLimits,
+    /// Missions to do after this one, in order.
+    queue: VecDeque<Mission>,
     last_wheels: (f64, f64),
     last_seq: u64,
     last_tick_ns: Option<u64>,
@@ -150,6 +183,19 @@ struct RobotGuide {
     driving: bool,
     /// The plan id of the last path handed out by [`MissionControl::new_paths`].
     shown_plan: u64,
+    route: Option<Routed>,
+}
+
+/// The plan being executed.
+#[derive(Debug, Default)]
+struct Traffic {
+    schedule: Schedule,
+    /// Robot id of each agent.
+    agents: Vec<String>,
+    /// Highest route vertex each agent has left (−1: none).
+    left: Vec<i32>,
+    start_ns: u64,
+    tick_s: f64,
 }
 
 /// One setpoint to publish.
@@ -159,17 +205,35 @@ pub struct TickOutput {
     pub progress: MissionProgress,
 }
 
-/// Every robot's guidance. See the module docs.
 /// Spacing of the poses of a path handed out for display (RViz, the console): 5 cm, ten times
 /// the planner's sampling, fine enough for any curve the robots can follow.
 pub const SHOWN_PATH_STEP_M: f64 = 0.05;
 
+/// How the fleet's planning went, for the figures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlanningCounters {
+    /// Plans made.
+    pub plans: u64,
+    /// Priority orders tried, over all plans.
+    pub orders: u64,
+}
+
+/// Every robot's guidance. See the module docs.
 #[derive(Debug)]
 pub struct MissionControl {
     options: MissionOptions,
     grids: BTreeMap<u64, Arc<GridMap>>,
+    planners: BTreeMap<u64, Planner>,
     robots: BTreeMap<String, RobotGuide>,
     map_error: Option<String>,
+    traffic: Traffic,
+    /// Every robot's last pose (answering or not).
+    last_poses: BTreeMap<String, Vector3<f64>>,
+    /// The robots in the last tick's poses.
+    answering: BTreeSet<String>,
+    replan: bool,
+    retry_at_ns: Option<u64>,
+    counters: PlanningCounters,
 }
 
 fn refused(mission: &Mission, reason: String) -> MissionProgress {
@@ -183,6 +247,10 @@ fn refused(mission: &Mission, reason: String) -> MissionProgress {
     }
 }
 
+fn key_of(radius_m: f64) -> u64 {
+    (radius_m * 1e6).round() as u64
+}
+
 impl MissionControl {
     pub fn new(options: MissionOptions) -> Self {
         let map_error = match &options.map {
@@ -192,14 +260,26 @@ impl MissionControl {
         Self {
             options,
             grids: BTreeMap::new(),
+            planners: BTreeMap::new(),
             robots: BTreeMap::new(),
             map_error,
+            traffic: Traffic::default(),
+            last_poses: BTreeMap::new(),
+            answering: BTreeSet::new(),
+            replan: false,
+            retry_at_ns: None,
+            counters: PlanningCounters::default(),
         }
     }
 
     /// The control period, ns.
     pub fn control_period_ns(&self) -> u64 {
         self.options.control_period_ns()
+    }
+
+    /// How the planning went so far.
+    pub fn planning_counters(&self) -> PlanningCounters {
+        self.counters
     }
 
     fn limits(&self, robot: &str, wheel_base_m: f64) -> RobotLimits {
@@ -214,7 +294,7 @@ impl MissionControl {
         if let Some(e) = &self.map_error {
             return Err(e.clone());
         }
-        let key = (radius_m * 1e6).round() as u64;
+        let key = key_of(radius_m);
         if let Some(g) = self.grids.get(&key) {
             return Ok(g.clone());
         }
@@ -242,16 +322,14 @@ impl MissionControl {
                 limits.max_speed_mps,
                 limits.max_accel_mps2,
             ),
-            // Two robots' radii and 0.1 m to spare.
-            safety_radius_m: 2.0 * limits.radius_m + 0.1,
-            traffic_horizon_m: DEFAULT_TRAFFIC_HORIZON_M,
             max_replans: DEFAULT_MAX_REPLANS,
         }
     }
 
     /// Take a mission for `robot` (wheel base `wheel_base_m`) whose pose is `pose` (None while
-    /// it is not localized: the mission then starts at its first pose). Returns its progress
-    /// (refused with the reason, or active).
+    /// it is not localized: the mission then starts at its first pose). A mission with `queue`
+    /// set waits behind the one under way; any other replaces it and the queue. Returns its
+    /// progress (refused with the reason, queued, or under way).
     pub fn on_mission(
         &mut self,
         robot: &str,
@@ -272,34 +350,53 @@ impl MissionControl {
             .entry(robot.to_string())
             .or_insert_with(|| RobotGuide {
                 guidance: Guidance::new(grid.clone(), Self::config(&limits)),
-                pending: None,
+                limits,
+                queue: VecDeque::new(),
                 last_wheels: (0.0, 0.0),
                 last_seq: 0,
                 last_tick_ns: None,
                 driving: false,
                 shown_plan: 0,
+                route: None,
             });
-        match pose {
-            None => {
-                let progress = MissionProgress {
-                    status: MissionStatus::Active,
-                    id: mission.id.clone(),
-                    goal: Some(mission.goal),
-                    remaining_m: None,
-                    eta_s: None,
-                    reason: Some("waiting for the robot's first pose".to_string()),
-                };
-                entry.pending = Some(mission);
-                progress
+        if mission.queue && entry.guidance.is_underway() {
+            if entry.queue.len() >= MAX_QUEUED {
+                return refused(
+                    &mission,
+                    format!("robot {robot} already has {MAX_QUEUED} missions queued"),
+                );
             }
-            Some(pose) => {
-                entry.pending = None;
-                let wheels = entry.last_wheels;
-                let _ = entry.guidance.start(mission, &pose, wheels);
-                entry.driving = true;
-                entry.guidance.progress()
-            }
+            let ahead = entry
+                .guidance
+                .mission()
+                .and_then(|m| m.id.clone())
+                .unwrap_or_else(|| "the one under way".to_string());
+            entry.queue.push_back(mission.clone());
+            return MissionProgress {
+                status: MissionStatus::Queued,
+                id: mission.id,
+                goal: Some(mission.goal),
+                remaining_m: None,
+                eta_s: None,
+                reason: Some(format!(
+                    "number {} in the queue behind {ahead}",
+                    entry.queue.len()
+                )),
+            };
         }
+        entry.queue.clear();
+        entry.guidance.assign(mission, entry.last_wheels);
+        entry.route = None;
+        entry.driving = true;
+        if let Some(p) = pose {
+            self.last_poses.insert(robot.to_string(), p);
+            self.answering.insert(robot.to_string());
+        }
+        let now_ns = self.traffic.start_ns;
+        self.plan_all(now_ns);
+        self.robots
+            .get(robot)
+            .map_or_else(MissionProgress::idle, |r| r.guidance.progress())
     }
 
     /// The paths planned since the last call (a mission started or re-planned), each robot's
@@ -333,39 +430,42 @@ impl MissionControl {
     }
 
     /// Cancel `robot`'s mission (only if its id is `id`, when given): it stops at the next tick
-    /// (one stop setpoint) and its progress says `cancelled`. Returns that progress, or why there
-    /// was nothing to cancel.
+    /// (one stop setpoint) and its progress says `cancelled`; the next queued mission, if any,
+    /// starts. Returns that progress, or why there was nothing to cancel.
     pub fn cancel(&mut self, robot: &str, id: Option<&str>) -> Result<MissionProgress, String> {
         let Some(r) = self.robots.get_mut(robot) else {
             return Err(format!("robot {robot} has no mission to cancel"));
         };
-        let current = match &r.pending {
-            Some(m) => m.id.clone(),
-            None => r.guidance.progress().id,
+        let current = r.guidance.mission().map(|m| m.id.clone());
+        let Some(current) = current else {
+            return Err(format!("robot {robot}'s mission has already ended"));
         };
         if let Some(want) = id
             && current.as_deref() != Some(want)
         {
+            // A queued mission of that id leaves the queue.
+            if let Some(k) = r.queue.iter().position(|m| m.id.as_deref() == Some(want)) {
+                let Some(m) = r.queue.remove(k) else {
+                    return Err(format!("robot {robot} has no mission {want}"));
+                };
+                return Ok(MissionProgress {
+                    status: MissionStatus::Cancelled,
+                    id: m.id,
+                    goal: Some(m.goal),
+                    remaining_m: None,
+                    eta_s: None,
+                    reason: Some("cancelled by a client before it started".to_string()),
+                });
+            }
             return Err(format!(
                 "cancel of mission {want}, but robot {robot}'s mission is {}",
                 current.as_deref().unwrap_or("unnamed")
             ));
         }
-        if let Some(m) = r.pending.take() {
-            return Ok(MissionProgress {
-                status: MissionStatus::Cancelled,
-                id: m.id,
-                goal: Some(m.goal),
-                remaining_m: None,
-                eta_s: None,
-                reason: Some("cancelled by a client".to_string()),
-            });
-        }
-        if r.guidance.cancel() {
-            Ok(r.guidance.progress())
-        } else {
-            Err(format!("robot {robot}'s mission has already ended"))
-        }
+        r.guidance.cancel();
+        r.route = None;
+        self.replan = true;
+        Ok(r.guidance.progress())
     }
 
     /// The mission progress of `robot`, if it ever had a mission.
@@ -373,42 +473,273 @@ impl MissionControl {
         self.robots.get(robot).map(|r| r.guidance.progress())
     }
 
-    /// One control tick at `now_ns` with every robot's current pose. Returns the setpoints to
-    /// publish and the progress of every robot with a mission.
+    /// Plans every robot under way together, from the last poses, at `now_ns`.
+    fn plan_all(&mut self, now_ns: u64) {
+        self.replan = false;
+        self.retry_at_ns = None;
+        let mut agents: Vec<Agent> = Vec::new();
+        let mut agent_ids: Vec<String> = Vec::new();
+        let mut radius_m: f64 = 0.0;
+        for (id, r) in self.robots.iter_mut() {
+            r.route = None;
+            if !r.guidance.is_underway() {
+                continue;
+            }
+            let pose = match (self.answering.contains(id), self.last_poses.get(id)) {
+                (true, Some(p)) if p.iter().all(|v| v.is_finite()) => *p,
+                (true, Some(_)) => {
+                    r.guidance.wait_unrouted("the robot's pose is not finite");
+                    continue;
+                }
+                (_, None) => {
+                    r.guidance
+                        .wait_unrouted("waiting for the robot's first pose");
+                    continue;
+                }
+                (false, Some(_)) => {
+                    r.guidance
+                        .wait_unrouted("the robot does not answer: no pose from it");
+                    continue;
+                }
+            };
+            let speed = 0.5 * (r.last_wheels.0 + r.last_wheels.1);
+            let cruise = r
+                .guidance
+                .mission()
+                .and_then(|m| m.speed_mps)
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .map_or(r.limits.max_speed_mps, |s| s.min(r.limits.max_speed_mps));
+            radius_m = radius_m.max(r.limits.radius_m);
+            let stop_m = speed * speed / (2.0 * r.limits.max_accel_mps2.max(1e-3)) + 0.02;
+            let here = Point2::new(pose.x, pose.y);
+            // A moving robot keeps to the path it follows while it could still stop: it is
+            // planned from where it would stop on it, holding the stretch up to there.
+            let (start, heading_rad, held_from) = match r.guidance.stop_point(stop_m) {
+                Some((p, h)) if speed > MOVING_MPS => (p, h, Some(here)),
+                _ => (here, pose.z, None),
+            };
+            agents.push(Agent {
+                id: id.clone(),
+                start,
+                heading_rad,
+                stop_m: if held_from.is_some() { 0.0 } else { stop_m },
+                held_from,
+                targets: r.guidance.targets_left(),
+                cruise_mps: cruise,
+            });
+            agent_ids.push(id.clone());
+        }
+        let parked: Vec<Parked> = self
+            .last_poses
+            .iter()
+            .filter(|(id, _)| !agent_ids.contains(id))
+            .map(|(id, p)| Parked {
+                id: id.clone(),
+                at: Point2::new(p.x, p.y),
+            })
+            .collect();
+        self.traffic = Traffic {
+            start_ns: now_ns,
+            ..Traffic::default()
+        };
+        if agents.is_empty() {
+            return;
+        }
+        let radius_m = if radius_m > 0.0 {
+            radius_m
+        } else {
+            DEFAULT_ROBOT_RADIUS_M
+        };
+        let grid = match self.grid(radius_m) {
+            Ok(g) => g,
+            Err(reason) => {
+                for id in &agent_ids {
+                    if let Some(r) = self.robots.get_mut(id) {
+                        r.guidance.abort(&reason);
+                    }
+                }
+                return;
+            }
+        };
+        // A goal with a heading is approached straight along it: the last stretch of the route
+        // runs from a point [`APPROACH_M`] before the goal, if the robot fits there.
+        for a in agents.iter_mut() {
+            let Some(heading) = self
+                .robots
+                .get(&a.id)
+                .and_then(|r| r.guidance.mission())
+                .and_then(|m| m.heading_rad)
+                .filter(|h| h.is_finite())
+            else {
+                continue;
+            };
+            let Some(goal) = a.targets.last().copied() else {
+                continue;
+            };
+            let approach = goal - Vector2::new(heading.cos(), heading.sin()) * APPROACH_M;
+            if (a.start - goal).norm() > APPROACH_M
+                && !grid.is_blocked(&approach)
+                && grid.segment_clear(&approach, &goal)
+            {
+                a.targets.insert(a.targets.len() - 1, approach);
+            }
+        }
+        let planner = self
+            .planners
+            .entry(key_of(radius_m))
+            .or_insert_with(|| Planner::new(&grid, MapfConfig::new(radius_m, TRAFFIC_MARGIN_M)));
+        let plan = planner.plan(&grid, &agents, &parked);
+        self.counters.plans += 1;
+        self.counters.orders += plan.stats.orders as u64;
+        for (k, (id, outcome)) in agent_ids.iter().zip(plan.outcomes).enumerate() {
+            let Some(r) = self.robots.get_mut(id) else {
+                continue;
+            };
+            let pose = self.last_poses.get(id).copied().unwrap_or_default();
+            match outcome {
+                Ok(route) => {
+                    let aside = route.aside.as_ref().map(|h| h.to_string());
+                    if aside.is_some() {
+                        self.retry_at_ns = Some(now_ns.saturating_add(RETRY_PERIOD_NS));
+                    }
+                    if let Ok(vertex_s) =
+                        r.guidance
+                            .follow(&route.points, &pose, r.last_wheels, aside.as_deref())
+                    {
+                        r.route = Some(Routed {
+                            agent: k,
+                            points: route.points,
+                            depart: route.depart,
+                            vertex_s,
+                        });
+                    }
+                }
+                Err(Held::Unreachable) => r.guidance.abort(&format!(
+                    "the goal cannot be reached from ({:.2}, {:.2})",
+                    pose.x, pose.y
+                )),
+                Err(held) => {
+                    r.guidance.wait_unrouted(&held.to_string());
+                    self.retry_at_ns = Some(now_ns.saturating_add(RETRY_PERIOD_NS));
+                }
+            }
+        }
+        self.traffic = Traffic {
+            schedule: plan.schedule,
+            left: vec![-1; agent_ids.len()],
+            agents: agent_ids,
+            start_ns: now_ns,
+            tick_s: plan.tick_s,
+        };
+    }
+
+    /// Where `robot` must stop now, and why, from the plan's dependencies.
+    fn hold_of(&self, route: &Routed, now_ns: u64) -> Option<Hold> {
+        let t = &self.traffic;
+        let from = (t.left.get(route.agent).copied().unwrap_or(-1) + 1).max(0) as usize;
+        let (i, after) = t.schedule.hold_at(route.agent, from, &t.left)?;
+        let other = t.agents.get(after.agent as usize)?;
+        let other_route = self.robots.get(other).and_then(|r| r.route.as_ref());
+        let (place, due) = match other_route {
+            Some(o) => {
+                let k = after.vertex.max(0) as usize;
+                let due_ns = t.start_ns.saturating_add(
+                    (o.depart.get(k).copied().unwrap_or(0) as f64 * t.tick_s * 1e9) as u64,
+                );
+                (
+                    o.points.get(k).copied(),
+                    due_ns.saturating_sub(now_ns) as f64 * 1e-9,
+                )
+            }
+            None => (None, 0.0),
+        };
+        let reason = match place {
+            Some(p) => format!(
+                "waiting for {other} to pass ({:.2}, {:.2}), due in {due:.1} s",
+                p.x, p.y
+            ),
+            None => format!("waiting for {other} to go on"),
+        };
+        Some(Hold {
+            at_m: route.vertex_s.get(i).copied().unwrap_or(0.0),
+            reason,
+        })
+    }
+
+    /// Counts the vertices `robot` has left (only those the plan let it leave).
+    fn advance(&mut self, robot: &str, hold: Option<&Hold>) {
+        let Some(r) = self.robots.get(robot) else {
+            return;
+        };
+        let Some(route) = &r.route else {
+            return;
+        };
+        let s = r.guidance.progress_m();
+        let last = route.vertex_s.len().saturating_sub(1);
+        let Some(left) = self.traffic.left.get_mut(route.agent) else {
+            return;
+        };
+        while ((*left + 1) as usize) < last {
+            let next = (*left + 1) as usize;
+            let allowed = hold.is_none_or(|h| route.vertex_s[next] < h.at_m - 1e-9);
+            if allowed && s > route.vertex_s[next] + LEFT_VERTEX_M {
+                *left += 1;
+            } else {
+                break;
+            }
+        }
+    }
+
+    /// One control tick at `now_ns` with the current pose of every robot that answers. Returns
+    /// the setpoints to publish and the progress of every robot with a mission.
     pub fn tick(
         &mut self,
         now_ns: u64,
         poses: &BTreeMap<String, Vector3<f64>>,
     ) -> (Vec<TickOutput>, Vec<(String, MissionProgress)>) {
         let period_ns = self.control_period_ns();
-        // Start the missions that waited for a pose.
-        for (id, r) in self.robots.iter_mut() {
-            if let (Some(pose), true) = (poses.get(id), r.pending.is_some())
-                && let Some(m) = r.pending.take()
+        // Robots that came, went or came back change what everyone plans around.
+        let answering: BTreeSet<String> = poses.keys().cloned().collect();
+        if answering != self.answering {
+            let moved_in_or_out = answering
+                .symmetric_difference(&self.answering)
+                .any(|_| true);
+            self.replan |= moved_in_or_out;
+            self.answering = answering;
+        }
+        for (id, p) in poses {
+            self.last_poses.insert(id.clone(), *p);
+        }
+        // The next queued mission of each robot whose mission ended.
+        for r in self.robots.values_mut() {
+            if !r.guidance.is_underway()
+                && let Some(m) = r.queue.pop_front()
             {
-                let _ = r.guidance.start(m, pose, r.last_wheels);
+                r.guidance.assign(m, r.last_wheels);
                 r.driving = true;
+                self.replan = true;
             }
         }
-        let traffic: Vec<TrafficRobot> = poses
-            .iter()
-            .map(|(id, pose)| match self.robots.get(id) {
-                Some(r) => r.guidance.traffic(id, pose),
-                None => TrafficRobot {
-                    id: id.clone(),
-                    position: Point2::new(pose.x, pose.y),
-                    upcoming: Vec::new(),
-                    waiting: false,
-                },
-            })
-            .collect();
+        if self.retry_at_ns.is_some_and(|t| now_ns >= t) {
+            self.replan = true;
+        }
+        if self.replan {
+            self.plan_all(now_ns);
+        }
         let mut out = Vec::new();
         let mut progress = Vec::new();
-        for (id, r) in self.robots.iter_mut() {
-            let Some(pose) = poses.get(id) else {
-                if r.pending.is_none() {
-                    progress.push((id.clone(), r.guidance.progress()));
-                }
+        let ids: Vec<String> = self.robots.keys().cloned().collect();
+        for id in ids {
+            let hold = self
+                .robots
+                .get(&id)
+                .and_then(|r| r.route.as_ref())
+                .and_then(|route| self.hold_of(route, now_ns));
+            let Some(r) = self.robots.get_mut(&id) else {
+                continue;
+            };
+            let Some(pose) = poses.get(&id) else {
+                progress.push((id.clone(), r.guidance.progress()));
                 continue;
             };
             if !r.driving {
@@ -422,11 +753,14 @@ impl MissionControl {
                 .unwrap_or(period_ns)
                 .clamp(1, SETPOINT_VALID_PERIODS * period_ns);
             r.last_tick_ns = Some(now_ns);
-            let g = r.guidance.tick(id, pose, dt_ns as f64 * 1e-9, &traffic);
-            let still = matches!(
-                g.progress.status,
-                MissionStatus::Active | MissionStatus::Waiting
-            );
+            let was_underway = r.guidance.is_underway();
+            let g = r.guidance.tick(pose, dt_ns as f64 * 1e-9, hold.as_ref());
+            let still = r.guidance.is_underway();
+            if g.wants_replan
+                || (was_underway && !still && g.progress.status != MissionStatus::Reached)
+            {
+                self.replan = true;
+            }
             r.last_wheels = (g.v_left_mps, g.v_right_mps);
             r.last_seq = (r.last_seq + 1).max(now_ns);
             out.push(TickOutput {
@@ -440,9 +774,11 @@ impl MissionControl {
                 },
                 progress: g.progress.clone(),
             });
-            // After the end, one stop setpoint (this one) and no more.
-            r.driving = still;
+            // After the end, one stop setpoint (this one) and no more (unless a queued
+            // mission follows).
+            r.driving = still || !r.queue.is_empty();
             progress.push((id.clone(), g.progress));
+            self.advance(&id, hold.as_ref());
         }
         (out, progress)
     }

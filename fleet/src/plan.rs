@@ -9,8 +9,10 @@
 //! - [`profile`]: the spline sampled by arc length with a speed profile (cruise, curvature,
 //!   acceleration limits, stop at the goal).
 //! - [`track`]: the tracking law giving wheel speeds (eq. 37–40 with pose feedback).
-//! - [`traffic`]: the wait rule between robots.
-//! - [`guide`]: one robot's mission from start to end (plan, follow, wait, re-plan, progress).
+//! - [`mapf`]: every robot's route planned together in space and time, and the order in which
+//!   robots pass each contested place.
+//! - [`guide`]: one robot's mission from start to end (plan or take a route, follow, wait,
+//!   re-plan, progress).
 //!
 //! [`plan_path`] and [`plan_mission`] chain the first four; [`validate_mission`] refuses a goal
 //! in a wall or off the map with the reason. World frame, metres, radians from +X (docs/DESIGN.md);
@@ -18,11 +20,11 @@
 
 pub mod guide;
 pub mod map;
+pub mod mapf;
 pub mod profile;
 pub mod search;
 pub mod spline;
 pub mod track;
-pub mod traffic;
 
 use std::f64::consts::PI;
 
@@ -30,12 +32,11 @@ use nalgebra::{Point2, Vector3};
 use schemas::geometry::wrap_angle;
 use schemas::messages::Mission;
 
-pub use guide::{Guidance, GuidanceConfig, GuidanceOutput};
+pub use guide::{Guidance, GuidanceConfig, GuidanceOutput, Hold};
 pub use map::{GridMap, Layer, Map, MapError, Region, RegionKind};
 pub use profile::{Path, PathSample, SpeedLimits};
 pub use spline::{Knots, Spline, SplineError};
 pub use track::{PathFollower, PathFollowerConfig, TrackCommand, TrackPhase};
-pub use traffic::{TrafficRobot, WaitFor, must_wait};
 
 /// Most waypoints the planner adds to pull spline sections off obstacles before it gives up
 /// (each halves a section; a handful per corner is typical).

@@ -30,6 +30,10 @@ use crate::missions::{MissionControl, MissionOptions};
 /// Wheel base assumed for a robot whose advert does not give one (the paper's robot, §6).
 pub const DEFAULT_WHEEL_BASE_M: f64 = 0.35;
 
+/// A robot with no accepted odometry or vision update for this long no longer answers, ns: the
+/// others plan around it where it was last seen (a robot agent sends odometry at 50 Hz).
+pub const SILENT_AFTER_NS: u64 = 1_000_000_000;
+
 /// An adapter's handle on a query it holds while the service answers it.
 pub type QueryId = u64;
 
@@ -311,10 +315,17 @@ impl FleetService {
     }
 
     fn control_tick(&mut self, now: Now) -> Vec<Output> {
+        // A robot heard from neither by its odometry nor by the cameras lately is left out: the
+        // guidance has it stand where it was last seen until it is back.
         let poses = self
             .estimator
             .robot_ids()
             .into_iter()
+            .filter(|r| {
+                self.estimator
+                    .update_age_ns(r, now.clock_ns)
+                    .is_some_and(|a| a <= SILENT_AFTER_NS)
+            })
             .filter_map(|r| self.estimator.pose_now(&r, now.clock_ns).map(|p| (r, p)))
             .collect();
         let (setpoints, progress) = self.missions.tick(now.clock_ns, &poses);
@@ -420,6 +431,7 @@ mod tests {
             via: vec![],
             speed_mps: None,
             id: Some("m1".into()),
+            queue: false,
         }
     }
 

@@ -1,13 +1,15 @@
 //! The fleet's missions of several robots (`fleet::missions::MissionControl`), driven here by
 //! a kinematic differential drive at the control rate: missions refused with their reason,
 //! setpoints with increasing seq and a deadline three periods ahead, the end of a mission,
-//! waiting for a robot in the way.
+//! driving around a robot in the way, waiting for one on the goal, a queue of missions.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::collections::BTreeMap;
 
-use fleet::missions::{MissionControl, MissionOptions, RobotLimits, SETPOINT_VALID_PERIODS};
+use fleet::missions::{
+    MissionControl, MissionOptions, RETRY_PERIOD_NS, RobotLimits, SETPOINT_VALID_PERIODS,
+};
 use fleet::plan::{Map, Region, RegionKind};
 use nalgebra::{Point2, Vector3};
 use schemas::messages::{Mission, MissionStatus};
@@ -111,18 +113,110 @@ fn drives_to_the_goal_with_increasing_seq_and_deadlines_then_stops_sending() {
 }
 
 #[test]
-fn waits_while_another_robot_stands_on_its_path() {
+fn drives_around_a_robot_standing_on_the_straight_line() {
+    let mut g = MissionControl::new(options());
+    let period_ns = g.control_period_ns();
+    let dt = period_ns as f64 * 1e-9;
+    let mut r1 = Vector3::new(1.0, 2.0, 0.0);
+    let r2 = Vector3::new(3.0, 2.0, 0.0);
+    g.on_mission("r1", B, Mission::to([5.0, 2.0]), Some(r1));
+    let mut now = 1_000_000_000u64;
+    let mut closest = f64::INFINITY;
+    for _ in 0..3000 {
+        now += period_ns;
+        let poses = BTreeMap::from([("r1".to_string(), r1), ("r2".to_string(), r2)]);
+        let (out, progress) = g.tick(now, &poses);
+        if progress[0].1.status == MissionStatus::Reached {
+            assert!(closest >= 0.5, "came within {closest:.3} m of r2");
+            assert!((r1.xy() - Vector3::new(5.0, 2.0, 0.0).xy()).norm() < 0.01);
+            return;
+        }
+        let sp = &out[0].setpoint;
+        r1 = drive(&r1, sp.v_left_mps, sp.v_right_mps, dt);
+        closest = closest.min((r1.xy() - r2.xy()).norm());
+    }
+    panic!("never reached; at {r1}");
+}
+
+#[test]
+fn waits_with_the_name_of_the_robot_on_its_goal_and_goes_once_it_leaves() {
     let mut g = MissionControl::new(options());
     let period_ns = g.control_period_ns();
     let r1 = Vector3::new(1.0, 2.0, 0.0);
-    let r2 = Vector3::new(1.6, 2.0, 0.0);
+    let mut r2 = Vector3::new(5.1, 2.0, 0.0);
     g.on_mission("r1", B, Mission::to([5.0, 2.0]), Some(r1));
-    let poses = BTreeMap::from([("r1".to_string(), r1), ("r2".to_string(), r2)]);
-    let (out, progress) = g.tick(1_000_000_000 + period_ns, &poses);
-    assert_eq!(progress[0].1.status, MissionStatus::Waiting);
-    assert!(progress[0].1.reason.as_deref().unwrap().contains("r2"));
-    let sp = &out[0].setpoint;
-    assert_eq!((sp.v_left_mps, sp.v_right_mps), (0.0, 0.0));
+    let mut now = 1_000_000_000u64;
+    for _ in 0..10 {
+        now += period_ns;
+        let poses = BTreeMap::from([("r1".to_string(), r1), ("r2".to_string(), r2)]);
+        let (out, progress) = g.tick(now, &poses);
+        assert_eq!(progress[0].1.status, MissionStatus::Waiting);
+        assert_eq!(
+            progress[0].1.reason.as_deref(),
+            Some("waiting for r2 to leave the goal")
+        );
+        let sp = &out[0].setpoint;
+        assert_eq!((sp.v_left_mps, sp.v_right_mps), (0.0, 0.0));
+    }
+    // r2 drives off; within the retry period r1 is under way.
+    r2 = Vector3::new(3.0, 0.5, 0.0);
+    let mut active = false;
+    for _ in 0..(2 * RETRY_PERIOD_NS / period_ns) {
+        now += period_ns;
+        let poses = BTreeMap::from([("r1".to_string(), r1), ("r2".to_string(), r2)]);
+        let (_, progress) = g.tick(now, &poses);
+        if progress[0].1.status == MissionStatus::Active {
+            active = true;
+            break;
+        }
+    }
+    assert!(active, "{:?}", g.progress("r1"));
+}
+
+#[test]
+fn a_queued_mission_starts_when_the_one_before_it_is_reached() {
+    let mut g = MissionControl::new(options());
+    let period_ns = g.control_period_ns();
+    let dt = period_ns as f64 * 1e-9;
+    let mut pose = Vector3::new(1.0, 1.0, 0.0);
+    let mut first = Mission::to([3.0, 1.0]);
+    first.id = Some("a".into());
+    let mut second = Mission::to([3.0, 3.0]);
+    second.id = Some("b".into());
+    second.queue = true;
+    assert_eq!(
+        g.on_mission("r1", B, first, Some(pose)).status,
+        MissionStatus::Active
+    );
+    let q = g.on_mission("r1", B, second, Some(pose));
+    assert_eq!(q.status, MissionStatus::Queued);
+    assert!(
+        q.reason.unwrap().contains("behind a"),
+        "queued behind the one under way"
+    );
+    let mut now = 1_000_000_000u64;
+    let mut seen = Vec::new();
+    for _ in 0..4000 {
+        now += period_ns;
+        let (out, progress) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
+        let p = &progress[0].1;
+        let tag = (p.id.clone().unwrap_or_default(), p.status);
+        if seen.last() != Some(&tag) {
+            seen.push(tag);
+        }
+        if p.id.as_deref() == Some("b") && p.status == MissionStatus::Reached {
+            assert!((pose.xy() - Vector3::new(3.0, 3.0, 0.0).xy()).norm() < 0.01);
+            assert!(
+                seen.contains(&("a".to_string(), MissionStatus::Reached)),
+                "{seen:?}"
+            );
+            return;
+        }
+        if let Some(o) = out.first() {
+            pose = drive(&pose, o.setpoint.v_left_mps, o.setpoint.v_right_mps, dt);
+        }
+    }
+    panic!("the queue did not run: {seen:?}");
 }
 
 #[test]

@@ -1,12 +1,12 @@
 //! A robot's mission end to end (`fleet::plan::Guidance`) on kinematic differential drives
-//! simulated here at 20 Hz: reached, refused, waiting for another robot, re-planned.
+//! simulated here at 20 Hz: reached, refused, re-planned.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::f64::consts::FRAC_PI_2;
 use std::sync::Arc;
 
-use fleet::plan::guide::{DEFAULT_MAX_REPLANS, DEFAULT_SAFETY_RADIUS_M, DEFAULT_TRAFFIC_HORIZON_M};
+use fleet::plan::guide::DEFAULT_MAX_REPLANS;
 use fleet::plan::{
     GridMap, Guidance, GuidanceConfig, Knots, Map, PathFollowerConfig, PlannerConfig, Region,
     RegionKind, SpeedLimits,
@@ -44,8 +44,6 @@ fn config() -> GuidanceConfig {
             },
         },
         follower: PathFollowerConfig::new(B, 0.5, 0.5),
-        safety_radius_m: DEFAULT_SAFETY_RADIUS_M,
-        traffic_horizon_m: DEFAULT_TRAFFIC_HORIZON_M,
         max_replans: DEFAULT_MAX_REPLANS,
     }
 }
@@ -80,7 +78,7 @@ fn mission_is_reached_and_progress_counts_down() {
     let mut last_remaining = f64::INFINITY;
     let mut passed_via = false;
     for _ in 0..3000 {
-        let out = g.tick("r1", &pose, DT_S, &[]);
+        let out = g.tick(&pose, DT_S, None);
         if (pose.xy() - p(3.0, 1.0).coords).norm() < 0.01 {
             passed_via = true;
         }
@@ -115,50 +113,8 @@ fn refused_mission_reports_the_reason() {
     assert_eq!(progress.status, MissionStatus::Refused);
     assert_eq!(progress.reason.as_deref(), Some(err.to_string().as_str()));
     assert!(err.to_string().contains("off the map"));
-    let out = g.tick("r1", &Vector3::new(1.0, 1.0, 0.0), DT_S, &[]);
+    let out = g.tick(&Vector3::new(1.0, 1.0, 0.0), DT_S, None);
     assert_eq!((out.v_left_mps, out.v_right_mps), (0.0, 0.0));
-}
-
-#[test]
-fn crossing_robots_keep_the_safety_radius_and_both_arrive() {
-    let grid = room();
-    let mut g1 = Guidance::new(grid.clone(), config());
-    let mut g2 = Guidance::new(grid, config());
-    let mut pose1 = Vector3::new(1.0, 2.0, 0.0);
-    let mut pose2 = Vector3::new(3.0, 0.5, FRAC_PI_2);
-    g1.start(Mission::to([5.0, 2.0]), &pose1, (0.0, 0.0))
-        .unwrap();
-    g2.start(Mission::to([3.0, 3.5]), &pose2, (0.0, 0.0))
-        .unwrap();
-    let mut min_gap = f64::INFINITY;
-    let mut r2_waited = false;
-    let (mut done1, mut done2) = (false, false);
-    for _ in 0..4000 {
-        let t1 = g1.traffic("r1", &pose1);
-        let t2 = g2.traffic("r2", &pose2);
-        let o1 = g1.tick("r1", &pose1, DT_S, std::slice::from_ref(&t2));
-        let o2 = g2.tick("r2", &pose2, DT_S, std::slice::from_ref(&t1));
-        r2_waited |= o2.progress.status == MissionStatus::Waiting;
-        assert_ne!(
-            o1.progress.status,
-            MissionStatus::Waiting,
-            "r1 has priority"
-        );
-        done1 |= o1.progress.status == MissionStatus::Reached;
-        done2 |= o2.progress.status == MissionStatus::Reached;
-        if done1 && done2 {
-            break;
-        }
-        pose1 = drive(&pose1, o1.v_left_mps, o1.v_right_mps, DT_S);
-        pose2 = drive(&pose2, o2.v_left_mps, o2.v_right_mps, DT_S);
-        min_gap = min_gap.min((pose1.xy() - pose2.xy()).norm());
-    }
-    assert!(done1 && done2, "r1 {done1}, r2 {done2}");
-    assert!(r2_waited);
-    assert!(
-        min_gap >= 0.9 * DEFAULT_SAFETY_RADIUS_M,
-        "came within {min_gap} m"
-    );
 }
 
 #[test]
@@ -171,7 +127,7 @@ fn pushed_robot_replans_and_still_arrives() {
             pose.y += 0.5;
             pose.z += 0.5;
         }
-        let out = g.tick("r1", &pose, DT_S, &[]);
+        let out = g.tick(&pose, DT_S, None);
         if out.progress.status == MissionStatus::Reached {
             assert!((pose.xy() - p(5.0, 1.0).coords).norm() < 0.003);
             assert_eq!(g.replans(), 1);

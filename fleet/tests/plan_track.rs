@@ -9,7 +9,7 @@ use std::f64::consts::PI;
 use fleet::plan::track::{wheel_speeds, wheel_speeds_for_step};
 use fleet::plan::{
     GridMap, Knots, Map, PathFollower, PathFollowerConfig, PlannerConfig, Region, RegionKind,
-    SpeedLimits, TrackPhase, TrafficRobot, must_wait, plan_path,
+    SpeedLimits, TrackPhase, plan_path,
 };
 use nalgebra::{Point2, Vector3};
 
@@ -198,60 +198,51 @@ fn eq40_wheel_speeds_reproduce_the_eq39_step() {
     }
 }
 
-fn robot(id: &str, at: Point2<f64>, upcoming: Vec<Point2<f64>>) -> TrafficRobot {
-    TrafficRobot {
-        id: id.to_string(),
-        position: at,
-        upcoming,
-        waiting: false,
-    }
-}
-
-fn line(a: Point2<f64>, b: Point2<f64>) -> Vec<Point2<f64>> {
-    (0..=20).map(|k| a + (b - a) * (k as f64 / 20.0)).collect()
-}
-
-#[test]
-fn robot_waits_when_its_path_meets_another_robot() {
-    // r2 drives along y = 1 towards x = 4; r1 stands on that line at x = 3.
-    let r2 = robot("r2", p(1.0, 1.0), line(p(1.0, 1.0), p(4.0, 1.0)));
-    let r1 = robot("r1", p(3.0, 1.05), vec![]);
-    let wait = must_wait(&r2, std::slice::from_ref(&r1), 0.5).unwrap();
-    assert_eq!(wait.other, "r1");
-    assert!((wait.at - p(3.0, 1.0)).norm() < 0.2);
-    // A path that passes 1 m away does not wait.
-    let r2_far = robot("r2", p(1.0, 0.0), line(p(1.0, 0.0), p(4.0, 0.0)));
-    assert_eq!(must_wait(&r2_far, std::slice::from_ref(&r1), 0.5), None);
-    // Moving away from a close neighbour is allowed.
-    let leaving = robot("r2", p(3.3, 1.0), line(p(3.3, 1.0), p(5.0, 1.0)));
-    assert_eq!(must_wait(&leaving, &[r1], 0.5), None);
-}
-
-#[test]
-fn crossing_paths_give_way_to_the_smaller_id() {
-    let r1 = robot("r1", p(2.0, 0.0), line(p(2.0, 0.0), p(2.0, 4.0)));
-    let r2 = robot("r2", p(0.0, 2.0), line(p(0.0, 2.0), p(4.0, 2.0)));
-    assert_eq!(must_wait(&r1, std::slice::from_ref(&r2), 0.4), None);
-    assert_eq!(
-        must_wait(&r2, std::slice::from_ref(&r1), 0.4)
-            .unwrap()
-            .other,
-        "r1"
-    );
-    // A waiting r1 does not claim its path.
-    let mut r1_waiting = r1;
-    r1_waiting.waiting = true;
-    assert_eq!(must_wait(&r2, &[r1_waiting], 0.4), None);
-}
-
-#[test]
-fn pushed_off_the_path_asks_for_a_new_plan_and_still_arrives() {
+/// A follower at rest on the straight path (1, 0.8) → (5, 0.8) below the obstacle.
+fn along_the_bottom() -> (
+    GridMap,
+    Point2<f64>,
+    Vector3<f64>,
+    PathFollowerConfig,
+    PathFollower,
+) {
     let g = grid();
     let goal = p(5.0, 0.8);
     let start = Vector3::new(1.0, 0.8, 0.0);
     let plan = plan_path(&g, &start, 0.0, &[], &goal, None, &planner()).unwrap();
     let cfg = PathFollowerConfig::new(WHEEL_BASE_M, MAX_WHEEL_MPS, MAX_ACCEL_MPS2);
-    let mut follower = PathFollower::new(cfg, plan.path, (0.0, 0.0));
+    let follower = PathFollower::new(cfg, plan.path, (0.0, 0.0));
+    (g, goal, start, cfg, follower)
+}
+
+#[test]
+fn a_hold_point_stops_the_robot_there_within_its_braking_and_release_lets_it_arrive() {
+    let (_, goal, start, _, mut follower) = along_the_bottom();
+    follower.set_limit(Some(2.0));
+    let mut pose = start;
+    for _ in 0..600 {
+        let cmd = follower.step(&pose, DT_S);
+        pose = drive(&pose, cmd.v_left_mps, cmd.v_right_mps, DT_S);
+    }
+    // Stopped on the hold point (2 m along), not past it.
+    let along = follower.progress_m();
+    assert!((along - 2.0).abs() < 0.01, "held at {along} m");
+    assert!(follower.last_wheels().0.abs() < 1e-3 && follower.last_wheels().1.abs() < 1e-3);
+    follower.set_limit(None);
+    for _ in 0..2000 {
+        let cmd = follower.step(&pose, DT_S);
+        if cmd.phase == TrackPhase::Arrived {
+            assert!((pose.xy() - goal.coords).norm() < 0.005, "{pose}");
+            return;
+        }
+        pose = drive(&pose, cmd.v_left_mps, cmd.v_right_mps, DT_S);
+    }
+    panic!("never arrived after the release: at {pose}");
+}
+
+#[test]
+fn pushed_off_the_path_asks_for_a_new_plan_and_still_arrives() {
+    let (g, goal, start, cfg, mut follower) = along_the_bottom();
     let mut pose = start;
     let mut wheels = (0.0, 0.0);
     for _ in 0..100 {

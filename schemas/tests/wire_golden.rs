@@ -620,6 +620,7 @@ fn mission_json_is_pinned() {
         via: vec![[1.0, 0.5]],
         speed_mps: Some(0.3),
         id: None,
+        queue: false,
     };
     let json = String::from_utf8(encode_json(&m).unwrap()).unwrap();
     assert_eq!(

@@ -203,13 +203,15 @@ fn mission() -> impl Strategy<Value = Mission> {
         vec(point(), 0..8),
         option::of(1e-3..10.0f64),
         option::of(id()),
+        any::<bool>(),
     )
-        .prop_map(|(goal, heading_rad, via, speed_mps, id)| Mission {
+        .prop_map(|(goal, heading_rad, via, speed_mps, id, queue)| Mission {
             goal,
             heading_rad,
             via,
             speed_mps,
             id,
+            queue,
         })
 }
 
@@ -222,6 +224,7 @@ fn mission_progress() -> impl Strategy<Value = MissionProgress> {
         Just(MissionStatus::Aborted),
         Just(MissionStatus::Refused),
         Just(MissionStatus::Cancelled),
+        Just(MissionStatus::Queued),
     ];
     (
         status,

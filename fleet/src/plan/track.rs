@@ -183,7 +183,11 @@ pub struct PathFollower {
     progress: usize,
     last: (f64, f64),
     phase: TrackPhase,
+    limit_m: Option<f64>,
 }
+
+/// Share of the wheels' acceleration limit used to stop at a hold point.
+const HOLD_DECEL_SHARE: f64 = 0.8;
 
 impl PathFollower {
     /// A path follower on `path`, the wheels currently at `current_wheels_mps` (V_L, V_R).
@@ -194,7 +198,20 @@ impl PathFollower {
             progress: 0,
             last: current_wheels_mps,
             phase: TrackPhase::Following,
+            limit_m: None,
         }
+    }
+
+    /// Stop at arc length `limit_m` and wait there (another robot must pass first), or go on
+    /// (`None`). The reference speed is capped so that the robot can stop there within
+    /// [`HOLD_DECEL_SHARE`] of its acceleration limit.
+    pub fn set_limit(&mut self, limit_m: Option<f64>) {
+        self.limit_m = limit_m;
+    }
+
+    /// The arc length it stops at, if told to ([`PathFollower::set_limit`]).
+    pub fn limit_m(&self) -> Option<f64> {
+        self.limit_m
     }
 
     /// The path followed.
@@ -300,11 +317,20 @@ impl PathFollower {
                     (0.0, self.turn_rate(e_th))
                 } else {
                     self.phase = TrackPhase::Following;
-                    let v_ref = if at_end {
+                    let mut v_ref = if at_end {
                         0.0
                     } else {
                         r.speed_mps.max(c.creep_speed_mps)
                     };
+                    if let Some(limit) = self.limit_m {
+                        let left = limit - s_ref;
+                        let a = HOLD_DECEL_SHARE * c.max_wheel_accel_mps2;
+                        v_ref = if left <= c.goal_tolerance_m {
+                            0.0
+                        } else {
+                            v_ref.min((2.0 * a * left).sqrt())
+                        };
+                    }
                     let w_ref = r.curvature_per_m * v_ref;
                     let v = v_ref * e_th.cos() + c.k_x_per_s * e_x;
                     let w = w_ref + v_ref * (c.k_y_per_m2 * e_y + c.k_theta_per_m * e_th.sin());

@@ -24,6 +24,10 @@ pub struct Mission {
     /// The client's name for this mission, echoed in [`MissionProgress::id`].
     #[serde(default)]
     pub id: Option<String>,
+    /// Wait behind the robot's mission under way (and those already queued) instead of
+    /// replacing them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub queue: bool,
 }
 
 impl Mission {
@@ -35,6 +39,7 @@ impl Mission {
             via: Vec::new(),
             speed_mps: None,
             id: None,
+            queue: false,
         }
     }
 

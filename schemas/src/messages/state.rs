@@ -29,7 +29,8 @@ pub enum MissionStatus {
     Idle,
     /// Driving towards the goal.
     Active,
-    /// Holding still until another robot clears the way.
+    /// Holding still until another robot has passed, or until the fleet finds a way (see the
+    /// reason: for whom, until when).
     Waiting,
     /// Goal reached (and final heading, if one was asked).
     Reached,
@@ -39,6 +40,8 @@ pub enum MissionStatus {
     Refused,
     /// Ended by a client's `{"cancel": true}`; the robot stopped where it was.
     Cancelled,
+    /// Waiting in the robot's queue behind the mission under way.
+    Queued,
 }
 
 impl MissionStatus {
@@ -52,6 +55,7 @@ impl MissionStatus {
             MissionStatus::Aborted => "aborted",
             MissionStatus::Refused => "refused",
             MissionStatus::Cancelled => "cancelled",
+            MissionStatus::Queued => "queued",
         }
     }
 }

@@ -78,6 +78,7 @@ impl MissionSpec {
             via,
             speed_mps: self.speed_mps,
             id,
+            queue: false,
         }
     }
 }
