@@ -1,10 +1,11 @@
-//! Scenario files: the shipped scenarios load and describe the paper's coverage; bad files
-//! give errors naming the file, the line and the field.
+//! Scenario files: the shipped scenarios load and describe the paper's coverage; the traffic
+//! scenarios place their robots and goals as they say, clear of the walls and seen by a
+//! camera; bad files give errors naming the file, the line and the field.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::Point3;
+use nalgebra::{Point2, Point3};
 use schemas::scenario::{Scenario, ScenarioError};
 
 /// Margin (pixels) a beacon's centre must keep from the image edge to count as seen: the T's
@@ -268,4 +269,212 @@ fn too_similar_beacons_are_refused() {
     );
     let e = parse(&text).unwrap_err();
     assert_eq!(e.field(), Some("robots"), "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------
+// The traffic scenarios (multi-robot planning: tests/src/traffic.rs runs them without cameras).
+// ---------------------------------------------------------------------------------------------
+
+const TRAFFIC: [&str; 4] = [
+    "traffic-swap.toml",
+    "traffic-corridor.toml",
+    "traffic-crossing.toml",
+    "traffic-fleet8.toml",
+];
+
+/// The robot radius the fleet plans with (`fleet::missions::DEFAULT_ROBOT_RADIUS_M`).
+const ROBOT_RADIUS_M: f64 = 0.25;
+
+fn segment_distance_m(p: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>) -> f64 {
+    let ab = b - a;
+    let t = if ab.norm_squared() > 0.0 {
+        ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm()
+}
+
+/// Distance from a free point to the nearest wall or obstacle edge, metres (0 when not free).
+fn clearance_m(s: &Scenario, p: &Point2<f64>) -> f64 {
+    if !s.map.is_free(p) {
+        return 0.0;
+    }
+    let walls = s
+        .map
+        .walls
+        .iter()
+        .map(|w| segment_distance_m(p, &w.a, &w.b));
+    let obstacles = s.map.obstacles.iter().flat_map(|o| {
+        let poly = &o.region.polygon;
+        (0..poly.len()).map(move |i| segment_distance_m(p, &poly[i], &poly[(i + 1) % poly.len()]))
+    });
+    walls.chain(obstacles).fold(f64::INFINITY, f64::min)
+}
+
+fn start_of(s: &Scenario, robot: &str) -> [f64; 2] {
+    let r = s.robot(robot).unwrap();
+    [r.start.x_m, r.start.y_m]
+}
+
+#[test]
+fn traffic_scenarios_load_with_every_start_and_waypoint_clear_of_the_walls() {
+    for name in TRAFFIC {
+        let s = load(name);
+        for (i, r) in s.robots.iter().enumerate() {
+            assert_eq!(r.id, format!("r{}", i + 1), "{name}");
+            assert_eq!(
+                (r.wheel_base_m, r.max_speed_mps, r.max_accel_mps2),
+                (0.38, 0.5, 0.5),
+                "{name} {}",
+                r.id
+            );
+            let p = Point2::new(r.start.x_m, r.start.y_m);
+            let c = clearance_m(&s, &p);
+            assert!(
+                c >= ROBOT_RADIUS_M,
+                "{name}: {} starts {c:.2} m from a wall",
+                r.id
+            );
+        }
+        assert!(!s.missions.is_empty(), "{name}");
+        for (i, m) in s.missions.iter().enumerate() {
+            for w in &m.waypoints {
+                let c = clearance_m(&s, &Point2::new(w[0], w[1]));
+                assert!(
+                    c >= ROBOT_RADIUS_M,
+                    "{name}: mission {i} point {w:?} {c:.2} m from a wall"
+                );
+            }
+            // Nobody is sent to where another robot starts (the corridor's starts are 0.3 m
+            // from the other robot's goal).
+            let goal = Point2::from(*m.waypoints.last().unwrap());
+            for r in s.robots.iter().filter(|r| r.id != m.robot) {
+                let d = (goal - Point2::from(start_of(&s, &r.id))).norm();
+                assert!(
+                    d >= 0.3 - 1e-9,
+                    "{name}: {}'s goal on {}'s start",
+                    m.robot,
+                    r.id
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn traffic_swap_sends_three_robots_each_way_through_a_one_lane_corridor() {
+    let s = load("traffic-swap.toml");
+    assert_eq!(s.robots.len(), 6);
+    assert_eq!(s.missions.len(), 6);
+    let corridor = s
+        .map
+        .free_space
+        .iter()
+        .find(|r| r.name == "corridor")
+        .unwrap();
+    let ys: Vec<f64> = corridor.polygon.iter().map(|p| p.y).collect();
+    let width_m =
+        ys.iter().cloned().fold(f64::MIN, f64::max) - ys.iter().cloned().fold(f64::MAX, f64::min);
+    // Room for one robot (0.5 m), not for two side by side (1.0 m).
+    assert!(
+        width_m > 2.0 * ROBOT_RADIUS_M && width_m < 4.0 * ROBOT_RADIUS_M,
+        "{width_m}"
+    );
+    let goals: Vec<Point2<f64>> = s
+        .missions
+        .iter()
+        .map(|m| Point2::from(*m.waypoints.last().unwrap()))
+        .collect();
+    for (i, m) in s.missions.iter().enumerate() {
+        assert_eq!(m.start_s, 0.0);
+        let west_start = start_of(&s, &m.robot)[0] < 5.0;
+        assert_eq!(
+            goals[i].x < 5.0,
+            !west_start,
+            "{} stays in its room",
+            m.robot
+        );
+        assert!(clearance_m(&s, &goals[i]) >= 0.5, "{:?}", goals[i]);
+        for (j, g) in goals.iter().enumerate().skip(i + 1) {
+            assert!(
+                (goals[i] - g).norm() >= 0.9 - 1e-9,
+                "goals {i} and {j} closer than 0.9 m"
+            );
+        }
+    }
+    let west = s.robots.iter().filter(|r| r.start.x_m < 5.0).count();
+    assert_eq!(west, 3);
+}
+
+#[test]
+fn traffic_fleet8_spreads_eight_robots_over_room_and_corridor() {
+    let s = load("traffic-fleet8.toml");
+    assert_eq!(s.robots.len(), 8);
+    assert_eq!(s.sim.duration_s, Some(600.0));
+    for (i, a) in s.robots.iter().enumerate() {
+        assert!(
+            s.missions.iter().any(|m| m.robot == a.id),
+            "{} has no mission",
+            a.id
+        );
+        for b in &s.robots[i + 1..] {
+            let d = (Point2::from(start_of(&s, &a.id)) - Point2::from(start_of(&s, &b.id))).norm();
+            assert!(d >= 1.0, "{} and {} start {d:.2} m apart", a.id, b.id);
+        }
+    }
+    let in_corridor = s.robots.iter().filter(|r| r.start.x_m > 4.9).count();
+    assert!((2..=6).contains(&in_corridor), "{in_corridor}");
+}
+
+/// The route a robot drives, as a polyline of the points it passes (its start, then its
+/// waypoints); in the two-room building through the doorways' fronts.
+fn route(s: &Scenario, m: &schemas::scenario::MissionSpec) -> Vec<[f64; 2]> {
+    let mut pts = vec![start_of(s, &m.robot)];
+    if s.name == "traffic-swap" {
+        let (west, east) = ([2.75, 1.5], [7.25, 1.5]);
+        if pts[0][0] < 5.0 {
+            pts.extend([west, east]);
+        } else {
+            pts.extend([east, west]);
+        }
+    }
+    pts.extend(m.waypoints.iter().copied());
+    pts
+}
+
+#[test]
+fn traffic_scenarios_see_every_start_and_route_with_a_camera() {
+    for name in TRAFFIC {
+        let s = load(name);
+        let mut by_count = [0usize; 3];
+        for m in &s.missions {
+            for p in along(&route(&s, m)) {
+                let n = s.cameras_seeing(&p, MARGIN_PX).len();
+                assert!(
+                    n >= 1,
+                    "{name}: {}'s route at ({:.2}, {:.2}) seen by no camera",
+                    m.robot,
+                    p.x,
+                    p.y
+                );
+                by_count[n.min(2)] += 1;
+            }
+        }
+        println!(
+            "{name}: route points seen by 1 camera {}, by 2 or more {}",
+            by_count[1], by_count[2]
+        );
+    }
+    // Head-on in the corridor, the robots pass side by side: the whole lane band is seen.
+    let s = load("traffic-corridor.toml");
+    for y in [-2.0, -1.5, -1.0] {
+        for p in along(&[[6.0, y], [20.0, y]]) {
+            assert!(
+                !s.cameras_seeing(&p, MARGIN_PX).is_empty(),
+                "({:.2}, {y}) unseen",
+                p.x
+            );
+        }
+    }
 }

@@ -1,6 +1,9 @@
 //! Support code shared by the cross-crate tests in `tests/tests/`: free loopback endpoints, a
-//! Zenoh client of the system under test, recorders of the truth and the fleet's state.
+//! Zenoh client of the system under test, recorders of the truth and the fleet's state; and
+//! [`traffic`], the multi-robot harness without transport.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+pub mod traffic;
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
