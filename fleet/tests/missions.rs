@@ -1,7 +1,8 @@
 //! The fleet's missions of several robots (`fleet::missions::MissionControl`), driven here by
 //! a kinematic differential drive at the control rate: missions refused with their reason,
 //! setpoints with increasing seq and a deadline three periods ahead, the end of a mission,
-//! driving around a robot in the way, waiting for one on the goal, a queue of missions.
+//! driving around a robot in the way, waiting for one on the goal or in a passage, a queue of
+//! missions.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -296,4 +297,68 @@ fn a_cancel_stops_the_robot_at_once_and_says_cancelled() {
     let (out, _) = g.tick(now, &BTreeMap::from([("r1".to_string(), pose)]));
     assert!(out.is_empty());
     assert!(g.cancel("r1", None).is_err());
+}
+
+#[test]
+fn a_robot_told_to_wait_for_a_way_keeps_its_via_points_for_when_the_way_opens() {
+    // Two rooms joined by a one-lane passage; r9 stands in the passage.
+    let map = Map::new(vec![
+        Region::rectangle(
+            RegionKind::Free,
+            Point2::new(0.0, 0.0),
+            Point2::new(3.0, 3.0),
+        ),
+        Region::rectangle(
+            RegionKind::Free,
+            Point2::new(3.0, 1.1),
+            Point2::new(7.0, 1.9),
+        ),
+        Region::rectangle(
+            RegionKind::Free,
+            Point2::new(7.0, 0.0),
+            Point2::new(10.0, 3.0),
+        ),
+    ])
+    .unwrap();
+    let mut opts = options();
+    opts.map = Some(map);
+    let mut g = MissionControl::new(opts);
+    let period_ns = g.control_period_ns();
+    let dt = period_ns as f64 * 1e-9;
+    let mut r1 = Vector3::new(1.0, 1.5, 0.0);
+    let mut r9 = Vector3::new(5.0, 1.5, 0.0);
+    let mut mission = Mission::to([8.5, 1.5]);
+    mission.via = vec![[8.0, 2.5]];
+    g.on_mission("r1", B, mission, Some(r1));
+    let mut now = 1_000_000_000u64;
+    let mut closest_to_via = f64::INFINITY;
+    let mut waited = false;
+    for k in 0..6000 {
+        if k == 100 {
+            // r9 leaves the passage for a corner of the first room.
+            r9 = Vector3::new(0.5, 0.5, 0.0);
+        }
+        now += period_ns;
+        let poses = BTreeMap::from([("r1".to_string(), r1), ("r9".to_string(), r9)]);
+        let (out, progress) = g.tick(now, &poses);
+        let p = &progress[0].1;
+        if k < 100 {
+            assert_eq!(p.status, MissionStatus::Waiting, "{p:?}");
+            assert!(p.reason.as_deref().unwrap().contains("r9"), "{p:?}");
+            waited = true;
+        }
+        if p.status == MissionStatus::Reached {
+            assert!(waited);
+            assert!(
+                closest_to_via < 0.01,
+                "passed {closest_to_via:.3} m from the via point"
+            );
+            return;
+        }
+        if let Some(o) = out.first() {
+            r1 = drive(&r1, o.setpoint.v_left_mps, o.setpoint.v_right_mps, dt);
+        }
+        closest_to_via = closest_to_via.min((r1.xy() - Vector3::new(8.0, 2.5, 0.0).xy()).norm());
+    }
+    panic!("never reached; at {r1}");
 }

@@ -1,5 +1,5 @@
 //! A robot's mission end to end (`fleet::plan::Guidance`) on kinematic differential drives
-//! simulated here at 20 Hz: reached, refused, re-planned.
+//! simulated here at 20 Hz: reached, refused, re-planned, a fleet route that only steps aside.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -142,4 +142,45 @@ fn pushed_robot_replans_and_still_arrives() {
         pose = drive(&pose, out.v_left_mps, out.v_right_mps, DT_S);
     }
     panic!("not reached; at {pose}");
+}
+
+#[test]
+fn a_route_that_only_steps_aside_keeps_the_via_points_for_the_next_route() {
+    let mut g = Guidance::new(room(), config());
+    let pose = Vector3::new(1.0, 1.0, 0.0);
+    let mut mission = Mission::to([5.0, 3.0]);
+    mission.via = vec![[3.0, 1.0]];
+    g.assign(mission, (0.0, 0.0));
+    assert_eq!(g.targets_left(), vec![p(3.0, 1.0), p(5.0, 3.0)]);
+    // Out of the way to (1.4, 1.4): no via point on that route.
+    g.follow(
+        &[p(1.0, 1.0), p(1.2, 1.2), p(1.4, 1.4)],
+        &pose,
+        (0.0, 0.0),
+        Some("waiting for a way past r2"),
+    )
+    .unwrap();
+    let progress = g.progress();
+    assert_eq!(progress.status, MissionStatus::Waiting);
+    assert!(progress.reason.unwrap().contains("making way"));
+    assert_eq!(g.targets_left(), vec![p(3.0, 1.0), p(5.0, 3.0)]);
+    // A route through the via point: passing it leaves only the goal.
+    let route = [
+        p(1.0, 1.0),
+        p(2.0, 1.0),
+        p(3.0, 1.0),
+        p(4.0, 2.0),
+        p(5.0, 3.0),
+    ];
+    g.follow(&route, &pose, (0.0, 0.0), None).unwrap();
+    let mut pose = pose;
+    for _ in 0..4000 {
+        let out = g.tick(&pose, DT_S, None);
+        if pose.x > 3.2 {
+            assert_eq!(g.targets_left(), vec![p(5.0, 3.0)]);
+            return;
+        }
+        pose = drive(&pose, out.v_left_mps, out.v_right_mps, DT_S);
+    }
+    panic!("never passed the via point: at {pose}");
 }
