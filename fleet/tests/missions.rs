@@ -8,6 +8,8 @@
 
 use std::collections::BTreeMap;
 
+mod common;
+
 use fleet::missions::{
     MissionControl, MissionOptions, RETRY_PERIOD_NS, RobotLimits, SETPOINT_VALID_PERIODS,
 };
@@ -302,26 +304,8 @@ fn a_cancel_stops_the_robot_at_once_and_says_cancelled() {
 #[test]
 fn a_robot_told_to_wait_for_a_way_keeps_its_via_points_for_when_the_way_opens() {
     // Two rooms joined by a one-lane passage; r9 stands in the passage.
-    let map = Map::new(vec![
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(0.0, 0.0),
-            Point2::new(3.0, 3.0),
-        ),
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(3.0, 1.1),
-            Point2::new(7.0, 1.9),
-        ),
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(7.0, 0.0),
-            Point2::new(10.0, 3.0),
-        ),
-    ])
-    .unwrap();
     let mut opts = options();
-    opts.map = Some(map);
+    opts.map = Some(common::maps::rooms_and_passage());
     let mut g = MissionControl::new(opts);
     let period_ns = g.control_period_ns();
     let dt = period_ns as f64 * 1e-9;

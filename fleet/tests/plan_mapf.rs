@@ -5,6 +5,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use fleet::plan::mapf::{Agent, FleetPlan, Held, MapfConfig, Parked, Planner, Route};
 use fleet::plan::{GridMap, Map, Region, RegionKind};
 use nalgebra::Point2;
@@ -14,26 +16,7 @@ use rand_chacha::ChaCha8Rng;
 const R: f64 = 0.25;
 
 fn rooms_and_lane() -> GridMap {
-    // Two 3 × 3 m rooms joined by a 4 m × 0.8 m passage.
-    let map = Map::new(vec![
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(0.0, 0.0),
-            Point2::new(3.0, 3.0),
-        ),
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(3.0, 1.1),
-            Point2::new(7.0, 1.9),
-        ),
-        Region::rectangle(
-            RegionKind::Free,
-            Point2::new(7.0, 0.0),
-            Point2::new(10.0, 3.0),
-        ),
-    ])
-    .unwrap();
-    GridMap::new(map, 0.025, R).unwrap()
+    GridMap::new(common::maps::rooms_and_passage(), 0.025, R).unwrap()
 }
 
 fn agent(id: &str, start: [f64; 2], heading: f64, goal: [f64; 2]) -> Agent {

@@ -1,4 +1,5 @@
 //! Fixtures shared by the fleet's integration tests.
 #![allow(dead_code)]
 
+pub mod maps;
 pub mod synthetic;
