@@ -234,6 +234,8 @@ pub struct MissionControl {
     replan: bool,
     retry_at_ns: Option<u64>,
     counters: PlanningCounters,
+    /// The last tick's time: a mission between ticks is planned at it.
+    last_tick_ns: u64,
 }
 
 fn refused(mission: &Mission, reason: String) -> MissionProgress {
@@ -269,6 +271,7 @@ impl MissionControl {
             replan: false,
             retry_at_ns: None,
             counters: PlanningCounters::default(),
+            last_tick_ns: 0,
         }
     }
 
@@ -392,8 +395,7 @@ impl MissionControl {
             self.last_poses.insert(robot.to_string(), p);
             self.answering.insert(robot.to_string());
         }
-        let now_ns = self.traffic.start_ns;
-        self.plan_all(now_ns);
+        self.plan_all(self.last_tick_ns);
         self.robots
             .get(robot)
             .map_or_else(MissionProgress::idle, |r| r.guidance.progress())
@@ -698,13 +700,11 @@ impl MissionControl {
         poses: &BTreeMap<String, Vector3<f64>>,
     ) -> (Vec<TickOutput>, Vec<(String, MissionProgress)>) {
         let period_ns = self.control_period_ns();
+        self.last_tick_ns = now_ns;
         // Robots that came, went or came back change what everyone plans around.
         let answering: BTreeSet<String> = poses.keys().cloned().collect();
         if answering != self.answering {
-            let moved_in_or_out = answering
-                .symmetric_difference(&self.answering)
-                .any(|_| true);
-            self.replan |= moved_in_or_out;
+            self.replan = true;
             self.answering = answering;
         }
         for (id, p) in poses {
