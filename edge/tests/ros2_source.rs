@@ -53,14 +53,16 @@ async fn ros2_images_become_observations_stamped_by_their_headers() {
     let observations = Arc::new(Mutex::new(Vec::<Observation>::new()));
     let _obs_sub = {
         let observations = observations.clone();
-        hub.declare_subscriber(keys::observations("rc1"))
-            .callback(move |s| {
-                if let Ok(o) = schemas::decode::<Observation>(&s.payload().to_bytes()) {
-                    observations.lock().unwrap().push(o);
-                }
-            })
-            .await
-            .unwrap()
+        let intake = Arc::new(schemas::net::Intake::new());
+        schemas::net::subscribe::<Observation, _>(
+            &hub,
+            &keys::observations("rc1"),
+            "test",
+            &intake,
+            move |_, o| observations.lock().unwrap().push(o),
+        )
+        .await
+        .unwrap()
     };
     let mut node = RosNode::new(&hub, 3, "fake_camera", HashMode::Humble)
         .await

@@ -385,14 +385,16 @@ async fn the_agent_drives_a_ros2_base() {
     let lps_odometry = Arc::new(Mutex::new(Vec::<LpsOdometry>::new()));
     let _odo_sub = {
         let lps_odometry = lps_odometry.clone();
-        hub.declare_subscriber(keys::odometry("r1"))
-            .callback(move |s| {
-                if let Ok(o) = schemas::decode::<LpsOdometry>(&s.payload().to_bytes()) {
-                    lps_odometry.lock().unwrap().push(o);
-                }
-            })
-            .await
-            .unwrap()
+        let intake = Arc::new(schemas::net::Intake::new());
+        schemas::net::subscribe::<LpsOdometry, _>(
+            &hub,
+            &keys::odometry("r1"),
+            "test",
+            &intake,
+            move |_, o| lps_odometry.lock().unwrap().push(o),
+        )
+        .await
+        .unwrap()
     };
     let clock: Arc<dyn Clock> = Arc::new(HostClock);
     let opts = robot_agent::transport::RobotOptions {
