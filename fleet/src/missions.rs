@@ -209,15 +209,6 @@ pub struct TickOutput {
 /// the planner's sampling, fine enough for any curve the robots can follow.
 pub const SHOWN_PATH_STEP_M: f64 = 0.05;
 
-/// How the fleet's planning went, for the figures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct PlanningCounters {
-    /// Plans made.
-    pub plans: u64,
-    /// Priority orders tried, over all plans.
-    pub orders: u64,
-}
-
 /// Every robot's guidance. See the module docs.
 #[derive(Debug)]
 pub struct MissionControl {
@@ -233,7 +224,6 @@ pub struct MissionControl {
     answering: BTreeSet<String>,
     replan: bool,
     retry_at_ns: Option<u64>,
-    counters: PlanningCounters,
     /// The last tick's time: a mission between ticks is planned at it.
     last_tick_ns: u64,
 }
@@ -270,7 +260,6 @@ impl MissionControl {
             answering: BTreeSet::new(),
             replan: false,
             retry_at_ns: None,
-            counters: PlanningCounters::default(),
             last_tick_ns: 0,
         }
     }
@@ -278,11 +267,6 @@ impl MissionControl {
     /// The control period, ns.
     pub fn control_period_ns(&self) -> u64 {
         self.options.control_period_ns()
-    }
-
-    /// How the planning went so far.
-    pub fn planning_counters(&self) -> PlanningCounters {
-        self.counters
     }
 
     fn limits(&self, robot: &str, wheel_base_m: f64) -> RobotLimits {
@@ -591,8 +575,6 @@ impl MissionControl {
             .entry(key_of(radius_m))
             .or_insert_with(|| Planner::new(&grid, MapfConfig::new(radius_m, TRAFFIC_MARGIN_M)));
         let plan = planner.plan(&grid, &agents, &parked);
-        self.counters.plans += 1;
-        self.counters.orders += plan.stats.orders as u64;
         for (k, (id, outcome)) in agent_ids.iter().zip(plan.outcomes).enumerate() {
             let Some(r) = self.robots.get_mut(id) else {
                 continue;

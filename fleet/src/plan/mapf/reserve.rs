@@ -87,10 +87,6 @@ impl Table {
         }
     }
 
-    pub fn clearance_m(&self) -> f64 {
-        self.clearance_m
-    }
-
     /// Writes `r`, a step over roadmap segment `seg`, onto every segment it conflicts with.
     pub fn reserve_seg(&mut self, map: &Roadmap, seg: u32, r: Reservation) {
         let Some(lattice) = map.lattice_conflicts(seg) else {

@@ -549,10 +549,6 @@ impl Roadmap {
     pub fn num_segs(&self) -> usize {
         self.segs.len()
     }
-
-    pub fn spacing_m(&self) -> f64 {
-        self.spacing_m
-    }
 }
 
 /// Distance from `p` to the segment `a`–`b`.

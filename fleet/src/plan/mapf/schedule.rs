@@ -70,14 +70,6 @@ impl Schedule {
         Self { leave }
     }
 
-    /// What agent `a` needs before leaving its vertex `i`.
-    pub fn before_leaving(&self, a: usize, i: usize) -> &[After] {
-        self.leave
-            .get(a)
-            .and_then(|l| l.get(i))
-            .map_or(&[], |v| v.as_slice())
-    }
-
     /// The first vertex from `from` on that agent `a` may not leave yet given every agent's
     /// progress `left`, and the dependency it waits for (`None`: it may go to its goal).
     pub fn hold_at(&self, a: usize, from: usize, left: &[i32]) -> Option<(usize, After)> {
