@@ -27,7 +27,7 @@ use nalgebra::{Point2, Vector2};
 use self::reserve::{FOREVER, Reservation, StepKind, Table, point_seg};
 use self::roadmap::{Extra, Roadmap, VertexKind};
 use self::schedule::{Holds, Schedule};
-use self::spacetime::{Goal, Hop, Leg, SearchFail, Timing, distances_to};
+use self::spacetime::{Goal, Hop, Leg, SearchFail, Timing, distances_to, incoming};
 use super::GridMap;
 
 pub use self::roadmap::DEFAULT_SPACING_M;
@@ -223,11 +223,12 @@ impl Planner {
                 .map(|k| ids[first_extra[n] + 1 + k])
                 .collect()
         };
+        let into = incoming(&map);
         let dists: Vec<Vec<Vec<f64>>> = (0..agents.len())
             .map(|n| {
                 target_vs(n)
                     .into_iter()
-                    .map(|t| distances_to(&map, t))
+                    .map(|t| distances_to(&into, t))
                     .collect()
             })
             .collect();

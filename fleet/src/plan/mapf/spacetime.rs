@@ -72,17 +72,23 @@ pub enum SearchFail {
     Blocked(BTreeMap<u32, u32>),
 }
 
-/// Roadmap distance (metres) from every vertex to `target` (Dijkstra over the segments into
-/// it).
-pub fn distances_to(map: &Roadmap, target: u32) -> Vec<f64> {
-    let n = map.num_vertices();
-    let mut into: Vec<Vec<(u32, f64)>> = vec![Vec::new(); n];
-    for v in 0..n as u32 {
+/// Every vertex's incoming segments as (from vertex, length): the roadmap run backwards, for
+/// [`distances_to`].
+pub fn incoming(map: &Roadmap) -> Vec<Vec<(u32, f64)>> {
+    let mut into: Vec<Vec<(u32, f64)>> = vec![Vec::new(); map.num_vertices()];
+    for v in 0..map.num_vertices() as u32 {
         for &s in map.out(v) {
             let seg = map.seg(s);
             into[seg.to as usize].push((v, seg.len_m));
         }
     }
+    into
+}
+
+/// Roadmap distance (metres) from every vertex to `target` (Dijkstra over the segments into
+/// it, `into` from [`incoming`]).
+pub fn distances_to(into: &[Vec<(u32, f64)>], target: u32) -> Vec<f64> {
+    let n = into.len();
     let mut dist = vec![f64::INFINITY; n];
     dist[target as usize] = 0.0;
     let mut heap = BinaryHeap::new();
