@@ -215,6 +215,18 @@ async fn follow(session: &Session, args: &GotoArgs, mission: &Mission) -> Result
         let Some(state) = robot_state(session, &args.robot).await? else {
             continue;
         };
+        // A refusal leaves the mission under way in the state: the answer says it.
+        if let Some(a) = &state.answer
+            && a.id == mission.id
+            && a.status == MissionStatus::Refused
+        {
+            println!(
+                "{} Refused ({})",
+                args.robot,
+                a.reason.as_deref().unwrap_or("no reason given")
+            );
+            return Ok(ExitCode::FAILURE);
+        }
         let m = &state.mission;
         // Ignore the previous mission's state until ours shows up.
         if m.id != mission.id {

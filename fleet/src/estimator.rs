@@ -15,8 +15,8 @@ use nalgebra::Vector3;
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
 use schemas::messages::{
-    CameraStatus, FleetState, LocalizationMode, MessageCounters, MissionProgress, Observation,
-    Odometry, PoseEstimate as WirePoseEstimate, Prediction, RobotState,
+    CameraStatus, FleetState, LocalizationMode, MessageCounters, MissionAnswer, MissionProgress,
+    MissionStatus, Observation, Odometry, PoseEstimate as WirePoseEstimate, Prediction, RobotState,
 };
 
 use crate::ekf::{EkfConfig, EkfError, OdometryReading, RobotEkf, VisionPose, VisionStatus};
@@ -91,6 +91,10 @@ struct Track {
     latency: LatencyWindow,
     counters: BTreeMap<String, MessageCounters>,
     mission: MissionProgress,
+    /// The planned path of the mission under way (points about
+    /// [`schemas::messages::SHOWN_PATH_SPACING_M`] apart).
+    path: Vec<[f64; 2]>,
+    answer: Option<MissionAnswer>,
     last_update_ns: Option<u64>,
 }
 
@@ -197,6 +201,8 @@ impl Estimator {
                 latency: LatencyWindow::default(),
                 counters: BTreeMap::new(),
                 mission: MissionProgress::idle(),
+                path: Vec::new(),
+                answer: None,
                 last_update_ns: None,
             },
         );
@@ -250,6 +256,20 @@ impl Estimator {
     pub fn set_mission(&mut self, robot: &str, progress: MissionProgress) {
         if let Some(t) = self.robots.get_mut(robot) {
             t.mission = progress;
+        }
+    }
+
+    /// Set the path a robot's mission is planned along (shown while the mission is under way).
+    pub fn set_path(&mut self, robot: &str, path: Vec<[f64; 2]>) {
+        if let Some(t) = self.robots.get_mut(robot) {
+            t.path = path;
+        }
+    }
+
+    /// Set the fleet's answer to the latest request on a robot's mission key.
+    pub fn set_answer(&mut self, robot: &str, answer: MissionAnswer) {
+        if let Some(t) = self.robots.get_mut(robot) {
+            t.answer = Some(answer);
         }
     }
 
@@ -461,6 +481,11 @@ impl Estimator {
             mission: t.mission.clone(),
             latency: t.latency.stats(),
             counters: t.counters.clone(),
+            path: match t.mission.status {
+                MissionStatus::Active | MissionStatus::Waiting => t.path.clone(),
+                _ => Vec::new(),
+            },
+            answer: t.answer.clone(),
         })
     }
 

@@ -385,6 +385,13 @@ impl MissionControl {
             .map_or_else(MissionProgress::idle, |r| r.guidance.progress())
     }
 
+    /// Whether `robot` has a mission under way (driving, or waiting on the way).
+    pub fn is_underway(&self, robot: &str) -> bool {
+        self.robots
+            .get(robot)
+            .is_some_and(|r| r.guidance.is_underway())
+    }
+
     /// The paths planned since the last call (a mission started or re-planned), each robot's
     /// as poses (x, y, tangent heading) at least [`SHOWN_PATH_STEP_M`] apart, ends included.
     pub fn new_paths(&mut self) -> Vec<(String, Vec<Pose2>)> {

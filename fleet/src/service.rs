@@ -19,8 +19,8 @@ use schemas::camera::Camera;
 use schemas::geometry::Pose2;
 use schemas::keys;
 use schemas::messages::{
-    BeaconAdvert, FleetState, MessageCounters, Mission, MissionProgress, MissionStatus,
-    Observation, Odometry, Prediction, RobotState, Setpoint,
+    BeaconAdvert, FleetState, MessageCounters, Mission, MissionAnswer, MissionProgress,
+    MissionStatus, Observation, Odometry, Prediction, RobotState, SHOWN_PATH_SPACING_M, Setpoint,
 };
 use schemas::net;
 
@@ -233,10 +233,26 @@ impl FleetService {
             },
             Input::Mission { robot, mission } => self.on_mission(robot, mission, now),
             Input::CancelMission { robot, id } => {
-                match self.missions.cancel(&robot, id.as_deref()) {
-                    Ok(progress) => self.estimator.set_mission(&robot, progress),
-                    Err(why) => self.refuse("missions", &why),
-                }
+                let answer = match self.missions.cancel(&robot, id.as_deref()) {
+                    Ok(progress) => {
+                        let status = progress.status;
+                        self.estimator.set_mission(&robot, progress);
+                        (status, None)
+                    }
+                    Err(why) => {
+                        self.refuse("missions", &why);
+                        (MissionStatus::Refused, Some(why))
+                    }
+                };
+                self.estimator.set_answer(
+                    &robot,
+                    MissionAnswer {
+                        id,
+                        status: answer.0,
+                        reason: answer.1,
+                        stamp_ns: now.clock_ns,
+                    },
+                );
                 vec![]
             }
             Input::ControlTick => self.control_tick(now),
@@ -306,7 +322,19 @@ impl FleetService {
                     .on_mission(&robot, wheel_base_m, mission, pose)
             }
         };
-        self.estimator.set_mission(&robot, progress.clone());
+        // A refused mission leaves the one under way as it was: the answer says the refusal.
+        if progress.status != MissionStatus::Refused || !self.missions.is_underway(&robot) {
+            self.estimator.set_mission(&robot, progress.clone());
+        }
+        self.estimator.set_answer(
+            &robot,
+            MissionAnswer {
+                id: progress.id.clone(),
+                status: progress.status,
+                reason: progress.reason.clone(),
+                stamp_ns: now.clock_ns,
+            },
+        );
         let mut out = self.planned_paths(now);
         if progress.status == MissionStatus::Refused {
             out.push(Output::MissionRefused { robot, progress });
@@ -340,9 +368,13 @@ impl FleetService {
         out
     }
 
+    /// The paths planned since the last call, as outputs and in the robots' states.
     fn planned_paths(&mut self, now: Now) -> Vec<Output> {
-        self.missions
-            .new_paths()
+        let paths = self.missions.new_paths();
+        for (robot, poses) in &paths {
+            self.estimator.set_path(robot, shown_path(poses));
+        }
+        paths
             .into_iter()
             .map(|(robot, poses)| Output::PlannedPath {
                 robot,
@@ -372,6 +404,20 @@ impl FleetService {
         }
         replies
     }
+}
+
+/// A path's poses thinned to points about [`SHOWN_PATH_SPACING_M`] apart, ends kept.
+fn shown_path(poses: &[Pose2]) -> Vec<[f64; 2]> {
+    let mut out: Vec<[f64; 2]> = Vec::new();
+    for (i, p) in poses.iter().enumerate() {
+        let far = out
+            .last()
+            .is_none_or(|q| (p.x_m - q[0]).hypot(p.y_m - q[1]) >= SHOWN_PATH_SPACING_M - 1e-9);
+        if far || i + 1 == poses.len() {
+            out.push([p.x_m, p.y_m]);
+        }
+    }
+    out
 }
 
 /// A received stamp further ahead of the fleet's clock than this is refused: a capture or an
@@ -486,6 +532,31 @@ mod tests {
         );
         let state = s.estimator().robot_state("r1", 0).unwrap();
         assert_eq!(state.mission.status, MissionStatus::Refused);
+        // And so is the answer to the request, by the mission's id.
+        let answer = state.answer.unwrap();
+        assert_eq!(answer.status, MissionStatus::Refused);
+        assert_eq!(answer.id.as_deref(), Some("m1"));
+        assert_eq!(answer.reason.as_deref(), Some("the fleet has no map"));
+    }
+
+    #[test]
+    fn a_shown_path_keeps_its_ends_and_points_a_spacing_apart() {
+        let poses: Vec<Pose2> = (0..=25)
+            .map(|i| Pose2 {
+                x_m: i as f64 * 0.05,
+                y_m: 0.0,
+                yaw_rad: 0.0,
+            })
+            .collect();
+        let shown = shown_path(&poses);
+        assert_eq!(shown.first(), Some(&[0.0, 0.0]));
+        assert_eq!(shown.last(), Some(&[1.25, 0.0]));
+        for w in shown.windows(2) {
+            let d = w[1][0] - w[0][0];
+            assert!(d > 0.0 && d < SHOWN_PATH_SPACING_M + 1e-6, "{shown:?}");
+        }
+        assert_eq!(shown.len(), 14, "{shown:?}");
+        assert!(shown_path(&[]).is_empty());
     }
 
     #[test]

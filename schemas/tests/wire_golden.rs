@@ -728,11 +728,21 @@ fn robot_state_json_reads_as_documented() {
         )]
         .into_iter()
         .collect(),
+        path: vec![[1.0, 2.0], [1.1, 2.0]],
+        answer: Some(MissionAnswer {
+            id: Some("m1".into()),
+            status: MissionStatus::Refused,
+            reason: Some("goal is inside an obstacle".into()),
+            stamp_ns: 4,
+        }),
     };
     let bytes = encode_json(&state).unwrap();
     let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
     assert_eq!(v["wire_version"], 1);
     assert_eq!(v["mode"], "odometry_only");
+    assert_eq!(v["path"][1][0], 1.1);
+    assert_eq!(v["answer"]["status"], "refused");
+    assert_eq!(v["answer"]["id"], "m1");
     assert_eq!(v["mission"]["status"], "refused");
     assert_eq!(v["estimate"]["pose"]["x_m"], 1.0);
     assert_eq!(v["counters"]["odometry"]["malformed"], 1);
@@ -740,6 +750,12 @@ fn robot_state_json_reads_as_documented() {
 
     let minimal: RobotState = decode_json(br#"{"robot": "r2", "mode": "uninitialized"}"#).unwrap();
     assert_eq!(minimal.mission.status, MissionStatus::Idle);
+    assert!(minimal.path.is_empty() && minimal.answer.is_none());
+    // Without a path or an answer the reply has neither key.
+    let v: serde_json::Value = serde_json::from_slice(&encode_json(&minimal).unwrap()).unwrap();
+    assert!(v.get("path").is_none() && v.get("answer").is_none());
+    let bad_path = br#"{"robot": "r2", "mode": "uninitialized", "path": [[0.0, 1e400]]}"#;
+    assert!(decode_json::<RobotState>(bad_path).is_err());
     assert!(decode_json::<RobotState>(br#"{"robot": "r2", "mode": "vision"}"#).is_err());
     assert!(decode_json::<RobotState>(br#"{"robot": "r/2", "mode": "uninitialized"}"#).is_err());
 }

@@ -317,6 +317,8 @@ fn robot_state() -> impl Strategy<Value = RobotState> {
                 mission,
                 latency,
                 counters,
+                path: Vec::new(),
+                answer: None,
             },
         )
 }

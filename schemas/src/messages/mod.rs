@@ -39,7 +39,7 @@ pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, Pix
 pub use sim::{SimClock, SimTruth};
 pub use state::{
     AgentCounters, CameraStatus, FleetState, LatencyStats, LocalizationMode, MessageCounters,
-    MissionProgress, MissionStatus, PoseEstimate, RobotState,
+    MissionAnswer, MissionProgress, MissionStatus, PoseEstimate, RobotState, SHOWN_PATH_SPACING_M,
 };
 pub use validate::{Invalid, InvalidReason};
 pub use values::{PixelCov, PoseCov};

@@ -163,6 +163,24 @@ impl AgentCounters {
     }
 }
 
+/// The fleet's answer to the latest request put on a robot's mission key (a mission or a
+/// cancel): a client that put one finds out here whether it was taken, even when the robot's
+/// [`MissionProgress`] still shows the mission under way (a refused mission leaves it running).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionAnswer {
+    /// The request's id (the mission's, or the cancel's), if it had one.
+    #[serde(default)]
+    pub id: Option<String>,
+    /// What the request became: `active`, `waiting` or `queued` (taken), `refused` (with the
+    /// reason), `cancelled` (a cancel that ended a mission).
+    pub status: MissionStatus,
+    /// Why it was refused, for people.
+    #[serde(default)]
+    pub reason: Option<String>,
+    /// When the fleet answered, fleet clock, ns.
+    pub stamp_ns: u64,
+}
+
 /// A pose estimate with its time and covariance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PoseEstimate {
@@ -210,7 +228,18 @@ pub struct RobotState {
     /// Message counters by stream (`"odometry"`, `"observations"`, `"mission"`, ...).
     #[serde(default)]
     pub counters: BTreeMap<String, MessageCounters>,
+    /// The planned path of the mission under way (its current leg, up to the next stop), points
+    /// (x, y) about [`SHOWN_PATH_SPACING_M`] apart, ends included; empty when there is none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub path: Vec<[f64; 2]>,
+    /// The answer to the latest request on the robot's mission key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub answer: Option<MissionAnswer>,
 }
+
+/// Spacing of the points of [`RobotState::path`], metres: fine enough to draw the spline as a
+/// polyline, coarse enough to keep a state reply small.
+pub const SHOWN_PATH_SPACING_M: f64 = 0.1;
 
 impl RobotState {
     /// Valid ids, estimate and mission; an estimate unless uninitialized.
@@ -227,6 +256,12 @@ impl RobotState {
             }
         }
         ids("cameras", &self.cameras)?;
+        for (i, p) in self.path.iter().enumerate() {
+            point2(&format!("path[{i}]"), p)?;
+        }
+        if let Some(mission_id) = self.answer.as_ref().and_then(|a| a.id.as_ref()) {
+            id("answer.id", mission_id)?;
+        }
         self.mission.validate().map_err(|e| e.within("mission"))
     }
 }
@@ -323,6 +358,8 @@ mod tests {
             mission: MissionProgress::idle(),
             latency: None,
             counters: BTreeMap::new(),
+            path: Vec::new(),
+            answer: None,
         };
         assert_eq!(s.validate(), Ok(()));
         s.mode = LocalizationMode::OdometryOnly;
