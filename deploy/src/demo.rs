@@ -41,6 +41,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// The fleet speaks ROS 2 too.
     pub ros2: Option<fleet::transport::Ros2Options>,
+    /// Serve the operator's console.
+    pub web: Option<crate::web::WebOptions>,
 }
 
 fn ended(s: MissionStatus) -> bool {
@@ -72,7 +74,25 @@ async fn states(session: &Session) -> Vec<RobotState> {
 /// Run `scenario` (at its own time scale) and return what was recorded.
 pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
     let world = World::start_with(scenario, &opts.listen, opts.ros2).await?;
+    let console = match &opts.web {
+        None => None,
+        Some(web) => match crate::web::start_on(web, &world, scenario).await {
+            Ok(c) => {
+                eprintln!("lps demo: the console is at {}", c.url());
+                Some(c)
+            }
+            Err(e) => {
+                let _ = world.stop().await;
+                return Err(e);
+            }
+        },
+    };
     let result = record(scenario, &world, opts).await;
+    if let Some(c) = console
+        && let Err(e) = c.stop().await
+    {
+        tracing::warn!("{e:#}");
+    }
     let stopped = world.stop().await;
     let rec = result?;
     stopped?;

@@ -30,9 +30,13 @@ pub struct DemoArgs {
     pub ros2: bool,
     #[command(flatten)]
     pub ros2_args: crate::roles_cmd::Ros2Args,
+    /// The operator's console (on by default at 127.0.0.1:8080).
+    #[command(flatten)]
+    pub web: deploy::web::WebArgs,
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
+    let web = args.web.options(Some(deploy::web::DEFAULT_WEB))?;
     let mut scenario = deploy::load_scenario(&args.scenario)?;
     if let Some(x) = args.time_scale {
         if !(x.is_finite() && x > 0.0 && x <= 100.0) {
@@ -56,6 +60,7 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         listen: args.listen.clone(),
         progress: true,
         ros2: args.ros2_args.options(args.ros2),
+        web,
     };
     let rec = run(&scenario, &opts).await?;
     let report = rec.report(&scenario);

@@ -1,9 +1,11 @@
 //! What the `lps` command runs that tests need too: the embedded world (every role of a
-//! scenario in one process on a loopback Zenoh network), the demo's report and the pictures.
+//! scenario in one process on a loopback Zenoh network), the demo's report, the pictures and the
+//! operator's console.
 
 pub mod demo;
 pub mod picture;
 pub mod report;
+pub mod web;
 pub mod world;
 
 use std::path::Path;

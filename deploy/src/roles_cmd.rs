@@ -146,6 +146,9 @@ pub struct FleetArgs {
     pub ros2_args: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
+    /// The operator's console (off unless --web ADDR).
+    #[command(flatten)]
+    pub web: deploy::web::WebArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -244,6 +247,9 @@ pub struct UpArgs {
     pub ros2: bool,
     #[command(flatten)]
     pub ros2_args: Ros2Args,
+    /// The operator's console (on by default at 127.0.0.1:8080).
+    #[command(flatten)]
+    pub web: deploy::web::WebArgs,
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
@@ -257,6 +263,8 @@ async fn ctrl_c() {
 }
 
 pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
+    let web = args.web.options(None)?;
+    let mut scene = deploy::web::SceneSource::without_map();
     let mut cameras: Vec<Camera> = Vec::new();
     let mut robots: Vec<(BeaconDesign, f64)> = Vec::new();
     let mut frame_period_ns = (1e9 / args.frame_rate.max(0.1)) as u64;
@@ -268,6 +276,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         cameras.extend(sc.cameras.iter().cloned());
         robots.extend(sc.robots.iter().map(|r| (r.beacon.clone(), r.wheel_base_m)));
         frame_period_ns = sc.frame_period_ns();
+        scene = deploy::web::SceneSource::of_scenario(&sc);
     }
     for path in &args.cameras {
         cameras.push(Camera::load(path)?);
@@ -277,8 +286,10 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
             robots.push((d, fleet::service::DEFAULT_WHEEL_BASE_M));
         }
     }
+    let net = args.net.options();
+    let console_cameras = cameras.clone();
     let opts = fleet::transport::FleetOptions {
-        net: args.net.options(),
+        net: net.clone(),
         estimator: fleet::estimator::EstimatorConfig {
             method: args.method.method(),
             frame_period_ns,
@@ -290,7 +301,45 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         missions,
         ros2: args.ros2_args.options(args.ros2),
     };
-    fleet::transport::run(opts, ctrl_c()).await?;
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let service = tokio::spawn(fleet::transport::run(opts, async {
+        let _ = stopped.await;
+    }));
+    let console = match &web {
+        None => None,
+        Some(w) => {
+            let c = deploy::web::start(w, &deploy::web::beside(&net), console_cameras, scene).await;
+            match c {
+                Ok(c) => {
+                    eprintln!("lps fleet: the console is at {}", c.url());
+                    Some(c)
+                }
+                Err(e) => {
+                    let _ = stop.send(());
+                    let _ = service.await;
+                    return Err(e);
+                }
+            }
+        }
+    };
+    let mut service = service;
+    let ended = tokio::select! {
+        _ = ctrl_c() => None,
+        r = &mut service => Some(r),
+    };
+    if let Some(c) = console
+        && let Err(e) = c.stop().await
+    {
+        tracing::warn!("{e:#}");
+    }
+    let result = match ended {
+        Some(r) => r,
+        None => {
+            let _ = stop.send(());
+            service.await
+        }
+    };
+    result.map_err(|e| anyhow::anyhow!("the fleet service stopped: {e}"))??;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -488,6 +537,7 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
 }
 
 pub async fn up(args: UpArgs) -> Result<ExitCode> {
+    let web = args.web.options(Some(deploy::web::DEFAULT_WEB))?;
     let mut sc = load_scenario(&args.scenario)?;
     if let Some(s) = args.time_scale {
         if !(s.is_finite() && s > 0.0) {
@@ -506,6 +556,19 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         sc.sim.time_scale,
         args.listen
     );
+    let console = match &web {
+        None => None,
+        Some(w) => match deploy::web::start_on(w, &world, &sc).await {
+            Ok(c) => {
+                eprintln!("lps up: the console is at {}", c.url());
+                Some(c)
+            }
+            Err(e) => {
+                let _ = world.stop().await;
+                return Err(e);
+            }
+        },
+    };
     let clock = world.clock();
     let stop_at = args.duration.map(|d| (d * 1e9) as u64);
     let until = async {
@@ -522,6 +585,11 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
     tokio::select! {
         _ = until => {}
         _ = ctrl_c() => {}
+    }
+    if let Some(c) = console
+        && let Err(e) = c.stop().await
+    {
+        tracing::warn!("{e:#}");
     }
     world.stop().await?;
     Ok(ExitCode::SUCCESS)

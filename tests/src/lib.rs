@@ -1,8 +1,11 @@
 //! Support code shared by the cross-crate tests in `tests/tests/`: free loopback endpoints, a
-//! Zenoh client of the system under test, recorders of the truth and the fleet's state; and
-//! [`traffic`], the multi-robot harness without transport.
+//! Zenoh client of the system under test, recorders of the truth and the fleet's state;
+//! [`traffic`], the multi-robot harness without transport; and [`browser`], a driver of a
+//! headless Chromium for the web console's tests, and [`http`], a small HTTP client for them.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+pub mod browser;
+pub mod http;
 pub mod traffic;
 
 use std::collections::BTreeMap;
@@ -131,4 +134,65 @@ pub fn scenario(name: &str) -> schemas::scenario::Scenario {
         .join("../deploy/scenarios")
         .join(name);
     schemas::scenario::Scenario::load(&path).unwrap()
+}
+
+/// The options of a console on a free loopback port with `auth`.
+pub fn console_options(auth: deploy::web::Auth) -> deploy::web::WebOptions {
+    deploy::web::WebOptions {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        is_default: false,
+        auth,
+    }
+}
+
+/// Anyone on the host may watch and command.
+pub fn open_console() -> deploy::web::Auth {
+    deploy::web::Auth {
+        token: None,
+        private: false,
+    }
+}
+
+/// A console on `world` as `lps up` serves it, on a free loopback port.
+pub async fn console_of(
+    world: &deploy::world::World,
+    sc: &schemas::scenario::Scenario,
+    auth: deploy::web::Auth,
+) -> deploy::web::Running {
+    deploy::web::start_on(&console_options(auth), world, sc)
+        .await
+        .unwrap()
+}
+
+/// Wait (up to `timeout`) until the console serves a state in which every robot of `sc` is
+/// localized; the state.
+pub async fn console_localized(
+    addr: std::net::SocketAddr,
+    sc: &schemas::scenario::Scenario,
+    timeout: Duration,
+) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        let r = http::get(addr, "/api/state").await;
+        if r.status == 200 {
+            let state = r.json();
+            let localized = sc.robots.iter().all(|spec| {
+                state["robots"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .any(|s| s["robot"] == spec.id.as_str() && s["estimate"].is_object())
+            });
+            if localized {
+                return state;
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the console did not show every robot localized within {timeout:?}: {} {}",
+            r.status,
+            r.body
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
 }

@@ -42,6 +42,7 @@ fn free_port() -> String {
 async fn run_paper_test(name: &str) -> RobotReport {
     let sc = scenario(name);
     let opts = RunOptions {
+        web: None,
         listen: free_port(),
         progress: false,
         ros2: None,
