@@ -1,7 +1,8 @@
 //! The console in a real headless Chromium on the live demo building (four robots, four
 //! cameras): the page loads with no console error, shows every robot and camera, a robot's
 //! marker moves while it drives, a mission sent by clicking on the map is reached (and one
-//! dragged to a heading arrives with it), and a refused one shows its reason.
+//! dragged to a heading arrives with it), a refused one shows its reason; and a private
+//! console's page asks for its token and works with it.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::Duration;
@@ -234,6 +235,59 @@ async fn the_console_shows_the_fleet_and_sends_missions_by_click() {
         png,
     )
     .unwrap();
+
+    // A private console: the page asks for the token, then watches and commands with it.
+    let token = "0123456789abcdef-token";
+    let private = console_of(
+        &world,
+        &sc,
+        deploy::web::Auth {
+            token: Some(token.to_string()),
+            private: true,
+        },
+    )
+    .await;
+    let mut locked = browser.open(&private.url()).await.unwrap();
+    locked
+        .wait_for("document.getElementById('token-dialog').open", wait)
+        .await
+        .unwrap();
+    assert_eq!(
+        locked.eval("lps.state").await.unwrap(),
+        serde_json::Value::Null
+    );
+    locked
+        .eval(&format!(
+            "document.getElementById('token').value = '{token}'; \
+             document.getElementById('token-form').requestSubmit()"
+        ))
+        .await
+        .unwrap();
+    locked
+        .wait_for(
+            "lps.ready && lps.state && lps.state.robots.length === 4",
+            wait,
+        )
+        .await
+        .unwrap();
+    let r2 = robot_state(&zenoh, "r2")
+        .await
+        .unwrap()
+        .estimate
+        .unwrap()
+        .pose;
+    locked
+        .eval(&format!(
+            "lps.send('r2', [{}, {}], null)",
+            r2.x_m + 0.5,
+            r2.y_m
+        ))
+        .await
+        .unwrap();
+    let a = answer(&mut locked).await;
+    assert_eq!(a["ok"], true, "{a}");
+    assert_eq!(locked.console_errors(), Vec::<String>::new());
+    private.stop().await.unwrap();
 
     drop(browser);
     console.stop().await.unwrap();

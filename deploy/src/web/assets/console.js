@@ -340,7 +340,11 @@ async function send(robot, goal, heading) {
       body: JSON.stringify(mission),
     });
     const body = await res.json();
-    if (res.status === 401) await askToken();
+    if (res.status === 401) {
+      showAnswer(robot + ": " + body.error, false);
+      await askToken();
+      return send(robot, goal, heading);
+    }
     if (res.ok) showAnswer(robot + ": mission " + body.id + " accepted (" + body.status + ")", true);
     else showAnswer(robot + ": refused: " + body.error, false);
   } catch (e) {
@@ -355,7 +359,11 @@ async function cancel() {
   try {
     const res = await fetch("/api/robots/" + encodeURIComponent(robot) + "/mission", { method: "DELETE", headers: headers() });
     const body = await res.json();
-    if (res.status === 401) await askToken();
+    if (res.status === 401) {
+      showAnswer(robot + ": " + body.error, false);
+      await askToken();
+      return cancel();
+    }
     if (res.ok) showAnswer(robot + ": mission cancelled", true);
     else showAnswer(robot + ": not cancelled: " + body.error, false);
   } catch (e) {
