@@ -287,7 +287,19 @@ async fn the_api_serves_the_fleet_takes_missions_and_refuses_bad_input_with_a_re
         Some(id)
     );
 
+    // An open event stream ends with the server: it stops without waiting for the client.
+    let stream = tokio::spawn(http::events(
+        addr,
+        "/events",
+        &[],
+        usize::MAX,
+        Duration::from_secs(30),
+    ));
+    tokio::time::sleep(Duration::from_millis(500)).await;
     console.stop().await.unwrap();
+    let (status, got) = stream.await.unwrap();
+    assert_eq!(status, 200);
+    assert!(!got.is_empty());
     let _ = zenoh.close().await;
     world.stop().await.unwrap();
 }

@@ -20,6 +20,7 @@ use schemas::keys;
 use schemas::messages::{Mission, MissionCancel, MissionRequest, MissionStatus};
 use serde_json::json;
 use subtle::ConstantTimeEq;
+use tokio::sync::watch;
 
 use super::link::{FleetLink, LinkError};
 use super::scene::{CameraJson, SceneJson};
@@ -40,16 +41,25 @@ pub struct Console {
     auth: Auth,
     commands_need_token: bool,
     next_id: AtomicU64,
+    /// Turns true when the server stops: the event streams end, so that it can.
+    closing: watch::Receiver<bool>,
 }
 
 impl Console {
-    pub fn new(link: FleetLink, scene: SceneSource, auth: Auth, commands_need_token: bool) -> Self {
+    pub fn new(
+        link: FleetLink,
+        scene: SceneSource,
+        auth: Auth,
+        commands_need_token: bool,
+        closing: watch::Receiver<bool>,
+    ) -> Self {
         Self {
             link,
             scene,
             auth,
             commands_need_token,
             next_id: AtomicU64::new(1),
+            closing,
         }
     }
 
@@ -173,7 +183,7 @@ async fn api_state(State(c): State<Arc<Console>>, headers: HeaderMap) -> Respons
     if let Err(r) = c.watching(&headers) {
         return r;
     }
-    match c.link.current() {
+    match c.link.current().await {
         Some(s) => json_body(s.json.to_string()),
         None => error(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -210,13 +220,17 @@ async fn events(State(c): State<Arc<Console>>, headers: HeaderMap) -> Response {
     }
     let mut rx = c.link.subscribe();
     rx.mark_changed();
-    let stream = futures_util::stream::unfold(rx, |mut rx| async move {
+    let closing = c.closing.clone();
+    let stream = futures_util::stream::unfold((rx, closing), |(mut rx, mut closing)| async move {
         loop {
-            rx.changed().await.ok()?;
+            tokio::select! {
+                changed = rx.changed() => changed.ok()?,
+                _ = closing.wait_for(|c| *c) => return None,
+            }
             let snapshot = rx.borrow_and_update().clone();
             if let Some(s) = snapshot {
                 let event = Event::default().event("state").data(s.json.as_ref());
-                return Some((Ok::<Event, Infallible>(event), rx));
+                return Some((Ok::<Event, Infallible>(event), (rx, closing)));
             }
         }
     });

@@ -1,8 +1,10 @@
-//! The console's side of the wire: a Zenoh client like `lps status` and `lps goto`. It asks the
-//! fleet for its state 20 times a second and keeps the latest, learns the cameras from their
+//! The console's side of the wire: a Zenoh client like `lps status` and `lps goto`. While anyone
+//! watches (an event stream is open, or a request came in the last [`IDLE_AFTER`]) it asks the
+//! fleet for its state 20 times a second and keeps the latest; it learns the cameras from their
 //! edges, and puts missions and cancels, waiting for the fleet's answer in the robot's state.
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -19,6 +21,8 @@ use zenoh::bytes::Encoding;
 pub const STATE_PERIOD: Duration = Duration::from_millis(50);
 /// A state older than this is not the fleet's current state: the page says so.
 pub const STALE_AFTER: Duration = Duration::from_secs(2);
+/// With no event stream open and no request for this long, the fleet is not asked for its state.
+pub const IDLE_AFTER: Duration = Duration::from_secs(5);
 /// How often the edges are asked for their camera files (cameras that join are learned).
 const CAMERAS_PERIOD: Duration = Duration::from_secs(5);
 /// How long one query waits.
@@ -42,7 +46,32 @@ pub struct Snapshot {
 pub struct FleetLink {
     session: Session,
     latest: watch::Receiver<Option<Snapshot>>,
+    /// To set a state fetched on demand.
+    publish: watch::Sender<Option<Snapshot>>,
     cameras: Arc<Mutex<BTreeMap<String, Camera>>>,
+    demand: Arc<Demand>,
+}
+
+/// When the console was last asked for the fleet's state (host time, ms since it started).
+#[derive(Debug)]
+struct Demand {
+    start: Instant,
+    last_ms: AtomicU64,
+}
+
+impl Demand {
+    fn now_ms(&self) -> u64 {
+        self.start.elapsed().as_millis() as u64
+    }
+
+    fn touch(&self) {
+        self.last_ms.store(self.now_ms(), Ordering::Relaxed);
+    }
+
+    fn recent(&self) -> bool {
+        let last = self.last_ms.load(Ordering::Relaxed);
+        self.now_ms().saturating_sub(last) <= IDLE_AFTER.as_millis() as u64
+    }
 }
 
 /// Why a command did not get an answer.
@@ -66,25 +95,42 @@ impl FleetLink {
         let cameras = Arc::new(Mutex::new(
             cameras.into_iter().map(|c| (c.name.clone(), c)).collect(),
         ));
-        tokio::spawn(poll_state(session.clone(), tx));
+        let demand = Arc::new(Demand {
+            start: Instant::now(),
+            last_ms: AtomicU64::new(0),
+        });
+        tokio::spawn(poll_state(session.clone(), tx.clone(), demand.clone()));
         tokio::spawn(poll_cameras(session.clone(), cameras.clone()));
         FleetLink {
             session,
             latest,
+            publish: tx,
             cameras,
+            demand,
         }
     }
 
-    /// The latest state, if one came within [`STALE_AFTER`].
-    pub fn current(&self) -> Option<Snapshot> {
+    /// The latest state, if one came within [`STALE_AFTER`]; asked for now when the console
+    /// has been idle.
+    pub async fn current(&self) -> Option<Snapshot> {
+        self.demand.touch();
+        let fresh = |s: &Snapshot| s.at.elapsed() <= 2 * STATE_PERIOD;
+        if let Some(s) = self.latest.borrow().clone().filter(fresh) {
+            return Some(s);
+        }
+        if let Some(s) = fetch_state(&self.session).await {
+            let _ = self.publish.send(Some(s.clone()));
+            return Some(s);
+        }
         self.latest
             .borrow()
             .clone()
             .filter(|s| s.at.elapsed() <= STALE_AFTER)
     }
 
-    /// Every new state, as it comes.
+    /// Every new state, as it comes (the fleet is asked 20 times a second while one is held).
     pub fn subscribe(&self) -> watch::Receiver<Option<Snapshot>> {
+        self.demand.touch();
         self.latest.clone()
     }
 
@@ -120,7 +166,7 @@ impl FleetLink {
         request: &T,
         id: Option<&str>,
     ) -> Result<MissionAnswer, LinkError> {
-        let Some(snapshot) = self.current() else {
+        let Some(snapshot) = self.current().await else {
             return Err(LinkError::NoFleet);
         };
         if !snapshot.state.robots.iter().any(|r| r.robot == robot) {
@@ -152,7 +198,31 @@ impl FleetLink {
     }
 }
 
-async fn poll_state(session: Session, tx: watch::Sender<Option<Snapshot>>) {
+/// The fleet's state, asked for now.
+async fn fetch_state(session: &Session) -> Option<Snapshot> {
+    let mut got = None;
+    let _ = net::get_each(
+        session,
+        keys::FLEET_STATE,
+        QUERY_TIMEOUT,
+        |_, bytes| match decode_json::<FleetState>(bytes) {
+            Ok(state) => got = Some(state),
+            Err(e) => tracing::warn!("the fleet's state does not decode: {e}"),
+        },
+    )
+    .await;
+    let state = got?;
+    let json = serde_json::to_string(&state)
+        .map_err(|e| tracing::warn!("the fleet's state: {e}"))
+        .ok()?;
+    Some(Snapshot {
+        state: Arc::new(state),
+        json: json.into(),
+        at: Instant::now(),
+    })
+}
+
+async fn poll_state(session: Session, tx: watch::Sender<Option<Snapshot>>, demand: Arc<Demand>) {
     let mut every = tokio::time::interval(STATE_PERIOD);
     every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -160,31 +230,13 @@ async fn poll_state(session: Session, tx: watch::Sender<Option<Snapshot>>) {
         if session.is_closed() || tx.is_closed() {
             return;
         }
-        let mut got = None;
-        let _ =
-            net::get_each(
-                &session,
-                keys::FLEET_STATE,
-                QUERY_TIMEOUT,
-                |_, bytes| match decode_json::<FleetState>(bytes) {
-                    Ok(state) => got = Some(state),
-                    Err(e) => tracing::warn!("the fleet's state does not decode: {e}"),
-                },
-            )
-            .await;
-        let Some(state) = got else { continue };
-        let json = match serde_json::to_string(&state) {
-            Ok(j) => j,
-            Err(e) => {
-                tracing::warn!("the fleet's state: {e}");
-                continue;
-            }
-        };
-        let _ = tx.send(Some(Snapshot {
-            state: Arc::new(state),
-            json: json.into(),
-            at: Instant::now(),
-        }));
+        // The link holds one receiver itself; an event stream holds another.
+        if tx.receiver_count() <= 1 && !demand.recent() {
+            continue;
+        }
+        if let Some(s) = fetch_state(&session).await {
+            let _ = tx.send(Some(s));
+        }
     }
 }
 

@@ -201,7 +201,7 @@ impl WebServer {
             Ok(Err(e)) => bail!("the console stopped: {e}"),
             Err(_) => {
                 self.task.abort();
-                Ok(())
+                bail!("the console did not stop within 5 s (a connection held it): stopped it")
             }
         }
     }
@@ -293,18 +293,22 @@ pub async fn serve(opts: &WebOptions, link: FleetLink, scene: SceneSource) -> Re
     };
     let addr = listener.local_addr()?;
     let commands_need_token = opts.auth.token.is_some();
+    let (closing, closing_rx) = tokio::sync::watch::channel(false);
     let state = Arc::new(api::Console::new(
         link,
         scene,
         opts.auth.clone(),
         commands_need_token,
+        closing_rx,
     ));
     let router = api::router(state);
     let (stop, stopped) = oneshot::channel::<()>();
     let task = tokio::spawn(async move {
         axum::serve(listener, router)
-            .with_graceful_shutdown(async {
+            .with_graceful_shutdown(async move {
                 let _ = stopped.await;
+                // The event streams end with the server.
+                let _ = closing.send(true);
             })
             .await
     });
