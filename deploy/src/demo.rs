@@ -43,6 +43,8 @@ pub struct RunOptions {
     pub ros2: Option<fleet::transport::Ros2Options>,
     /// Serve the operator's console.
     pub web: Option<crate::web::WebOptions>,
+    /// Record the run.
+    pub record: Option<crate::record::RecordTo>,
 }
 
 fn ended(s: MissionStatus) -> bool {
@@ -73,7 +75,8 @@ async fn states(session: &Session) -> Vec<RobotState> {
 
 /// Run `scenario` (at its own time scale) and return what was recorded.
 pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
-    let world = World::start_with(scenario, &opts.listen, opts.ros2).await?;
+    let (world, recorder) =
+        crate::record::start_world(scenario, &opts.listen, opts.ros2, opts.record.as_ref()).await?;
     let console = match &opts.web {
         None => None,
         Some(web) => match crate::web::start_on(web, &world, scenario).await {
@@ -94,6 +97,9 @@ pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
         tracing::warn!("{e:#}");
     }
     let stopped = world.stop().await;
+    if let Some(r) = recorder {
+        r.finish_and_say("lps demo").await?;
+    }
     let rec = result?;
     stopped?;
     Ok(rec)

@@ -10,6 +10,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use deploy::demo::{RunOptions, run};
 use deploy::picture::write_trajectories;
+use deploy::record::RecordTo;
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -33,6 +34,9 @@ pub struct DemoArgs {
     /// The operator's console (on by default at 127.0.0.1:8080).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
@@ -61,6 +65,10 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         progress: true,
         ros2: args.ros2_args.options(args.ros2),
         web,
+        record: match &args.record {
+            Some(path) => Some(RecordTo::scenario_run(path, &args.scenario, "default")?),
+            None => None,
+        },
     };
     let rec = run(&scenario, &opts).await?;
     let report = rec.report(&scenario);

@@ -4,6 +4,8 @@
 
 pub mod demo;
 pub mod picture;
+pub mod record;
+pub mod replay;
 pub mod report;
 pub mod web;
 pub mod world;
@@ -17,6 +19,15 @@ pub const DEFAULT_SCENARIO: &str = "deploy/scenarios/demo.toml";
 
 /// The demo scenario, built into the binary: `lps demo` runs from any directory.
 const EMBEDDED_DEMO: &str = include_str!("../scenarios/demo.toml");
+
+/// A scenario file's text (the built-in demo's for the default path when no such file is there),
+/// as a recording keeps it.
+pub fn scenario_text(path: &Path) -> std::io::Result<String> {
+    if path == Path::new(DEFAULT_SCENARIO) && !path.exists() {
+        return Ok(EMBEDDED_DEMO.to_string());
+    }
+    std::fs::read_to_string(path)
+}
 
 /// Load a scenario file; the default path, when no such file is there (`lps` run outside the
 /// repository), gives the built-in demo scenario.

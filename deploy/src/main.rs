@@ -9,6 +9,7 @@ mod calibrate_cmd;
 mod camera_cmd;
 mod demo_cmd;
 mod goto_cmd;
+mod replay_cmd;
 mod roles_cmd;
 mod status_cmd;
 
@@ -57,6 +58,9 @@ enum Command {
     /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
     /// views into each robot's pose (paper §4).
     Locate(locate_cmd::LocateArgs),
+    /// Run the fleet's core again on a recording (`--record`): its estimates, or with --check
+    /// how they differ from the live ones.
+    Replay(replay_cmd::ReplayArgs),
     /// The simulated world: render a camera's frame, draw a scenario's camera coverage.
     #[command(subcommand)]
     Sim(sim_cmd::SimCommand),
@@ -78,6 +82,7 @@ fn main() -> ExitCode {
         Command::Calibrate(cmd) => calibrate_cmd::run(cmd),
         Command::Locate(args) => locate_cmd::run(args),
         Command::Sim(cmd) => sim_cmd::run(cmd),
+        Command::Replay(args) => replay_cmd::run(args),
     };
     match result {
         Ok(code) => code,

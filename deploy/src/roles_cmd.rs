@@ -16,7 +16,7 @@ use schemas::net::{DEFAULT_LISTEN, NetMode, NetOptions};
 use schemas::ros2::rmw::{self, HashMode};
 use schemas::scenario::Scenario;
 
-use deploy::world::{self, World};
+use deploy::world;
 
 /// How a role joins the Zenoh network.
 #[derive(Debug, Clone, Args)]
@@ -113,6 +113,15 @@ pub enum FuseMethod {
 }
 
 impl FuseMethod {
+    /// The method's name on the command line and in a recording.
+    pub fn name(self) -> &'static str {
+        match self {
+            FuseMethod::Default => "default",
+            FuseMethod::Paper => "paper",
+            FuseMethod::Plane => "plane",
+        }
+    }
+
     pub fn method(self) -> fleet::localize::Method {
         match self {
             FuseMethod::Default => fleet::localize::Method::Default,
@@ -149,6 +158,10 @@ pub struct FleetArgs {
     /// The operator's console (off unless --web ADDR).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads
+    /// it); needs --scenario, and no --camera or --beacons beside it.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -250,6 +263,9 @@ pub struct UpArgs {
     /// The operator's console (on by default at 127.0.0.1:8080).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
@@ -264,6 +280,22 @@ async fn ctrl_c() {
 
 pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let web = args.web.options(None)?;
+    let pending = match (&args.record, &args.scenario) {
+        (None, _) => None,
+        (Some(_), None) => {
+            bail!("--record needs --scenario FILE (a replay rebuilds the fleet from it)")
+        }
+        (Some(_), Some(_)) if !args.cameras.is_empty() || args.beacons.is_some() => {
+            bail!(
+                "--record takes the fleet's cameras and robots from --scenario alone: leave out --camera and --beacons"
+            )
+        }
+        (Some(path), Some(sc)) => {
+            let to = deploy::record::RecordTo::scenario_run(path, sc, args.method.name())?;
+            Some(deploy::record::Pending::create(&to.path, &to.info)?)
+        }
+    };
+
     let mut scene = deploy::web::SceneSource::without_map();
     let mut cameras: Vec<Camera> = Vec::new();
     let mut robots: Vec<(BeaconDesign, f64)> = Vec::new();
@@ -300,11 +332,19 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         clock: Arc::new(HostClock),
         missions,
         ros2: args.ros2_args.options(args.ros2),
+        tap: pending.as_ref().map(|p| p.tap()),
     };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let service = tokio::spawn(fleet::transport::run(opts, async {
         let _ = stopped.await;
     }));
+    let recorder = match pending {
+        None => None,
+        Some(p) => Some(
+            p.start(&deploy::web::beside(&net), Arc::new(HostClock))
+                .await?,
+        ),
+    };
     let console = match &web {
         None => None,
         Some(w) => {
@@ -339,6 +379,11 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
             service.await
         }
     };
+    if let Some(r) = recorder
+        && let Err(e) = r.finish_and_say("lps fleet").await
+    {
+        tracing::warn!("{e:#}");
+    }
     result.map_err(|e| anyhow::anyhow!("the fleet service stopped: {e}"))??;
     Ok(ExitCode::SUCCESS)
 }
@@ -545,9 +590,22 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         }
         sc.sim.time_scale = s;
     }
-    let world = World::start_with(&sc, &args.listen, args.ros2_args.options(args.ros2))
-        .await
-        .with_context(|| format!("starting {}", args.scenario.display()))?;
+    let record = match &args.record {
+        Some(path) => Some(deploy::record::RecordTo::scenario_run(
+            path,
+            &args.scenario,
+            "default",
+        )?),
+        None => None,
+    };
+    let (world, recorder) = deploy::record::start_world(
+        &sc,
+        &args.listen,
+        args.ros2_args.options(args.ros2),
+        record.as_ref(),
+    )
+    .await
+    .with_context(|| format!("starting {}", args.scenario.display()))?;
     eprintln!(
         "lps up: scenario {} ({} cameras, {} robots) at ×{} on {}; `lps status` shows the fleet; Ctrl-C stops",
         sc.name,
@@ -592,6 +650,9 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         tracing::warn!("{e:#}");
     }
     world.stop().await?;
+    if let Some(r) = recorder {
+        r.finish_and_say("lps up").await?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -90,6 +90,45 @@ fn fnv(s: &str) -> u64 {
     })
 }
 
+/// The fleet core's settings for a scenario: what the embedded fleet starts with, and what a
+/// replay of its recording rebuilds.
+#[derive(Debug, Clone)]
+pub struct FleetSetup {
+    pub estimator: fleet::estimator::EstimatorConfig,
+    pub missions: fleet::missions::MissionOptions,
+    pub cameras: Vec<schemas::camera::Camera>,
+    pub robots: Vec<(schemas::beacon::BeaconDesign, f64)>,
+}
+
+impl FleetSetup {
+    pub fn of(scenario: &Scenario) -> Result<FleetSetup> {
+        Ok(FleetSetup {
+            estimator: fleet::estimator::EstimatorConfig {
+                frame_period_ns: scenario.frame_period_ns(),
+                ..Default::default()
+            },
+            missions: fleet::missions::MissionOptions::from_scenario(scenario)
+                .with_context(|| format!("scenario {}: the map", scenario.name))?,
+            cameras: scenario.cameras.clone(),
+            robots: scenario
+                .robots
+                .iter()
+                .map(|r| (r.beacon.clone(), r.wheel_base_m))
+                .collect(),
+        })
+    }
+
+    /// A new fleet core with these settings.
+    pub fn service(&self) -> Result<fleet::service::FleetService> {
+        Ok(fleet::service::FleetService::new(
+            self.estimator.clone(),
+            self.missions.clone(),
+            self.cameras.clone(),
+            self.robots.clone(),
+        )?)
+    }
+}
+
 /// A running embedded system.
 #[derive(Debug)]
 pub struct World {
@@ -119,6 +158,16 @@ impl World {
         scenario: &Scenario,
         listen: &str,
         ros2: Option<fleet::transport::Ros2Options>,
+    ) -> Result<World> {
+        World::start_recorded(scenario, listen, ros2, None).await
+    }
+
+    /// [`World::start_with`], the fleet's inputs and estimates handed to `tap` (a recorder).
+    pub async fn start_recorded(
+        scenario: &Scenario,
+        listen: &str,
+        ros2: Option<fleet::transport::Ros2Options>,
+        tap: Option<tokio::sync::mpsc::Sender<fleet::record::Tapped>>,
     ) -> Result<World> {
         let clock = Arc::new(SimClockSource::new(SIM_START_NS, scenario.sim.time_scale));
         let (stop, stop_rx) = watch::channel(false);
@@ -167,22 +216,16 @@ impl World {
         }
         let peer = || NetOptions::peer_of(listen);
 
+        let core = FleetSetup::of(scenario)?;
         let fleet_opts = fleet::transport::FleetOptions {
             net: peer(),
-            estimator: fleet::estimator::EstimatorConfig {
-                frame_period_ns: scenario.frame_period_ns(),
-                ..Default::default()
-            },
-            cameras: scenario.cameras.clone(),
-            robots: scenario
-                .robots
-                .iter()
-                .map(|r| (r.beacon.clone(), r.wheel_base_m))
-                .collect(),
+            estimator: core.estimator,
+            cameras: core.cameras,
+            robots: core.robots,
             clock: clock.clone(),
-            missions: fleet::missions::MissionOptions::from_scenario(scenario)
-                .with_context(|| format!("scenario {}: the map", scenario.name))?,
+            missions: core.missions,
             ros2,
+            tap,
         };
         let stopped = stopper(&stop_rx);
         roles.push((

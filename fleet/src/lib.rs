@@ -10,6 +10,7 @@ pub mod grouping;
 pub mod localize;
 pub mod missions;
 pub mod plan;
+pub mod record;
 pub mod ros2;
 pub mod service;
 pub mod stats;

@@ -29,6 +29,7 @@ use zenoh::sample::SampleKind;
 
 use crate::estimator::{EstimatorConfig, Now};
 use crate::missions::MissionOptions;
+use crate::record::Tapped;
 use crate::ros2::Ros2Bridge;
 use crate::service::{FleetService, Input, Output, QueryId, ServiceError, StateReply};
 use schemas::ros2::rmw::HashMode;
@@ -56,6 +57,9 @@ pub struct FleetOptions {
     pub missions: MissionOptions,
     /// Speak ROS 2 too (poses, paths, `/tf`, goals), in this domain and key format.
     pub ros2: Option<Ros2Options>,
+    /// Hand every input (with its time) and every estimate to a recorder, in order. A full
+    /// channel drops them (logged): the service never waits for a recorder.
+    pub tap: Option<mpsc::Sender<Tapped>>,
 }
 
 /// The fleet's ROS 2 endpoints: which domain, which distribution's keys.
@@ -102,12 +106,61 @@ pub async fn run(opts: FleetOptions, shutdown: impl Future<Output = ()>) -> Resu
         clock,
         missions,
         ros2,
+        tap,
     } = opts;
     let service = FleetService::new(estimator, missions, cameras, robots)?;
     net::run_role(&net, |session| {
-        serve(session, service, clock, ros2, shutdown)
+        serve(
+            session,
+            service,
+            clock,
+            ros2,
+            tap.map(Recorder::new),
+            shutdown,
+        )
     })
     .await
+}
+
+/// The transport's side of a recording.
+struct Recorder {
+    tx: mpsc::Sender<Tapped>,
+    dropped: u64,
+}
+
+impl Recorder {
+    fn new(tx: mpsc::Sender<Tapped>) -> Self {
+        Recorder { tx, dropped: 0 }
+    }
+
+    fn send(&mut self, t: Tapped) {
+        if self.tx.try_send(t).is_err() {
+            self.dropped += 1;
+            if self.dropped.is_power_of_two() {
+                tracing::warn!("the recorder lags: {} records dropped", self.dropped);
+            }
+        }
+    }
+
+    /// Handle `input` on `service`, on the record.
+    fn handle(
+        rec: &mut Option<Recorder>,
+        service: &mut FleetService,
+        input: Input,
+        now: Now,
+    ) -> Vec<Output> {
+        let Some(r) = rec else {
+            return service.handle(input, now);
+        };
+        r.send(Tapped::Step(now, input.clone()));
+        let outputs = service.handle(input, now);
+        for o in &outputs {
+            if let Output::Prediction(p) = o {
+                r.send(Tapped::Estimate(p.clone()));
+            }
+        }
+        outputs
+    }
 }
 
 async fn serve(
@@ -115,6 +168,7 @@ async fn serve(
     mut service: FleetService,
     clock: Arc<dyn Clock>,
     ros2: Option<Ros2Options>,
+    mut recorder: Option<Recorder>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), FleetError> {
     let session = &session;
@@ -152,7 +206,7 @@ async fn serve(
         clock_ns: clock.now_ns(),
         wall_ns: wall.ns(),
     };
-    let outputs = service.handle(Input::Start, now(&clock));
+    let outputs = Recorder::handle(&mut recorder, &mut service, Input::Start, now(&clock));
     let mut out = Adapters {
         session,
         tx: &tx,
@@ -197,7 +251,7 @@ async fn serve(
                 (input, Some(q))
             }
         };
-        let outputs = service.handle(input, now);
+        let outputs = Recorder::handle(&mut recorder, &mut service, input, now);
         out.send(query.as_ref(), outputs).await;
     }
     Ok(())

@@ -4,7 +4,7 @@
 //! run as `lps demo` does ([`deploy::demo`], [`deploy::report`]) and checks the guidance targets:
 //! tests 1 and 2, every waypoint passed within 10 mm and mean localization error ≤ 2 mm; test 3,
 //! the end reached within 50 mm after the corridor stretch no camera sees, that stretch visible
-//! as odometry-only time.
+//! as odometry-only time. Each run is recorded, and its recording replays to the same estimates.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -39,16 +39,73 @@ fn free_port() -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
+/// The recording of a run replays to the live estimates, to the bit; and with another fusion
+/// method, to other ones.
+fn check_replay(path: &std::path::Path) {
+    let rec = deploy::replay::read(path).unwrap();
+    assert_eq!(rec.truncated, None);
+    for topic in [
+        "lps/cameras/C1/observations",
+        "lps/robots/r1/odometry",
+        "lps/robots/r1/setpoint",
+        "lps/robots/r1/prediction",
+        "lps/robots/r1/mission",
+        "lps/fleet/inputs",
+        "lps/fleet/estimates",
+    ] {
+        assert!(
+            rec.topics.get(topic).is_some_and(|n| *n > 0),
+            "{topic}: {:?}",
+            rec.topics
+        );
+    }
+    assert!(
+        rec.estimates.len() > 100,
+        "{} estimates",
+        rec.estimates.len()
+    );
+    let replayed = deploy::replay::replay(&rec, path, None).unwrap();
+    assert_eq!(replayed.len(), rec.estimates.len());
+    let d = deploy::replay::compare(&rec.estimates, &replayed);
+    assert_eq!(d.identical, rec.estimates.len(), "{d:?}");
+    let plane = deploy::replay::replay(&rec, path, Some(fleet::localize::Method::Plane)).unwrap();
+    let d = deploy::replay::compare(&rec.estimates, &plane);
+    assert!(d.compared > 100 && d.largest_position_m > 0.0, "{d:?}");
+    println!(
+        "replayed {} inputs to {} estimates, identical to the bit; on the beacon plane instead: \
+         largest difference {:.3} mm",
+        rec.steps.len(),
+        replayed.len(),
+        d.largest_position_m * 1e3
+    );
+}
+
 async fn run_paper_test(name: &str) -> RobotReport {
     let sc = scenario(name);
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join(format!("{name}.mcap"));
+    let toml = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../deploy/scenarios")
+            .join(name),
+    )
+    .unwrap();
     let opts = RunOptions {
         web: None,
+        record: Some(deploy::record::RecordTo {
+            path: recording.clone(),
+            info: deploy::record::RecordInfo {
+                scenario_toml: toml,
+                method: "default".to_string(),
+            },
+        }),
         listen: free_port(),
         progress: false,
         ros2: None,
     };
     let wall = std::time::Instant::now();
     let rec = run(&sc, &opts).await.unwrap();
+    check_replay(&recording);
     let report = rec.report(&sc);
     println!("{}", report.tables());
     println!("({:.1} s wall)", wall.elapsed().as_secs_f64());

@@ -1,0 +1,390 @@
+//! `--record FILE.mcap`: every LPS message on the wire and the fleet core's inputs and
+//! estimates, in an MCAP file (zstd-compressed chunks of at most 1 MiB, closed every second, so
+//! that a crash loses at most the last second and the file stays readable).
+//!
+//! Channels: each wire key is its own topic (`lps/cameras/C1/observations`, ...; message
+//! encoding `postcard` or `json` as on the wire; publish time the message's capture or
+//! prediction stamp where it has one, log time when the recorder got it, both on the fleet's
+//! clock); `lps/fleet/inputs` (postcard [`fleet::record::Step`]: each input the fleet's core took,
+//! in its order, with its time) and `lps/fleet/estimates` (postcard `Prediction`: each estimate
+//! it published). The metadata record `lps` holds what a replay needs: the recording's version,
+//! the wire version, the scenario (TOML) and the fusion method.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow};
+use fleet::record::{Step, Tapped};
+use schemas::clock::Clock;
+use schemas::codec::POSTCARD_ENCODING;
+use schemas::keys;
+use schemas::messages::{JSON_VERSION, WIRE_VERSION};
+use schemas::messages::{Observation, Odometry, Prediction, Setpoint, SimTruth};
+use schemas::net::NetOptions;
+use tokio::sync::{mpsc, watch};
+use tokio::task::JoinHandle;
+
+/// The recording format's version, in the `lps` metadata.
+pub const RECORD_VERSION: &str = "1";
+/// The fleet core's inputs.
+pub const INPUTS_TOPIC: &str = "lps/fleet/inputs";
+/// The fleet core's estimates.
+pub const ESTIMATES_TOPIC: &str = "lps/fleet/estimates";
+/// The metadata record a replay reads.
+pub const METADATA_NAME: &str = "lps";
+/// Chunks are closed at this size, or every [`FLUSH_PERIOD`].
+const CHUNK_BYTES: u64 = 1 << 20;
+const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+/// Records waiting for the writer; beyond, they are dropped (the fleet's tap logs it).
+const QUEUE: usize = 65_536;
+
+/// Where to record and what a replay will need.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordTo {
+    pub path: PathBuf,
+    pub info: RecordInfo,
+}
+
+impl RecordTo {
+    /// Record to `path` a run of the scenario file `scenario` fused with `method`.
+    pub fn scenario_run(path: &Path, scenario: &Path, method: &str) -> Result<RecordTo> {
+        Ok(RecordTo {
+            path: path.to_path_buf(),
+            info: RecordInfo {
+                scenario_toml: crate::scenario_text(scenario)
+                    .with_context(|| format!("{}", scenario.display()))?,
+                method: method.to_string(),
+            },
+        })
+    }
+}
+
+/// What a replay needs besides the messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordInfo {
+    pub scenario_toml: String,
+    /// `default`, `paper` or `plane`.
+    pub method: String,
+}
+
+/// A recording under way.
+#[derive(Debug)]
+pub struct Recorder {
+    path: PathBuf,
+    stop: watch::Sender<bool>,
+    task: JoinHandle<Result<Summary>>,
+    /// The recorder's own sender of the tap: dropped at the end, so that the writer sees the
+    /// tap close once the fleet has gone.
+    tap: Option<mpsc::Sender<Tapped>>,
+}
+
+/// What was written.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Summary {
+    /// Messages written, on every channel.
+    pub messages: u64,
+    /// The fleet core's inputs among them.
+    pub steps: u64,
+}
+
+struct Wire {
+    key: String,
+    encoding: String,
+    bytes: Vec<u8>,
+    received_ns: u64,
+}
+
+/// A recording whose file is open and whose tap takes the fleet's records, waiting for the
+/// network and its clock ([`Pending::start`]).
+pub struct Pending {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    tap_rx: mpsc::Receiver<Tapped>,
+    tap_tx: mpsc::Sender<Tapped>,
+}
+
+impl std::fmt::Debug for Pending {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Pending").field("path", &self.path).finish()
+    }
+}
+
+impl Pending {
+    /// Create `path` and write the `lps` metadata.
+    pub fn create(path: &Path, info: &RecordInfo) -> Result<Pending> {
+        let file = File::create(path).with_context(|| format!("--record {}", path.display()))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_BYTES))
+            .profile("")
+            .library(concat!("lps ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
+        let metadata = BTreeMap::from([
+            ("record_version".to_string(), RECORD_VERSION.to_string()),
+            ("wire_version".to_string(), WIRE_VERSION.to_string()),
+            ("json_version".to_string(), JSON_VERSION.to_string()),
+            ("scenario_toml".to_string(), info.scenario_toml.clone()),
+            ("method".to_string(), info.method.clone()),
+        ]);
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: METADATA_NAME.to_string(),
+                metadata,
+            })
+            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
+        let (tap_tx, tap_rx) = mpsc::channel::<Tapped>(QUEUE);
+        Ok(Pending {
+            path: path.to_path_buf(),
+            writer,
+            tap_rx,
+            tap_tx,
+        })
+    }
+
+    /// The fleet's tap (`FleetOptions::tap`).
+    pub fn tap(&self) -> mpsc::Sender<Tapped> {
+        self.tap_tx.clone()
+    }
+
+    /// Start writing: the tap's records, and the wire of `net` (a session of its own,
+    /// subscribed to `lps/**`), timed by `clock`.
+    pub async fn start(self, net: &NetOptions, clock: Arc<dyn Clock>) -> Result<Recorder> {
+        let Pending {
+            path,
+            mut writer,
+            tap_rx,
+            tap_tx,
+        } = self;
+        let session = net.open().await.context("the recorder's Zenoh session")?;
+        let (wire_tx, wire_rx) = mpsc::channel::<Wire>(QUEUE);
+        let subscriber = session
+            .declare_subscriber(keys::ALL)
+            .callback(move |s| {
+                let w = Wire {
+                    key: s.key_expr().as_str().to_string(),
+                    encoding: s.encoding().to_string(),
+                    bytes: s.payload().to_bytes().into_owned(),
+                    received_ns: clock.now_ns(),
+                };
+                let _ = wire_tx.try_send(w);
+            })
+            .await
+            .map_err(|e| anyhow!("the recorder: subscribing to {}: {e}", keys::ALL))?;
+        let (stop, stopped) = watch::channel(false);
+        let task = tokio::spawn(async move {
+            let written = write_loop(&mut writer, tap_rx, wire_rx, stopped).await;
+            drop(subscriber);
+            let _ = session.close().await;
+            writer
+                .finish()
+                .map_err(|e| anyhow!("finishing the recording: {e}"))?;
+            written
+        });
+        Ok(Recorder {
+            path,
+            stop,
+            task,
+            tap: Some(tap_tx),
+        })
+    }
+}
+
+/// Start the embedded system of `scenario`, recorded when `record` says where.
+pub async fn start_world(
+    scenario: &schemas::scenario::Scenario,
+    listen: &str,
+    ros2: Option<fleet::transport::Ros2Options>,
+    record: Option<&RecordTo>,
+) -> Result<(crate::world::World, Option<Recorder>)> {
+    let Some(to) = record else {
+        return Ok((
+            crate::world::World::start_with(scenario, listen, ros2).await?,
+            None,
+        ));
+    };
+    let pending = Pending::create(&to.path, &to.info)?;
+    let world =
+        crate::world::World::start_recorded(scenario, listen, ros2, Some(pending.tap())).await?;
+    match pending
+        .start(&NetOptions::peer_of(world.listen()), world.clock())
+        .await
+    {
+        Ok(r) => Ok((world, Some(r))),
+        Err(e) => {
+            let _ = world.stop().await;
+            Err(e)
+        }
+    }
+}
+
+impl Recorder {
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// [`Recorder::finish`], and tell the user (`who`: `lps demo`, ...) what was written.
+    pub async fn finish_and_say(self, who: &str) -> Result<Summary> {
+        let path = self.path.clone();
+        let s = self.finish().await?;
+        eprintln!(
+            "{who}: recorded {} messages ({} fleet inputs) to {}",
+            s.messages,
+            s.steps,
+            path.display()
+        );
+        Ok(s)
+    }
+
+    /// Stop, write what is queued and close the file.
+    pub async fn finish(self) -> Result<Summary> {
+        let _ = self.stop.send(true);
+        drop(self.tap);
+        self.task
+            .await
+            .map_err(|e| anyhow!("the recorder of {} stopped: {e}", self.path.display()))?
+    }
+}
+
+/// Channels by topic, added on first use.
+struct Channels {
+    ids: BTreeMap<String, u16>,
+    sequence: u32,
+}
+
+impl Channels {
+    fn id<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        topic: &str,
+        encoding: &str,
+    ) -> Result<u16> {
+        if let Some(id) = self.ids.get(topic) {
+            return Ok(*id);
+        }
+        let id = writer
+            .add_channel(0, topic, encoding, &BTreeMap::new())
+            .map_err(|e| anyhow!("channel {topic}: {e}"))?;
+        self.ids.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    fn write<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        (topic, encoding): (&str, &str),
+        (log_time, publish_time): (u64, u64),
+        data: &[u8],
+    ) -> Result<()> {
+        let channel_id = self.id(writer, topic, encoding)?;
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time,
+            publish_time,
+        };
+        writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| anyhow!("writing {topic}: {e}"))
+    }
+}
+
+/// The message encoding of a wire sample, as MCAP names it.
+fn message_encoding(zenoh_encoding: &str) -> &'static str {
+    if zenoh_encoding.starts_with("application/json") {
+        "json"
+    } else if zenoh_encoding.starts_with(POSTCARD_ENCODING) {
+        "postcard"
+    } else {
+        "application/octet-stream"
+    }
+}
+
+/// The stamp a wire message carries (capture, encoder read, prediction, setpoint), if any.
+fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
+    let k = keys::parse_key(key)?;
+    use schemas::keys::Key;
+    match k {
+        Key::Observations { .. } => schemas::decode::<Observation>(bytes)
+            .ok()
+            .map(|o| o.stamp_ns),
+        Key::Odometry { .. } => schemas::decode::<Odometry>(bytes).ok().map(|o| o.stamp_ns),
+        Key::Prediction { .. } => schemas::decode::<Prediction>(bytes)
+            .ok()
+            .map(|p| p.stamp_ns),
+        Key::Setpoint { .. } => schemas::decode::<Setpoint>(bytes).ok().map(|s| s.stamp_ns),
+        Key::SimTruth { .. } => schemas::decode::<SimTruth>(bytes).ok().map(|t| t.stamp_ns),
+        _ => None,
+    }
+}
+
+async fn write_loop<W: std::io::Write + std::io::Seek>(
+    writer: &mut mcap::Writer<W>,
+    mut tap: mpsc::Receiver<Tapped>,
+    mut wire: mpsc::Receiver<Wire>,
+    mut stopped: watch::Receiver<bool>,
+) -> Result<Summary> {
+    let mut channels = Channels {
+        ids: BTreeMap::new(),
+        sequence: 0,
+    };
+    let mut summary = Summary::default();
+    let mut flush = tokio::time::interval(FLUSH_PERIOD);
+    let mut last_clock = 0u64;
+    let mut stopping = false;
+    loop {
+        tokio::select! {
+            t = tap.recv() => match t {
+                Some(Tapped::Step(now, input)) => {
+                    last_clock = now.clock_ns;
+                    let step = Step::of(now, &input);
+                    let stamp = match &input {
+                        fleet::service::Input::Observation(o) => o.stamp_ns,
+                        fleet::service::Input::Odometry(o) => o.stamp_ns,
+                        _ => now.clock_ns,
+                    };
+                    channels.write(writer, (INPUTS_TOPIC, "postcard"), (now.clock_ns, stamp), &step.encode())?;
+                    summary.steps += 1;
+                    summary.messages += 1;
+                }
+                Some(Tapped::Estimate(p)) => {
+                    let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
+                    channels.write(writer, (ESTIMATES_TOPIC, "postcard"), (last_clock, p.stamp_ns), &bytes)?;
+                    summary.messages += 1;
+                }
+                None => break,
+            },
+            w = wire.recv() => if let Some(w) = w {
+                let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
+                let enc = message_encoding(&w.encoding);
+                channels.write(writer, (&w.key, enc), (w.received_ns, publish), &w.bytes)?;
+                summary.messages += 1;
+            },
+            _ = flush.tick() => {
+                writer.flush().map_err(|e| anyhow!("flushing the recording: {e}"))?;
+            }
+            _ = stopped.wait_for(|s| *s), if !stopping => {
+                stopping = true;
+                wire.close();
+            }
+        }
+    }
+    // The fleet has gone (its tap is closed): what the wire still holds.
+    while let Ok(w) = wire.try_recv() {
+        let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
+        channels.write(
+            writer,
+            (&w.key, message_encoding(&w.encoding)),
+            (w.received_ns, publish),
+            &w.bytes,
+        )?;
+        summary.messages += 1;
+    }
+    Ok(summary)
+}

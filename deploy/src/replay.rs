@@ -1,0 +1,239 @@
+//! Reading a recording (`--record`) and running the fleet's core on it again (`lps replay`):
+//! the recorded inputs in their recorded order with their recorded times, through a core built
+//! from the recorded scenario, and the estimates compared with the live ones.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use fleet::localize::Method;
+use fleet::record::{Step, replay_step};
+use schemas::messages::{Prediction, WIRE_VERSION};
+use schemas::scenario::Scenario;
+use thiserror::Error;
+
+use crate::record::{ESTIMATES_TOPIC, INPUTS_TOPIC, METADATA_NAME, RECORD_VERSION, RecordInfo};
+use crate::world::FleetSetup;
+
+/// MCAP's magic, at the start of every MCAP file.
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// Why a recording cannot be replayed.
+#[derive(Debug, Error)]
+pub enum ReplayError {
+    #[error("{path}: {message}")]
+    Read { path: String, message: String },
+    #[error("{path}: not an MCAP file (it does not start with MCAP's magic bytes)")]
+    NotMcap { path: String },
+    #[error("{path}: not an LPS recording (no `{METADATA_NAME}` metadata record)")]
+    NotLps { path: String },
+    #[error("{path}: recorded by another version of LPS ({what} {found}; this one reads {want})")]
+    Version {
+        path: String,
+        what: &'static str,
+        found: String,
+        want: String,
+    },
+    #[error("{path}: the recorded scenario: {message}")]
+    Scenario { path: String, message: String },
+    #[error("{path}: message {index} on {topic}: {message}")]
+    Message {
+        path: String,
+        index: usize,
+        topic: String,
+        message: String,
+    },
+}
+
+/// A recording, read.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    pub info: RecordInfo,
+    pub steps: Vec<Step>,
+    /// The estimates the live fleet published, in order.
+    pub estimates: Vec<Prediction>,
+    /// Messages per topic.
+    pub topics: BTreeMap<String, u64>,
+    /// Where the file ends early (a recording cut by a crash), if it does.
+    pub truncated: Option<String>,
+}
+
+/// Read the recording at `path`. A file cut short (the recorder killed) gives what it holds up
+/// to the cut, and says where in [`Recorded::truncated`].
+pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
+    let name = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| ReplayError::Read {
+        path: name.clone(),
+        message: e.to_string(),
+    })?;
+    if !bytes.starts_with(MCAP_MAGIC) {
+        return Err(ReplayError::NotMcap { path: name });
+    }
+    let options = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
+    let mut info: Option<BTreeMap<String, String>> = None;
+    let mut truncated = None;
+    if let Ok(records) = mcap::read::LinearReader::new_with_options(&bytes, options) {
+        for r in records {
+            match r {
+                Ok(mcap::records::Record::Metadata(m)) if m.name == METADATA_NAME => {
+                    info = Some(m.metadata);
+                    break;
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    truncated = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+    }
+    let Some(meta) = info else {
+        return Err(ReplayError::NotLps { path: name });
+    };
+    let field = |k: &str| meta.get(k).cloned().unwrap_or_default();
+    if field("record_version") != RECORD_VERSION {
+        return Err(ReplayError::Version {
+            path: name,
+            what: "recording version",
+            found: field("record_version"),
+            want: RECORD_VERSION.to_string(),
+        });
+    }
+    if field("wire_version") != WIRE_VERSION.to_string() {
+        return Err(ReplayError::Version {
+            path: name,
+            what: "wire version",
+            found: field("wire_version"),
+            want: WIRE_VERSION.to_string(),
+        });
+    }
+    let info = RecordInfo {
+        scenario_toml: field("scenario_toml"),
+        method: field("method"),
+    };
+    let mut steps = Vec::new();
+    let mut estimates = Vec::new();
+    let mut topics: BTreeMap<String, u64> = BTreeMap::new();
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| ReplayError::Read {
+            path: name.clone(),
+            message: e.to_string(),
+        })?;
+    for (index, m) in stream.enumerate() {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                truncated.get_or_insert(format!("after {index} messages: {e}"));
+                break;
+            }
+        };
+        let topic = m.channel.topic.as_str();
+        *topics.entry(topic.to_string()).or_default() += 1;
+        let bad = |message: String| ReplayError::Message {
+            path: name.clone(),
+            index,
+            topic: topic.to_string(),
+            message,
+        };
+        match topic {
+            INPUTS_TOPIC => steps.push(Step::decode(&m.data).map_err(|e| bad(e.to_string()))?),
+            ESTIMATES_TOPIC => estimates
+                .push(schemas::decode::<Prediction>(&m.data).map_err(|e| bad(e.to_string()))?),
+            _ => {}
+        }
+    }
+    Ok(Recorded {
+        info,
+        steps,
+        estimates,
+        topics,
+        truncated,
+    })
+}
+
+/// The fusion method by its name in the recording and on the command line.
+pub fn method(name: &str) -> Option<Method> {
+    match name {
+        "default" | "" => Some(Method::Default),
+        "paper" => Some(Method::Paper),
+        "plane" => Some(Method::Plane),
+        _ => None,
+    }
+}
+
+/// Run the fleet's core on `rec`'s inputs, with `method` (the recorded one if `None`): the
+/// estimates it publishes, in order.
+pub fn replay(
+    rec: &Recorded,
+    path: &Path,
+    method_override: Option<Method>,
+) -> Result<Vec<Prediction>, ReplayError> {
+    let name = path.display().to_string();
+    let scenario =
+        Scenario::from_toml_str(Path::new("the recorded scenario"), &rec.info.scenario_toml)
+            .map_err(|e| ReplayError::Scenario {
+                path: name.clone(),
+                message: e.to_string(),
+            })?;
+    let mut setup = FleetSetup::of(&scenario).map_err(|e| ReplayError::Scenario {
+        path: name.clone(),
+        message: format!("{e:#}"),
+    })?;
+    setup.estimator.method = match method_override {
+        Some(m) => m,
+        None => method(&rec.info.method).ok_or_else(|| ReplayError::Scenario {
+            path: name.clone(),
+            message: format!("unknown fusion method `{}`", rec.info.method),
+        })?,
+    };
+    let mut service = setup.service().map_err(|e| ReplayError::Scenario {
+        path: name.clone(),
+        message: format!("{e:#}"),
+    })?;
+    let mut out = Vec::new();
+    for (index, step) in rec.steps.iter().enumerate() {
+        let predictions = replay_step(&mut service, step).map_err(|e| ReplayError::Message {
+            path: name.clone(),
+            index,
+            topic: INPUTS_TOPIC.to_string(),
+            message: e.to_string(),
+        })?;
+        out.extend(predictions);
+    }
+    Ok(out)
+}
+
+/// How a replay's estimates differ from the live ones.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Difference {
+    pub compared: usize,
+    /// Estimates whose every field has the same bits.
+    pub identical: usize,
+    pub largest_position_m: f64,
+    pub largest_heading_rad: f64,
+    /// Estimates (in order) that name another robot or time.
+    pub misaligned: usize,
+}
+
+/// Compare, estimate by estimate in order.
+pub fn compare(live: &[Prediction], replayed: &[Prediction]) -> Difference {
+    let mut d = Difference::default();
+    for (a, b) in live.iter().zip(replayed) {
+        d.compared += 1;
+        if a.robot != b.robot || a.stamp_ns != b.stamp_ns {
+            d.misaligned += 1;
+            continue;
+        }
+        if a == b
+            && a.pose.x_m.to_bits() == b.pose.x_m.to_bits()
+            && a.pose.y_m.to_bits() == b.pose.y_m.to_bits()
+            && a.pose.yaw_rad.to_bits() == b.pose.yaw_rad.to_bits()
+        {
+            d.identical += 1;
+        }
+        let pos = (a.pose.x_m - b.pose.x_m).hypot(a.pose.y_m - b.pose.y_m);
+        let yaw = schemas::geometry::wrap_angle(a.pose.yaw_rad - b.pose.yaw_rad).abs();
+        d.largest_position_m = d.largest_position_m.max(pos);
+        d.largest_heading_rad = d.largest_heading_rad.max(yaw);
+    }
+    d
+}

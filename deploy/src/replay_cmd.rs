@@ -1,0 +1,96 @@
+//! `lps replay FILE.mcap [--json] [--method ...] [--check]`: the fleet's core run again on a
+//! recording's inputs (see `deploy::replay`).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::Args;
+use deploy::replay::{compare, read, replay};
+
+use crate::roles_cmd::FuseMethod;
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// A recording made with `--record` (`lps up`, `lps demo`).
+    pub file: PathBuf,
+    /// One JSON line per estimate instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Fuse the views this way instead of the recorded way ("what would the fleet have done").
+    #[arg(long, value_enum)]
+    pub method: Option<FuseMethod>,
+    /// Print only how the replayed estimates differ from the recorded live ones; exit 1 if
+    /// they are not the same.
+    #[arg(long)]
+    pub check: bool,
+}
+
+pub fn run(args: ReplayArgs) -> Result<ExitCode> {
+    let rec = read(&args.file)?;
+    if let Some(cut) = &rec.truncated {
+        eprintln!(
+            "{}: the recording ends early ({cut}): replaying the {} inputs before the cut",
+            args.file.display(),
+            rec.steps.len()
+        );
+    }
+    let replayed = replay(&rec, &args.file, args.method.map(FuseMethod::method))?;
+    if args.check {
+        let d = compare(&rec.estimates, &replayed);
+        println!(
+            "{}: {} fleet inputs; {} estimates live, {} replayed; {} compared, {} identical to the bit, {} misaligned; largest difference {:.3e} m, {:.3e} rad",
+            args.file.display(),
+            rec.steps.len(),
+            rec.estimates.len(),
+            replayed.len(),
+            d.compared,
+            d.identical,
+            d.misaligned,
+            d.largest_position_m,
+            d.largest_heading_rad
+        );
+        let same = d.identical == rec.estimates.len() && replayed.len() == rec.estimates.len();
+        return Ok(if same {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    match print(&replayed, args.json) {
+        // A reader that stops early (`| head`) is not an error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+        other => other?,
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print(estimates: &[schemas::messages::Prediction], json: bool) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    if !json {
+        writeln!(
+            out,
+            "robot  stamp_s       x_m        y_m        yaw_rad    σx_mm   σy_mm"
+        )?;
+    }
+    for p in estimates {
+        if json {
+            let line = serde_json::to_string(p).map_err(std::io::Error::other)?;
+            writeln!(out, "{line}")?;
+        } else {
+            writeln!(
+                out,
+                "{:<6} {:<12.6} {:<10.5} {:<10.5} {:<10.5} {:<7.3} {:<7.3}",
+                p.robot,
+                p.stamp_ns as f64 * 1e-9,
+                p.pose.x_m,
+                p.pose.y_m,
+                p.pose.yaw_rad,
+                p.cov.xx.max(0.0).sqrt() * 1e3,
+                p.cov.yy.max(0.0).sqrt() * 1e3
+            )?;
+        }
+    }
+    out.flush()
+}

@@ -1,0 +1,140 @@
+//! `--record` and `lps replay`: a recording cut by `kill -9` is still read and replays to the
+//! estimates it holds; files that are not LPS recordings get an error naming what is wrong.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{lps, s};
+
+const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+#[test]
+fn a_recording_cut_by_kill_9_is_read_and_replays_to_what_it_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("cut.mcap");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_lps"))
+        .args(["up", "--scenario", SCENARIO, "--web", "off", "--listen"])
+        .arg(format!("tcp/127.0.0.1:{}", free_port()))
+        .args(["--record", s(&file)])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Some chunks written (one a second at most), then the kill, mid-chunk.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0) < 300_000 {
+        assert!(
+            Instant::now() < deadline,
+            "no recording grew at {}",
+            file.display()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+
+    let rec = deploy::replay::read(&file).unwrap();
+    assert!(rec.steps.len() > 100, "{} inputs", rec.steps.len());
+    assert!(!rec.estimates.is_empty());
+    let replayed = deploy::replay::replay(&rec, &file, None).unwrap();
+    let d = deploy::replay::compare(&rec.estimates, &replayed);
+    assert_eq!(d.identical, d.compared, "{d:?}");
+    assert!(d.compared + 8 >= rec.estimates.len(), "{d:?}");
+    let (_, out, err) = lps(&["replay", "--check", s(&file)]);
+    assert!(out.contains("identical to the bit"), "{out}{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+fn write_mcap(path: &Path, metadata: Option<BTreeMap<String, String>>) {
+    let file = std::fs::File::create(path).unwrap();
+    let mut w = mcap::Writer::new(BufWriter::new(file)).unwrap();
+    if let Some(metadata) = metadata {
+        w.write_metadata(&mcap::records::Metadata {
+            name: "lps".into(),
+            metadata,
+        })
+        .unwrap();
+    }
+    let ch = w
+        .add_channel(0, "/chatter", "json", &BTreeMap::new())
+        .unwrap();
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 1,
+        log_time: 1,
+        publish_time: 1,
+    };
+    w.write_to_known_channel(&header, b"{}").unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn what_is_not_an_lps_recording_gets_an_error_that_says_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.mcap");
+    std::fs::write(&junk, b"hello, not an mcap file").unwrap();
+    let foreign = dir.path().join("foreign.mcap");
+    write_mcap(&foreign, None);
+    let future = dir.path().join("future.mcap");
+    let meta = |version: &str| {
+        BTreeMap::from([
+            ("record_version".to_string(), version.to_string()),
+            ("wire_version".to_string(), "1".to_string()),
+        ])
+    };
+    write_mcap(&future, Some(meta("9")));
+    let garbled = dir.path().join("garbled.mcap");
+    write_mcap(&garbled, Some(meta("1")));
+    let mut bytes = std::fs::read(&garbled).unwrap();
+    let n = bytes.len();
+    bytes.truncate(n / 2);
+    std::fs::write(&garbled, &bytes).unwrap();
+    let cases = [
+        (junk.clone(), "not an MCAP file"),
+        (foreign, "not an LPS recording"),
+        (future, "recording version 9"),
+        (dir.path().join("missing.mcap"), "missing.mcap"),
+    ];
+    for (path, says) in &cases {
+        let (ok, _, err) = lps(&["replay", s(path)]);
+        assert!(!ok, "{}", path.display());
+        assert!(err.contains(says), "{}: {err}", path.display());
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // A file cut in its middle: what is before the cut, and a word about the cut.
+    let (_, _, err) = lps(&["replay", s(&garbled)]);
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn the_fleet_records_only_what_a_replay_can_rebuild() {
+    let (ok, _, err) = lps(&["fleet", "--record", "x.mcap"]);
+    assert!(!ok);
+    assert!(err.contains("--record needs --scenario"), "{err}");
+    let (ok, _, err) = lps(&[
+        "fleet",
+        "--scenario",
+        SCENARIO,
+        "--beacons",
+        "b.json",
+        "--record",
+        "x.mcap",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("leave out --camera and --beacons"), "{err}");
+}
