@@ -36,6 +36,46 @@ pub const INPUTS_TOPIC: &str = "lps/fleet/inputs";
 pub const ESTIMATES_TOPIC: &str = "lps/fleet/estimates";
 /// The metadata record a replay reads.
 pub const METADATA_NAME: &str = "lps";
+/// Foxglove's schemas the recording uses (JSON encoding), by name, as JSON Schema.
+const FOXGLOVE_POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
+const FOXGLOVE_POSES_IN_FRAME: &str = "foxglove.PosesInFrame";
+
+/// JSON Schema of Foxglove's `Time`, `Pose` and the two messages built on them.
+fn foxglove_schema(name: &str) -> String {
+    let time = r#"{"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}"#;
+    let vector = r#"{"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}"#;
+    let quaternion = r#"{"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}"#;
+    let pose = format!(
+        r#"{{"type": "object", "properties": {{"position": {vector}, "orientation": {quaternion}}}}}"#
+    );
+    let (title, field, value) = match name {
+        FOXGLOVE_POSE_IN_FRAME => ("PoseInFrame", "pose", pose),
+        _ => (
+            "PosesInFrame",
+            "poses",
+            format!(r#"{{"type": "array", "items": {pose}}}"#),
+        ),
+    };
+    format!(
+        r#"{{"title": "foxglove.{title}", "type": "object", "properties": {{"timestamp": {time}, "frame_id": {{"type": "string"}}, "{field}": {value}}}}}"#
+    )
+}
+
+/// A planar pose as Foxglove's `Pose` (z up, the yaw about it).
+fn foxglove_pose(x: f64, y: f64, yaw: f64) -> serde_json::Value {
+    serde_json::json!({
+        "position": {"x": x, "y": y, "z": 0.0},
+        "orientation": {"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()},
+    })
+}
+
+fn foxglove_time(ns: u64) -> serde_json::Value {
+    serde_json::json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+/// The frame LPS's world is in Foxglove (and ROS): `map`.
+const FOXGLOVE_FRAME: &str = "map";
+
 /// Chunks are closed at this size, or every [`FLUSH_PERIOD`].
 const CHUNK_BYTES: u64 = 1 << 20;
 const FLUSH_PERIOD: Duration = Duration::from_secs(1);
@@ -254,6 +294,7 @@ impl Recorder {
 /// Channels by topic, added on first use.
 struct Channels {
     ids: BTreeMap<String, u16>,
+    schemas: BTreeMap<&'static str, u16>,
     sequence: u32,
 }
 
@@ -264,14 +305,51 @@ impl Channels {
         topic: &str,
         encoding: &str,
     ) -> Result<u16> {
+        self.id_with_schema(writer, topic, encoding, None)
+    }
+
+    fn id_with_schema<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        topic: &str,
+        encoding: &str,
+        schema: Option<&'static str>,
+    ) -> Result<u16> {
         if let Some(id) = self.ids.get(topic) {
             return Ok(*id);
         }
+        let schema_id = match schema {
+            None => 0,
+            Some(name) => match self.schemas.get(name) {
+                Some(id) => *id,
+                None => {
+                    let data = foxglove_schema(name);
+                    let id = writer
+                        .add_schema(name, "jsonschema", data.as_bytes())
+                        .map_err(|e| anyhow!("schema {name}: {e}"))?;
+                    self.schemas.insert(name, id);
+                    id
+                }
+            },
+        };
         let id = writer
-            .add_channel(0, topic, encoding, &BTreeMap::new())
+            .add_channel(schema_id, topic, encoding, &BTreeMap::new())
             .map_err(|e| anyhow!("channel {topic}: {e}"))?;
         self.ids.insert(topic.to_string(), id);
         Ok(id)
+    }
+
+    /// A Foxglove message (JSON) on `topic`.
+    fn write_foxglove<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        (topic, schema): (&str, &'static str),
+        times: (u64, u64),
+        message: &serde_json::Value,
+    ) -> Result<()> {
+        self.id_with_schema(writer, topic, "json", Some(schema))?;
+        let data = serde_json::to_vec(message)?;
+        self.write(writer, (topic, "json"), times, &data)
     }
 
     fn write<W: std::io::Write + std::io::Seek>(
@@ -332,6 +410,7 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
 ) -> Result<Summary> {
     let mut channels = Channels {
         ids: BTreeMap::new(),
+        schemas: BTreeMap::new(),
         sequence: 0,
     };
     let mut summary = Summary::default();
@@ -355,7 +434,25 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
                 }
                 Some(Tapped::Estimate(p)) => {
                     let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
-                    channels.write(writer, (ESTIMATES_TOPIC, "postcard"), (last_clock, p.stamp_ns), &bytes)?;
+                    let times = (last_clock, p.stamp_ns);
+                    channels.write(writer, (ESTIMATES_TOPIC, "postcard"), times, &bytes)?;
+                    let pose = serde_json::json!({
+                        "timestamp": foxglove_time(p.stamp_ns),
+                        "frame_id": FOXGLOVE_FRAME,
+                        "pose": foxglove_pose(p.pose.x_m, p.pose.y_m, p.pose.yaw_rad),
+                    });
+                    let topic = format!("/lps/{}/pose", p.robot);
+                    channels.write_foxglove(writer, (&topic, FOXGLOVE_POSE_IN_FRAME), times, &pose)?;
+                    summary.messages += 2;
+                }
+                Some(Tapped::Path { robot, stamp_ns, poses }) => {
+                    let path = serde_json::json!({
+                        "timestamp": foxglove_time(stamp_ns),
+                        "frame_id": FOXGLOVE_FRAME,
+                        "poses": poses.iter().map(|q| foxglove_pose(q.x_m, q.y_m, q.yaw_rad)).collect::<Vec<_>>(),
+                    });
+                    let topic = format!("/lps/{robot}/path");
+                    channels.write_foxglove(writer, (&topic, FOXGLOVE_POSES_IN_FRAME), (last_clock, stamp_ns), &path)?;
                     summary.messages += 1;
                 }
                 None => break,

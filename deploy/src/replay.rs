@@ -53,6 +53,10 @@ pub struct Recorded {
     pub estimates: Vec<Prediction>,
     /// Messages per topic.
     pub topics: BTreeMap<String, u64>,
+    /// The channels with a schema: topic → (schema name, schema encoding, the schema parses as
+    /// JSON when its encoding is `jsonschema`), and each one's first message.
+    pub schemas: BTreeMap<String, (String, String, bool)>,
+    pub first_messages: BTreeMap<String, Vec<u8>>,
     /// Where the file ends early (a recording cut by a crash), if it does.
     pub truncated: Option<String>,
 }
@@ -113,6 +117,8 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
     let mut steps = Vec::new();
     let mut estimates = Vec::new();
     let mut topics: BTreeMap<String, u64> = BTreeMap::new();
+    let mut schemas = BTreeMap::new();
+    let mut first_messages = BTreeMap::new();
     let stream =
         mcap::MessageStream::new_with_options(&bytes, options).map_err(|e| ReplayError::Read {
             path: name.clone(),
@@ -128,6 +134,17 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         };
         let topic = m.channel.topic.as_str();
         *topics.entry(topic.to_string()).or_default() += 1;
+        if let Some(schema) = &m.channel.schema
+            && !schemas.contains_key(topic)
+        {
+            let parses = schema.encoding != "jsonschema"
+                || serde_json::from_slice::<serde_json::Value>(&schema.data).is_ok();
+            schemas.insert(
+                topic.to_string(),
+                (schema.name.clone(), schema.encoding.clone(), parses),
+            );
+            first_messages.insert(topic.to_string(), m.data.to_vec());
+        }
         let bad = |message: String| ReplayError::Message {
             path: name.clone(),
             index,
@@ -146,6 +163,8 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         steps,
         estimates,
         topics,
+        schemas,
+        first_messages,
         truncated,
     })
 }

@@ -22,6 +22,12 @@ pub enum Tapped {
     Step(Now, Input),
     /// An estimate the service published (the prediction for the next capture).
     Estimate(Prediction),
+    /// A path the service planned for a robot (for display).
+    Path {
+        robot: String,
+        stamp_ns: u64,
+        poses: Vec<schemas::geometry::Pose2>,
+    },
 }
 
 /// One recorded input.

@@ -155,8 +155,18 @@ impl Recorder {
         r.send(Tapped::Step(now, input.clone()));
         let outputs = service.handle(input, now);
         for o in &outputs {
-            if let Output::Prediction(p) = o {
-                r.send(Tapped::Estimate(p.clone()));
+            match o {
+                Output::Prediction(p) => r.send(Tapped::Estimate(p.clone())),
+                Output::PlannedPath {
+                    robot,
+                    stamp_ns,
+                    poses,
+                } => r.send(Tapped::Path {
+                    robot: robot.clone(),
+                    stamp_ns: *stamp_ns,
+                    poses: poses.clone(),
+                }),
+                _ => {}
             }
         }
         outputs

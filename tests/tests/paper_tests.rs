@@ -64,6 +64,42 @@ fn check_replay(path: &std::path::Path) {
         "{} estimates",
         rec.estimates.len()
     );
+    // Foxglove's own schemas, for its 3D panel: each estimate a pose, each planned path.
+    let poses = rec.topics.get("/lps/r1/pose").copied().unwrap_or(0);
+    assert_eq!(poses as usize, rec.estimates.len());
+    assert!(
+        rec.topics.get("/lps/r1/path").is_some_and(|n| *n > 0),
+        "{:?}",
+        rec.topics
+    );
+    for (topic, name) in [
+        ("/lps/r1/pose", "foxglove.PoseInFrame"),
+        ("/lps/r1/path", "foxglove.PosesInFrame"),
+    ] {
+        let (schema, encoding, parses) = rec.schemas.get(topic).unwrap();
+        assert_eq!(
+            (schema.as_str(), encoding.as_str(), *parses),
+            (name, "jsonschema", true)
+        );
+        let first: serde_json::Value = serde_json::from_slice(&rec.first_messages[topic]).unwrap();
+        assert_eq!(first["frame_id"], "map", "{first}");
+        assert!(
+            first["timestamp"]["sec"].is_u64() && first["timestamp"]["nsec"].is_u64(),
+            "{first}"
+        );
+    }
+    let first: serde_json::Value =
+        serde_json::from_slice(&rec.first_messages["/lps/r1/pose"]).unwrap();
+    let (x, q) = (
+        &first["pose"]["position"]["x"],
+        &first["pose"]["orientation"],
+    );
+    assert_eq!(x.as_f64(), Some(rec.estimates[0].pose.x_m));
+    let norm = ["x", "y", "z", "w"]
+        .iter()
+        .map(|k| q[k].as_f64().unwrap().powi(2))
+        .sum::<f64>();
+    assert!((norm - 1.0).abs() < 1e-12, "{q}");
     let replayed = deploy::replay::replay(&rec, path, None).unwrap();
     assert_eq!(replayed.len(), rec.estimates.len());
     let d = deploy::replay::compare(&rec.estimates, &replayed);
