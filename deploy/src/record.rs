@@ -79,6 +79,8 @@ const FOXGLOVE_FRAME: &str = "map";
 /// Chunks are closed at this size, or every [`FLUSH_PERIOD`].
 const CHUNK_BYTES: u64 = 1 << 20;
 const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+/// After the stop, how long the writer waits for the fleet to end (its tap to close).
+const CLOSE_WAIT: Duration = Duration::from_secs(10);
 /// Records waiting for the writer; beyond, they are dropped (the fleet's tap logs it).
 const QUEUE: usize = 65_536;
 
@@ -417,6 +419,7 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
     let mut flush = tokio::time::interval(FLUSH_PERIOD);
     let mut last_clock = 0u64;
     let mut stopping = false;
+    let mut closing_by: Option<tokio::time::Instant> = None;
     loop {
         tokio::select! {
             t = tap.recv() => match t {
@@ -469,6 +472,12 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
             _ = stopped.wait_for(|s| *s), if !stopping => {
                 stopping = true;
                 wire.close();
+                closing_by = Some(tokio::time::Instant::now() + CLOSE_WAIT);
+            }
+            // A fleet that does not let go of its tap does not keep the file open for ever.
+            _ = tokio::time::sleep_until(closing_by.unwrap_or_else(tokio::time::Instant::now)), if closing_by.is_some() => {
+                tracing::warn!("the fleet did not end within {CLOSE_WAIT:?} of the stop: closing the recording");
+                break;
             }
         }
     }
