@@ -201,20 +201,16 @@ impl FleetLink {
 /// The fleet's state, asked for now.
 async fn fetch_state(session: &Session) -> Option<Snapshot> {
     let mut got = None;
-    let _ = net::get_each(
-        session,
-        keys::FLEET_STATE,
-        QUERY_TIMEOUT,
-        |_, bytes| match decode_json::<FleetState>(bytes) {
-            Ok(state) => got = Some(state),
-            Err(e) => tracing::warn!("the fleet's state does not decode: {e}"),
-        },
-    )
+    let _ = net::get_each(session, keys::FLEET_STATE, QUERY_TIMEOUT, |_, bytes| {
+        // The reply as it came (it decoded, so it is JSON and valid), not encoded again.
+        match (decode_json::<FleetState>(bytes), std::str::from_utf8(bytes)) {
+            (Ok(state), Ok(json)) => got = Some((state, json.to_string())),
+            (Err(e), _) => tracing::warn!("the fleet's state does not decode: {e}"),
+            (_, Err(e)) => tracing::warn!("the fleet's state is not UTF-8: {e}"),
+        }
+    })
     .await;
-    let state = got?;
-    let json = serde_json::to_string(&state)
-        .map_err(|e| tracing::warn!("the fleet's state: {e}"))
-        .ok()?;
+    let (state, json) = got?;
     Some(Snapshot {
         state: Arc::new(state),
         json: json.into(),
