@@ -77,25 +77,16 @@ async fn states(session: &Session) -> Vec<RobotState> {
 pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
     let (world, recorder) =
         crate::record::start_world(scenario, &opts.listen, opts.ros2, opts.record.as_ref()).await?;
-    let console = match &opts.web {
-        None => None,
-        Some(web) => match crate::web::start_on(web, &world, scenario).await {
-            Ok(c) => {
-                eprintln!("lps demo: the console is at {}", c.url());
-                Some(c)
-            }
+    let console =
+        match crate::web::start_asked(opts.web.as_ref(), &world, scenario, "lps demo").await {
+            Ok(c) => c,
             Err(e) => {
                 let _ = world.stop().await;
                 return Err(e);
             }
-        },
-    };
+        };
     let result = record(scenario, &world, opts).await;
-    if let Some(c) = console
-        && let Err(e) = c.stop().await
-    {
-        tracing::warn!("{e:#}");
-    }
+    crate::web::stop_if_running(console).await;
     let stopped = world.stop().await;
     if let Some(r) = recorder {
         r.finish_and_say("lps demo").await?;

@@ -341,6 +341,22 @@ impl Channels {
         Ok(id)
     }
 
+    /// A wire sample on its key's channel, stamped with its capture stamp where it has one.
+    fn write_wire<W: std::io::Write + std::io::Seek>(
+        &mut self,
+        writer: &mut mcap::Writer<W>,
+        w: &Wire,
+    ) -> Result<()> {
+        let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
+        let encoding = message_encoding(&w.encoding);
+        self.write(
+            writer,
+            (&w.key, encoding),
+            (w.received_ns, publish),
+            &w.bytes,
+        )
+    }
+
     /// A Foxglove message (JSON) on `topic`.
     fn write_foxglove<W: std::io::Write + std::io::Seek>(
         &mut self,
@@ -461,9 +477,7 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
                 None => break,
             },
             w = wire.recv() => if let Some(w) = w {
-                let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
-                let enc = message_encoding(&w.encoding);
-                channels.write(writer, (&w.key, enc), (w.received_ns, publish), &w.bytes)?;
+                channels.write_wire(writer, &w)?;
                 summary.messages += 1;
             },
             _ = flush.tick() => {
@@ -483,13 +497,7 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
     }
     // The fleet has gone (its tap is closed): what the wire still holds.
     while let Ok(w) = wire.try_recv() {
-        let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
-        channels.write(
-            writer,
-            (&w.key, message_encoding(&w.encoding)),
-            (w.received_ns, publish),
-            &w.bytes,
-        )?;
+        channels.write_wire(writer, &w)?;
         summary.messages += 1;
     }
     Ok(summary)

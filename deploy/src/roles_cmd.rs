@@ -335,20 +335,17 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         tap: pending.as_ref().map(|p| p.tap()),
     };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let service = tokio::spawn(fleet::transport::run(opts, async {
+    let mut service = tokio::spawn(fleet::transport::run(opts, async {
         let _ = stopped.await;
     }));
     let recorder = match pending {
         None => None,
-        Some(p) => Some(
-            p.start(&deploy::web::beside(&net), Arc::new(HostClock))
-                .await?,
-        ),
+        Some(p) => Some(p.start(&net.beside(), Arc::new(HostClock)).await?),
     };
     let console = match &web {
         None => None,
         Some(w) => {
-            let c = deploy::web::start(w, &deploy::web::beside(&net), console_cameras, scene).await;
+            let c = deploy::web::start(w, &net.beside(), console_cameras, scene).await;
             match c {
                 Ok(c) => {
                     eprintln!("lps fleet: the console is at {}", c.url());
@@ -362,16 +359,11 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
             }
         }
     };
-    let mut service = service;
     let ended = tokio::select! {
         _ = ctrl_c() => None,
         r = &mut service => Some(r),
     };
-    if let Some(c) = console
-        && let Err(e) = c.stop().await
-    {
-        tracing::warn!("{e:#}");
-    }
+    deploy::web::stop_if_running(console).await;
     let result = match ended {
         Some(r) => r,
         None => {
@@ -614,18 +606,12 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         sc.sim.time_scale,
         args.listen
     );
-    let console = match &web {
-        None => None,
-        Some(w) => match deploy::web::start_on(w, &world, &sc).await {
-            Ok(c) => {
-                eprintln!("lps up: the console is at {}", c.url());
-                Some(c)
-            }
-            Err(e) => {
-                let _ = world.stop().await;
-                return Err(e);
-            }
-        },
+    let console = match deploy::web::start_asked(web.as_ref(), &world, &sc, "lps up").await {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = world.stop().await;
+            return Err(e);
+        }
     };
     let clock = world.clock();
     let stop_at = args.duration.map(|d| (d * 1e9) as u64);
@@ -644,11 +630,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         _ = until => {}
         _ = ctrl_c() => {}
     }
-    if let Some(c) = console
-        && let Err(e) = c.stop().await
-    {
-        tracing::warn!("{e:#}");
-    }
+    deploy::web::stop_if_running(console).await;
     world.stop().await?;
     if let Some(r) = recorder {
         r.finish_and_say("lps up").await?;

@@ -233,7 +233,7 @@ impl FleetService {
             },
             Input::Mission { robot, mission } => self.on_mission(robot, mission, now),
             Input::CancelMission { robot, id } => {
-                let answer = match self.missions.cancel(&robot, id.as_deref()) {
+                let (status, reason) = match self.missions.cancel(&robot, id.as_deref()) {
                     Ok(progress) => {
                         let status = progress.status;
                         self.estimator.set_mission(&robot, progress);
@@ -244,15 +244,7 @@ impl FleetService {
                         (MissionStatus::Refused, Some(why))
                     }
                 };
-                self.estimator.set_answer(
-                    &robot,
-                    MissionAnswer {
-                        id,
-                        status: answer.0,
-                        reason: answer.1,
-                        stamp_ns: now.clock_ns,
-                    },
-                );
+                self.answer(&robot, id, status, reason, now);
                 vec![]
             }
             Input::ControlTick => self.control_tick(now),
@@ -326,20 +318,36 @@ impl FleetService {
         if progress.status != MissionStatus::Refused || !self.missions.is_underway(&robot) {
             self.estimator.set_mission(&robot, progress.clone());
         }
-        self.estimator.set_answer(
+        self.answer(
             &robot,
-            MissionAnswer {
-                id: progress.id.clone(),
-                status: progress.status,
-                reason: progress.reason.clone(),
-                stamp_ns: now.clock_ns,
-            },
+            progress.id.clone(),
+            progress.status,
+            progress.reason.clone(),
+            now,
         );
         let mut out = self.planned_paths(now);
         if progress.status == MissionStatus::Refused {
             out.push(Output::MissionRefused { robot, progress });
         }
         out
+    }
+
+    /// The answer to a request on `robot`'s mission key, for its state.
+    fn answer(
+        &mut self,
+        robot: &str,
+        id: Option<String>,
+        status: MissionStatus,
+        reason: Option<String>,
+        now: Now,
+    ) {
+        let answer = MissionAnswer {
+            id,
+            status,
+            reason,
+            stamp_ns: now.clock_ns,
+        };
+        self.estimator.set_answer(robot, answer);
     }
 
     fn control_tick(&mut self, now: Now) -> Vec<Output> {

@@ -98,8 +98,11 @@ impl Console {
         self.check(headers, self.auth.private)
     }
 
-    fn commanding(&self, headers: &HeaderMap) -> Result<(), Response> {
-        self.check(headers, self.commands_need_token)
+    /// A command for `robot` may go on: the token when one is needed, a valid robot id.
+    fn commanding(&self, headers: &HeaderMap, robot: &str) -> Result<(), Response> {
+        self.check(headers, self.commands_need_token)?;
+        keys::validate_id(robot)
+            .map_err(|e| error(StatusCode::BAD_REQUEST, format!("robot id `{robot}`: {e}")))
     }
 }
 
@@ -243,12 +246,6 @@ fn sse<S: Stream<Item = Result<Event, Infallible>> + Send + 'static>(stream: S) 
         .into_response()
 }
 
-/// A robot id from the path, checked as a key chunk.
-fn robot_id(id: &str) -> Result<(), Response> {
-    keys::validate_id(id)
-        .map_err(|e| error(StatusCode::BAD_REQUEST, format!("robot id `{id}`: {e}")))
-}
-
 /// `POST /api/robots/{id}/mission`: the mission JSON of the README. 202 when the fleet takes
 /// it (`{"id", "status"}`), 422 with the reason when it refuses it, 4xx before that for what is
 /// wrong with the request itself.
@@ -258,10 +255,7 @@ async fn post_mission(
     headers: HeaderMap,
     body: Body,
 ) -> Response {
-    if let Err(r) = c.commanding(&headers) {
-        return r;
-    }
-    if let Err(r) = robot_id(&robot) {
+    if let Err(r) = c.commanding(&headers, &robot) {
         return r;
     }
     let content_type = headers
@@ -342,10 +336,7 @@ async fn delete_mission(
     headers: HeaderMap,
     uri: Uri,
 ) -> Response {
-    if let Err(r) = c.commanding(&headers) {
-        return r;
-    }
-    if let Err(r) = robot_id(&robot) {
+    if let Err(r) = c.commanding(&headers, &robot) {
         return r;
     }
     let id = query_id(&uri);

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use schemas::camera::Camera;
-use schemas::net::{NetMode, NetOptions};
+use schemas::net::NetOptions;
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
@@ -258,23 +258,29 @@ pub async fn start_on(
     start(opts, &net, scenario.cameras.clone(), scene).await
 }
 
-/// The console's session beside a role's own: the same routers (or config) as a client, the
-/// role's listening endpoint as a peer, never the role's listening port.
-pub fn beside(role: &NetOptions) -> NetOptions {
-    if role.connect.is_empty() && role.config_file.is_none() {
-        let listen = role
-            .listen
-            .first()
-            .cloned()
-            .unwrap_or_else(|| schemas::net::DEFAULT_LISTEN.to_string());
-        return NetOptions::peer_of(listen);
-    }
-    let mut net = role.clone();
-    net.listen = match net.mode {
-        NetMode::Peer => vec![schemas::net::LOOPBACK_ANY_PORT.to_string()],
-        NetMode::Client => Vec::new(),
+/// [`start_on`] when a console is asked for (`opts`), telling the user (`who`: `lps up`, ...)
+/// where it is.
+pub async fn start_asked(
+    opts: Option<&WebOptions>,
+    world: &crate::world::World,
+    scenario: &schemas::scenario::Scenario,
+    who: &str,
+) -> Result<Option<Running>> {
+    let Some(opts) = opts else {
+        return Ok(None);
     };
-    net
+    let console = start_on(opts, world, scenario).await?;
+    eprintln!("{who}: the console is at {}", console.url());
+    Ok(Some(console))
+}
+
+/// Stop a console if one runs; a stop that went wrong is logged (the run it served is over).
+pub async fn stop_if_running(console: Option<Running>) {
+    if let Some(c) = console
+        && let Err(e) = c.stop().await
+    {
+        tracing::warn!("{e:#}");
+    }
 }
 
 /// Serve the console on `opts.addr` over `link`. A busy default address falls back to a free

@@ -90,6 +90,26 @@ impl NetOptions {
         }
     }
 
+    /// A second session of the process that runs a role with these options (its console, its
+    /// recorder): the same routers (or config) in the same mode, or, when the role only listens,
+    /// a peer of its first listening endpoint; never listening on the role's own port.
+    pub fn beside(&self) -> NetOptions {
+        if self.connect.is_empty() && self.config_file.is_none() {
+            let listen = self
+                .listen
+                .first()
+                .cloned()
+                .unwrap_or_else(|| DEFAULT_LISTEN.to_string());
+            return NetOptions::peer_of(listen);
+        }
+        let mut net = self.clone();
+        net.listen = match net.mode {
+            NetMode::Peer => vec![LOOPBACK_ANY_PORT.to_string()],
+            NetMode::Client => Vec::new(),
+        };
+        net
+    }
+
     /// A client of one or more routers.
     pub fn client_of(endpoints: Vec<String>) -> Self {
         NetOptions {
@@ -169,5 +189,20 @@ mod tests {
         let c = NetOptions::hub("tcp/127.0.0.1:17447").to_config().unwrap();
         let s = format!("{c}");
         assert!(s.contains("17447"), "{s}");
+    }
+
+    #[test]
+    fn a_session_beside_a_role_never_takes_its_listening_port() {
+        let hub = NetOptions::hub("tcp/127.0.0.1:17447").beside();
+        assert_eq!(hub, NetOptions::peer_of("tcp/127.0.0.1:17447"));
+        let client = NetOptions::client_of(vec!["tcp/10.0.0.1:7447".into()]).beside();
+        assert_eq!(
+            client,
+            NetOptions::client_of(vec!["tcp/10.0.0.1:7447".into()])
+        );
+        let mut peer = NetOptions::hub("tcp/127.0.0.1:17447");
+        peer.connect = vec!["tcp/10.0.0.1:7447".into()];
+        assert_eq!(peer.beside().listen, vec![LOOPBACK_ANY_PORT.to_string()]);
+        assert_eq!(peer.beside().connect, peer.connect);
     }
 }
