@@ -43,6 +43,8 @@ pub struct RunOptions {
     pub ros2: Option<fleet::transport::Ros2Options>,
     /// Serve the operator's console.
     pub web: Option<crate::web::WebOptions>,
+    /// Serve the run live to Foxglove here.
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Record the run.
     pub record: Option<crate::record::RecordTo>,
 }
@@ -77,16 +79,23 @@ async fn states(session: &Session) -> Vec<RobotState> {
 pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
     let (world, recorder) =
         crate::record::start_world(scenario, &opts.listen, opts.ros2, opts.record.as_ref()).await?;
-    let console =
-        match crate::web::start_asked(opts.web.as_ref(), &world, scenario, "lps demo").await {
-            Ok(c) => c,
-            Err(e) => {
-                let _ = world.stop().await;
-                return Err(e);
-            }
-        };
+    let viewers = crate::viewers::Viewers::start(
+        opts.web.as_ref(),
+        opts.foxglove,
+        &world,
+        scenario,
+        "lps demo",
+    )
+    .await;
+    let viewers = match viewers {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = world.stop().await;
+            return Err(e);
+        }
+    };
     let result = record(scenario, &world, opts).await;
-    crate::web::stop_if_running(console).await;
+    viewers.stop().await;
     let stopped = world.stop().await;
     if let Some(r) = recorder {
         r.finish_and_say("lps demo").await?;

@@ -34,13 +34,19 @@ pub struct DemoArgs {
     /// The operator's console (on by default at 127.0.0.1:8080).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    #[command(flatten)]
+    pub foxglove: deploy::foxglove::FoxgloveArgs,
     /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
+    #[arg(long, requires = "record")]
+    pub record_frames: bool,
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let web = args.web.options(Some(deploy::web::DEFAULT_WEB))?;
+    args.foxglove.addr()?;
     let mut scenario = deploy::load_scenario(&args.scenario)?;
     if let Some(x) = args.time_scale {
         if !(x.is_finite() && x > 0.0 && x <= 100.0) {
@@ -65,8 +71,14 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         progress: true,
         ros2: args.ros2_args.options(args.ros2),
         web,
+        foxglove: args.foxglove.addr()?,
         record: match &args.record {
-            Some(path) => Some(RecordTo::scenario_run(path, &args.scenario, "default")?),
+            Some(path) => Some(RecordTo::scenario_run(
+                path,
+                &args.scenario,
+                "default",
+                args.record_frames,
+            )?),
             None => None,
         },
     };

@@ -3,10 +3,12 @@
 //! operator's console.
 
 pub mod demo;
+pub mod foxglove;
 pub mod picture;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod viewers;
 pub mod web;
 pub mod world;
 

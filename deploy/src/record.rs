@@ -22,11 +22,14 @@ use fleet::record::{Step, Tapped};
 use schemas::clock::Clock;
 use schemas::codec::POSTCARD_ENCODING;
 use schemas::keys;
+use schemas::messages::{CameraFrame, Observation, Odometry, Prediction, Setpoint, SimTruth};
 use schemas::messages::{JSON_VERSION, WIRE_VERSION};
-use schemas::messages::{Observation, Odometry, Prediction, Setpoint, SimTruth};
 use schemas::net::NetOptions;
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
+
+use crate::foxglove::schema::{SCHEMA_ENCODING, Schema};
+use crate::foxglove::view;
 
 /// The recording format's version, in the `lps` metadata.
 pub const RECORD_VERSION: &str = "1";
@@ -36,46 +39,6 @@ pub const INPUTS_TOPIC: &str = "lps/fleet/inputs";
 pub const ESTIMATES_TOPIC: &str = "lps/fleet/estimates";
 /// The metadata record a replay reads.
 pub const METADATA_NAME: &str = "lps";
-/// Foxglove's schemas the recording uses (JSON encoding), by name, as JSON Schema.
-const FOXGLOVE_POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
-const FOXGLOVE_POSES_IN_FRAME: &str = "foxglove.PosesInFrame";
-
-/// JSON Schema of Foxglove's `Time`, `Pose` and the two messages built on them.
-fn foxglove_schema(name: &str) -> String {
-    let time = r#"{"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}"#;
-    let vector = r#"{"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}"#;
-    let quaternion = r#"{"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}"#;
-    let pose = format!(
-        r#"{{"type": "object", "properties": {{"position": {vector}, "orientation": {quaternion}}}}}"#
-    );
-    let (title, field, value) = match name {
-        FOXGLOVE_POSE_IN_FRAME => ("PoseInFrame", "pose", pose),
-        _ => (
-            "PosesInFrame",
-            "poses",
-            format!(r#"{{"type": "array", "items": {pose}}}"#),
-        ),
-    };
-    format!(
-        r#"{{"title": "foxglove.{title}", "type": "object", "properties": {{"timestamp": {time}, "frame_id": {{"type": "string"}}, "{field}": {value}}}}}"#
-    )
-}
-
-/// A planar pose as Foxglove's `Pose` (z up, the yaw about it).
-fn foxglove_pose(x: f64, y: f64, yaw: f64) -> serde_json::Value {
-    serde_json::json!({
-        "position": {"x": x, "y": y, "z": 0.0},
-        "orientation": {"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()},
-    })
-}
-
-fn foxglove_time(ns: u64) -> serde_json::Value {
-    serde_json::json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
-}
-
-/// The frame LPS's world is in Foxglove (and ROS): `map`.
-const FOXGLOVE_FRAME: &str = "map";
-
 /// Chunks are closed at this size, or every [`FLUSH_PERIOD`].
 const CHUNK_BYTES: u64 = 1 << 20;
 const FLUSH_PERIOD: Duration = Duration::from_secs(1);
@@ -92,14 +55,21 @@ pub struct RecordTo {
 }
 
 impl RecordTo {
-    /// Record to `path` a run of the scenario file `scenario` fused with `method`.
-    pub fn scenario_run(path: &Path, scenario: &Path, method: &str) -> Result<RecordTo> {
+    /// Record to `path` a run of the scenario file `scenario` fused with `method`, with the
+    /// camera frames when `frames`.
+    pub fn scenario_run(
+        path: &Path,
+        scenario: &Path,
+        method: &str,
+        frames: bool,
+    ) -> Result<RecordTo> {
         Ok(RecordTo {
             path: path.to_path_buf(),
             info: RecordInfo {
                 scenario_toml: crate::scenario_text(scenario)
                     .with_context(|| format!("{}", scenario.display()))?,
                 method: method.to_string(),
+                frames,
             },
         })
     }
@@ -111,6 +81,8 @@ pub struct RecordInfo {
     pub scenario_toml: String,
     /// `default`, `paper` or `plane`.
     pub method: String,
+    /// Record the camera frames too (`--record-frames`).
+    pub frames: bool,
 }
 
 /// A recording under way.
@@ -144,6 +116,9 @@ struct Wire {
 /// network and its clock ([`Pending::start`]).
 pub struct Pending {
     path: PathBuf,
+    /// The map and cameras, drawn once the clock is known.
+    scene: Option<crate::web::scene::SceneJson>,
+    frames: bool,
     writer: mcap::Writer<BufWriter<File>>,
     tap_rx: mpsc::Receiver<Tapped>,
     tap_tx: mpsc::Sender<Tapped>,
@@ -172,6 +147,7 @@ impl Pending {
             ("json_version".to_string(), JSON_VERSION.to_string()),
             ("scenario_toml".to_string(), info.scenario_toml.clone()),
             ("method".to_string(), info.method.clone()),
+            ("frames".to_string(), info.frames.to_string()),
         ]);
         writer
             .write_metadata(&mcap::records::Metadata {
@@ -180,8 +156,13 @@ impl Pending {
             })
             .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
         let (tap_tx, tap_rx) = mpsc::channel::<Tapped>(QUEUE);
+        let scene = schemas::scenario::Scenario::from_toml_str(path, &info.scenario_toml)
+            .ok()
+            .map(|sc| crate::web::SceneSource::of_scenario(&sc).with_cameras(&sc.cameras));
         Ok(Pending {
             path: path.to_path_buf(),
+            scene,
+            frames: info.frames,
             writer,
             tap_rx,
             tap_tx,
@@ -198,29 +179,49 @@ impl Pending {
     pub async fn start(self, net: &NetOptions, clock: Arc<dyn Clock>) -> Result<Recorder> {
         let Pending {
             path,
+            scene,
+            frames,
             mut writer,
             tap_rx,
             tap_tx,
         } = self;
+        let mut channels = Channels::default();
+        if let Some(scene) = &scene {
+            let now = clock.now_ns();
+            let update = view::scene_update(scene, now);
+            channels.write_foxglove(
+                &mut writer,
+                (view::SCENE_TOPIC, Schema::SceneUpdate),
+                (now, now),
+                &update,
+            )?;
+        }
         let session = net.open().await.context("the recorder's Zenoh session")?;
         let (wire_tx, wire_rx) = mpsc::channel::<Wire>(QUEUE);
-        let subscriber = session
-            .declare_subscriber(keys::ALL)
-            .callback(move |s| {
-                let w = Wire {
-                    key: s.key_expr().as_str().to_string(),
-                    encoding: s.encoding().to_string(),
-                    bytes: s.payload().to_bytes().into_owned(),
-                    received_ns: clock.now_ns(),
-                };
-                let _ = wire_tx.try_send(w);
-            })
-            .await
-            .map_err(|e| anyhow!("the recorder: subscribing to {}: {e}", keys::ALL))?;
+        let images = frames.then_some(keys::all_images());
+        let mut subscribers = Vec::new();
+        for family in keys::ALL_BUT_FRAMES.into_iter().chain(images) {
+            let (tx, clock) = (wire_tx.clone(), clock.clone());
+            let subscriber = session
+                .declare_subscriber(family)
+                .callback(move |s| {
+                    let w = Wire {
+                        key: s.key_expr().as_str().to_string(),
+                        encoding: s.encoding().to_string(),
+                        bytes: s.payload().to_bytes().into_owned(),
+                        received_ns: clock.now_ns(),
+                    };
+                    let _ = tx.try_send(w);
+                })
+                .await
+                .map_err(|e| anyhow!("the recorder: subscribing to {family}: {e}"))?;
+            subscribers.push(subscriber);
+        }
+        drop(wire_tx);
         let (stop, stopped) = watch::channel(false);
         let task = tokio::spawn(async move {
-            let written = write_loop(&mut writer, tap_rx, wire_rx, stopped).await;
-            drop(subscriber);
+            let written = write_loop(&mut writer, channels, (tap_rx, wire_rx), stopped).await;
+            drop(subscribers);
             let _ = session.close().await;
             writer
                 .finish()
@@ -294,9 +295,10 @@ impl Recorder {
 }
 
 /// Channels by topic, added on first use.
+#[derive(Default)]
 struct Channels {
     ids: BTreeMap<String, u16>,
-    schemas: BTreeMap<&'static str, u16>,
+    schemas: BTreeMap<Schema, u16>,
     sequence: u32,
 }
 
@@ -315,21 +317,20 @@ impl Channels {
         writer: &mut mcap::Writer<W>,
         topic: &str,
         encoding: &str,
-        schema: Option<&'static str>,
+        schema: Option<Schema>,
     ) -> Result<u16> {
         if let Some(id) = self.ids.get(topic) {
             return Ok(*id);
         }
         let schema_id = match schema {
             None => 0,
-            Some(name) => match self.schemas.get(name) {
+            Some(s) => match self.schemas.get(&s) {
                 Some(id) => *id,
                 None => {
-                    let data = foxglove_schema(name);
                     let id = writer
-                        .add_schema(name, "jsonschema", data.as_bytes())
-                        .map_err(|e| anyhow!("schema {name}: {e}"))?;
-                    self.schemas.insert(name, id);
+                        .add_schema(s.name(), SCHEMA_ENCODING, s.json_schema().as_bytes())
+                        .map_err(|e| anyhow!("schema {}: {e}", s.name()))?;
+                    self.schemas.insert(s, id);
                     id
                 }
             },
@@ -347,6 +348,20 @@ impl Channels {
         writer: &mut mcap::Writer<W>,
         w: &Wire,
     ) -> Result<()> {
+        // Frames are recorded once, as Foxglove's image (a viewer shows them as they are).
+        if let Some(keys::Key::Image { camera }) = keys::parse_key(&w.key) {
+            let Ok(f) = schemas::decode::<CameraFrame>(&w.bytes) else {
+                return Ok(());
+            };
+            let topic = view::image_topic(camera);
+            let times = (w.received_ns, f.stamp_ns);
+            return self.write_foxglove(
+                writer,
+                (&topic, Schema::RawImage),
+                times,
+                &view::raw_image(&f),
+            );
+        }
         let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
         let encoding = message_encoding(&w.encoding);
         self.write(
@@ -361,7 +376,7 @@ impl Channels {
     fn write_foxglove<W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
-        (topic, schema): (&str, &'static str),
+        (topic, schema): (&str, Schema),
         times: (u64, u64),
         message: &serde_json::Value,
     ) -> Result<()> {
@@ -392,7 +407,7 @@ impl Channels {
 }
 
 /// The message encoding of a wire sample, as MCAP names it.
-fn message_encoding(zenoh_encoding: &str) -> &'static str {
+pub(crate) fn message_encoding(zenoh_encoding: &str) -> &'static str {
     if zenoh_encoding.starts_with("application/json") {
         "json"
     } else if zenoh_encoding.starts_with(POSTCARD_ENCODING) {
@@ -403,7 +418,7 @@ fn message_encoding(zenoh_encoding: &str) -> &'static str {
 }
 
 /// The stamp a wire message carries (capture, encoder read, prediction, setpoint), if any.
-fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
+pub(crate) fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
     let k = keys::parse_key(key)?;
     use schemas::keys::Key;
     match k {
@@ -422,15 +437,10 @@ fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
 
 async fn write_loop<W: std::io::Write + std::io::Seek>(
     writer: &mut mcap::Writer<W>,
-    mut tap: mpsc::Receiver<Tapped>,
-    mut wire: mpsc::Receiver<Wire>,
+    mut channels: Channels,
+    (mut tap, mut wire): (mpsc::Receiver<Tapped>, mpsc::Receiver<Wire>),
     mut stopped: watch::Receiver<bool>,
 ) -> Result<Summary> {
-    let mut channels = Channels {
-        ids: BTreeMap::new(),
-        schemas: BTreeMap::new(),
-        sequence: 0,
-    };
     let mut summary = Summary::default();
     let mut flush = tokio::time::interval(FLUSH_PERIOD);
     let mut last_clock = 0u64;
@@ -455,23 +465,16 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
                     let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
                     let times = (last_clock, p.stamp_ns);
                     channels.write(writer, (ESTIMATES_TOPIC, "postcard"), times, &bytes)?;
-                    let pose = serde_json::json!({
-                        "timestamp": foxglove_time(p.stamp_ns),
-                        "frame_id": FOXGLOVE_FRAME,
-                        "pose": foxglove_pose(p.pose.x_m, p.pose.y_m, p.pose.yaw_rad),
-                    });
-                    let topic = format!("/lps/{}/pose", p.robot);
-                    channels.write_foxglove(writer, (&topic, FOXGLOVE_POSE_IN_FRAME), times, &pose)?;
-                    summary.messages += 2;
+                    let topic = view::pose_topic(&p.robot);
+                    channels.write_foxglove(writer, (&topic, Schema::PoseInFrame), times, &view::pose_in_frame(&p))?;
+                    let robot = view::robot_update(&p, fleet::missions::DEFAULT_ROBOT_RADIUS_M);
+                    channels.write_foxglove(writer, (view::ROBOTS_TOPIC, Schema::SceneUpdate), times, &robot)?;
+                    summary.messages += 3;
                 }
                 Some(Tapped::Path { robot, stamp_ns, poses }) => {
-                    let path = serde_json::json!({
-                        "timestamp": foxglove_time(stamp_ns),
-                        "frame_id": FOXGLOVE_FRAME,
-                        "poses": poses.iter().map(|q| foxglove_pose(q.x_m, q.y_m, q.yaw_rad)).collect::<Vec<_>>(),
-                    });
-                    let topic = format!("/lps/{robot}/path");
-                    channels.write_foxglove(writer, (&topic, FOXGLOVE_POSES_IN_FRAME), (last_clock, stamp_ns), &path)?;
+                    let path = view::poses_in_frame(stamp_ns, poses.iter().map(|q| (q.x_m, q.y_m, q.yaw_rad)));
+                    let topic = view::path_topic(&robot);
+                    channels.write_foxglove(writer, (&topic, Schema::PosesInFrame), (last_clock, stamp_ns), &path)?;
                     summary.messages += 1;
                 }
                 None => break,

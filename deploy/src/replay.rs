@@ -113,6 +113,7 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
     let info = RecordInfo {
         scenario_toml: field("scenario_toml"),
         method: field("method"),
+        frames: field("frames") == "true",
     };
     let mut steps = Vec::new();
     let mut estimates = Vec::new();

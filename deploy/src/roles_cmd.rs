@@ -158,10 +158,15 @@ pub struct FleetArgs {
     /// The operator's console (off unless --web ADDR).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    #[command(flatten)]
+    pub foxglove: deploy::foxglove::FoxgloveArgs,
     /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads
     /// it); needs --scenario, and no --camera or --beacons beside it.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
+    #[arg(long, requires = "record")]
+    pub record_frames: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -263,9 +268,14 @@ pub struct UpArgs {
     /// The operator's console (on by default at 127.0.0.1:8080).
     #[command(flatten)]
     pub web: deploy::web::WebArgs,
+    #[command(flatten)]
+    pub foxglove: deploy::foxglove::FoxgloveArgs,
     /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
+    #[arg(long, requires = "record")]
+    pub record_frames: bool,
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
@@ -280,6 +290,7 @@ async fn ctrl_c() {
 
 pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let web = args.web.options(None)?;
+    let foxglove = args.foxglove.addr()?;
     let pending = match (&args.record, &args.scenario) {
         (None, _) => None,
         (Some(_), None) => {
@@ -291,7 +302,12 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
             )
         }
         (Some(path), Some(sc)) => {
-            let to = deploy::record::RecordTo::scenario_run(path, sc, args.method.name())?;
+            let to = deploy::record::RecordTo::scenario_run(
+                path,
+                sc,
+                args.method.name(),
+                args.record_frames,
+            )?;
             Some(deploy::record::Pending::create(&to.path, &to.info)?)
         }
     };
@@ -319,7 +335,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         }
     }
     let net = args.net.options();
-    let console_cameras = cameras.clone();
+    let viewer_cameras = cameras.clone();
     let opts = fleet::transport::FleetOptions {
         net: net.clone(),
         estimator: fleet::estimator::EstimatorConfig {
@@ -342,28 +358,27 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         None => None,
         Some(p) => Some(p.start(&net.beside(), Arc::new(HostClock)).await?),
     };
-    let console = match &web {
-        None => None,
-        Some(w) => {
-            let c = deploy::web::start(w, &net.beside(), console_cameras, scene).await;
-            match c {
-                Ok(c) => {
-                    eprintln!("lps fleet: the console is at {}", c.url());
-                    Some(c)
-                }
-                Err(e) => {
-                    let _ = stop.send(());
-                    let _ = service.await;
-                    return Err(e);
-                }
-            }
+    let viewers = deploy::viewers::Viewers::beside(
+        web.as_ref(),
+        foxglove,
+        &net.beside(),
+        (viewer_cameras, scene),
+        "lps fleet",
+    )
+    .await;
+    let viewers = match viewers {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = stop.send(());
+            let _ = service.await;
+            return Err(e);
         }
     };
     let ended = tokio::select! {
         _ = ctrl_c() => None,
         r = &mut service => Some(r),
     };
-    deploy::web::stop_if_running(console).await;
+    viewers.stop().await;
     let result = match ended {
         Some(r) => r,
         None => {
@@ -575,6 +590,7 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
 
 pub async fn up(args: UpArgs) -> Result<ExitCode> {
     let web = args.web.options(Some(deploy::web::DEFAULT_WEB))?;
+    let foxglove = args.foxglove.addr()?;
     let mut sc = load_scenario(&args.scenario)?;
     if let Some(s) = args.time_scale {
         if !(s.is_finite() && s > 0.0) {
@@ -587,6 +603,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
             path,
             &args.scenario,
             "default",
+            args.record_frames,
         )?),
         None => None,
     };
@@ -606,8 +623,10 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         sc.sim.time_scale,
         args.listen
     );
-    let console = match deploy::web::start_asked(web.as_ref(), &world, &sc, "lps up").await {
-        Ok(c) => c,
+    let viewers =
+        deploy::viewers::Viewers::start(web.as_ref(), foxglove, &world, &sc, "lps up").await;
+    let viewers = match viewers {
+        Ok(v) => v,
         Err(e) => {
             let _ = world.stop().await;
             return Err(e);
@@ -630,7 +649,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         _ = until => {}
         _ = ctrl_c() => {}
     }
-    deploy::web::stop_if_running(console).await;
+    viewers.stop().await;
     world.stop().await?;
     if let Some(r) = recorder {
         r.finish_and_say("lps up").await?;

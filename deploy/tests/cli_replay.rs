@@ -138,3 +138,71 @@ fn the_fleet_records_only_what_a_replay_can_rebuild() {
     assert!(!ok);
     assert!(err.contains("leave out --camera and --beacons"), "{err}");
 }
+
+/// `lps up` of test 2 for `duration` sim seconds, recorded to `file` (with the frames when
+/// `frames`), read back.
+fn record_up(file: &Path, duration: &str, frames: bool) -> deploy::replay::Recorded {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = vec![
+        "up",
+        "--scenario",
+        SCENARIO,
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+    ];
+    args.extend(["--duration", duration, "--record", s(file)]);
+    if frames {
+        args.push("--record-frames");
+    }
+    let (ok, _, err) = lps(&args);
+    assert!(ok, "{err}");
+    deploy::replay::read(file).unwrap()
+}
+
+#[test]
+fn record_frames_puts_each_camera_s_frames_in_the_file_as_foxglove_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = record_up(&dir.path().join("frames.mcap"), "2", true);
+    assert!(rec.info.frames);
+    let images = rec
+        .topics
+        .get("/lps/cameras/C1/image")
+        .copied()
+        .unwrap_or(0);
+    assert!(images > 5, "{:?}", rec.topics);
+    assert!(
+        !rec.topics.contains_key("lps/cameras/C1/image"),
+        "frames are recorded once"
+    );
+    let (schema, encoding, _) = &rec.schemas["/lps/cameras/C1/image"];
+    assert_eq!(
+        (schema.as_str(), encoding.as_str()),
+        ("foxglove.RawImage", "jsonschema")
+    );
+    let first: serde_json::Value =
+        serde_json::from_slice(&rec.first_messages["/lps/cameras/C1/image"]).unwrap();
+    assert_eq!(
+        (&first["width"], &first["encoding"]),
+        (&768.into(), &"mono8".into())
+    );
+    // Without --record-frames, no frames: nobody asks the edges for them.
+    let rec = record_up(&dir.path().join("plain.mcap"), "1", false);
+    assert!(!rec.info.frames);
+    assert!(
+        rec.topics.keys().all(|t| !t.ends_with("/image")),
+        "{:?}",
+        rec.topics
+    );
+}
+
+#[test]
+fn frames_and_foxglove_options_are_checked() {
+    let (ok, _, err) = lps(&["up", "--scenario", SCENARIO, "--record-frames"]);
+    assert!(!ok);
+    assert!(err.contains("--record"), "{err}");
+    let (ok, _, err) = lps(&["up", "--scenario", SCENARIO, "--foxglove", "localhost"]);
+    assert!(!ok);
+    assert!(err.contains("--foxglove localhost"), "{err}");
+}

@@ -199,6 +199,7 @@ async fn serve(
     let _token = net::token(session, Role::Edge, &cam_name).await?;
     let publisher =
         net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;
+    let frames_out = FramesOut::declare(session, &cam_name).await?;
     spawn_advert_queries(session, &intake, &shared);
 
     let mut core = EdgeCore::new(camera, registry, detect).with_full_scan_every(full_scan_every);
@@ -218,6 +219,7 @@ async fn serve(
             Capture::End => break,
         };
         take_gathered(&shared, &mut core);
+        frames_out.send(&cam_name, stamp, &image).await;
         let Ok(frame) = FrameView::new(image.width(), image.height(), image.as_raw()) else {
             continue;
         };
@@ -232,6 +234,42 @@ async fn serve(
         }
     }
     Ok(())
+}
+
+/// The camera's frames on `lps/cameras/{id}/image`, sent only while someone subscribes (a
+/// viewer, a recorder with `--record-frames`): Zenoh tells the publisher when subscribers match.
+struct FramesOut {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    watched: Arc<std::sync::atomic::AtomicBool>,
+    _listener: zenoh::matching::MatchingListener<()>,
+}
+
+impl FramesOut {
+    async fn declare(session: &zenoh::Session, camera: &str) -> Result<FramesOut, EdgeError> {
+        let publisher = net::publisher(session, keys::image(camera), Urgency::Bulk).await?;
+        let (watched, listener) = net::watched(&publisher).await?;
+        Ok(FramesOut {
+            publisher,
+            watched,
+            _listener: listener,
+        })
+    }
+
+    async fn send(&self, camera: &str, stamp_ns: u64, image: &GrayImage) {
+        if !self.watched.load(std::sync::atomic::Ordering::Relaxed) {
+            return;
+        }
+        let frame = schemas::messages::CameraFrame {
+            camera: camera.to_string(),
+            stamp_ns,
+            width: image.width(),
+            height: image.height(),
+            pixels: image.as_raw().clone(),
+        };
+        if let Err(e) = net::publish(&self.publisher, &frame).await {
+            tracing::debug!(camera, "{e}");
+        }
+    }
 }
 
 /// The counters' stream of beacon adverts, by subscription and by query alike.

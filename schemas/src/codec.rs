@@ -19,8 +19,9 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::messages::{
-    AgentCounters, BeaconAdvert, FleetState, Invalid, JSON_VERSION, Mission, MissionRequest,
-    Observation, Odometry, Prediction, RobotState, Setpoint, SimClock, SimTruth, WIRE_VERSION,
+    AgentCounters, BeaconAdvert, CameraFrame, FleetState, Invalid, JSON_VERSION, Mission,
+    MissionRequest, Observation, Odometry, Prediction, RobotState, Setpoint, SimClock, SimTruth,
+    WIRE_VERSION,
 };
 
 /// Zenoh encoding to set on postcard puts (`Encoding::from(POSTCARD_ENCODING)`), with the
@@ -58,7 +59,7 @@ macro_rules! message {
     )+};
 }
 
-message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock);
+message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock, CameraFrame);
 message!(JsonMessage: Mission, MissionRequest, RobotState, FleetState, BeaconAdvert, AgentCounters);
 
 /// Which part of a postcard payload was being read when it ended or broke.

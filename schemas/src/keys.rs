@@ -149,6 +149,12 @@ pub fn observations(cam: &str) -> String {
     camera_key(cam, "observations")
 }
 
+/// `lps/cameras/{cam}/image`: postcard [`crate::messages::CameraFrame`], put only while
+/// someone subscribes.
+pub fn image(cam: &str) -> String {
+    camera_key(cam, "image")
+}
+
 /// `lps/cameras/{cam}/info`: queryable, the camera file as JSON.
 pub fn camera_info(cam: &str) -> String {
     camera_key(cam, "info")
@@ -211,6 +217,22 @@ pub fn all_observations() -> &'static str {
     "lps/cameras/*/observations"
 }
 
+/// `lps/cameras/*/image`.
+pub fn all_images() -> &'static str {
+    "lps/cameras/*/image"
+}
+
+/// Every key the roles put on, but the camera frames: what a recorder or a viewer takes of the
+/// wire. (`lps/**` would take the frames too, and so make every edge send them.)
+pub const ALL_BUT_FRAMES: [&str; 6] = [
+    "lps/cameras/*/observations",
+    "lps/cameras/*/info",
+    "lps/robots/**",
+    "lps/fleet/**",
+    "lps/sim/**",
+    "lps/alive/**",
+];
+
 /// `lps/cameras/*/info`.
 pub fn all_camera_info() -> &'static str {
     "lps/cameras/*/info"
@@ -271,6 +293,11 @@ pub enum Key<'a> {
     },
     /// `lps/cameras/{camera}/info`
     CameraInfo {
+        /// Camera id.
+        camera: &'a str,
+    },
+    /// `lps/cameras/{camera}/image`
+    Image {
         /// Camera id.
         camera: &'a str,
     },
@@ -344,7 +371,9 @@ impl<'a> Key<'a> {
     /// The camera id this key is about, if any.
     pub fn camera(&self) -> Option<&'a str> {
         match *self {
-            Key::Observations { camera } | Key::CameraInfo { camera } => Some(camera),
+            Key::Observations { camera } | Key::CameraInfo { camera } | Key::Image { camera } => {
+                Some(camera)
+            }
             Key::Alive {
                 role: Role::Edge,
                 id,
@@ -370,6 +399,7 @@ pub fn parse_key(key: &str) -> Option<Key<'_>> {
         [ROOT, "sim", "truth", robot] => Key::SimTruth { robot },
         [ROOT, "cameras", camera, "observations"] => Key::Observations { camera },
         [ROOT, "cameras", camera, "info"] => Key::CameraInfo { camera },
+        [ROOT, "cameras", camera, "image"] => Key::Image { camera },
         [ROOT, "robots", robot, "prediction"] => Key::Prediction { robot },
         [ROOT, "robots", robot, "odometry"] => Key::Odometry { robot },
         [ROOT, "robots", robot, "setpoint"] => Key::Setpoint { robot },
@@ -498,6 +528,7 @@ mod tests {
         let cases = [
             (observations("c1"), Key::Observations { camera: "c1" }),
             (camera_info("c2"), Key::CameraInfo { camera: "c2" }),
+            (image("c3"), Key::Image { camera: "c3" }),
             (prediction("r1"), Key::Prediction { robot: "r1" }),
             (odometry("r1"), Key::Odometry { robot: "r1" }),
             (setpoint("r1"), Key::Setpoint { robot: "r1" }),

@@ -72,9 +72,18 @@ fn check_replay(path: &std::path::Path) {
         "{:?}",
         rec.topics
     );
+    assert_eq!(rec.topics.get("/lps/scene"), Some(&1), "the map, once");
+    let robots = rec.topics.get("/lps/robots").copied().unwrap_or(0);
+    assert_eq!(
+        robots as usize,
+        rec.estimates.len(),
+        "the robot at each estimate"
+    );
     for (topic, name) in [
         ("/lps/r1/pose", "foxglove.PoseInFrame"),
         ("/lps/r1/path", "foxglove.PosesInFrame"),
+        ("/lps/scene", "foxglove.SceneUpdate"),
+        ("/lps/robots", "foxglove.SceneUpdate"),
     ] {
         let (schema, encoding, parses) = rec.schemas.get(topic).unwrap();
         assert_eq!(
@@ -82,12 +91,24 @@ fn check_replay(path: &std::path::Path) {
             (name, "jsonschema", true)
         );
         let first: serde_json::Value = serde_json::from_slice(&rec.first_messages[topic]).unwrap();
-        assert_eq!(first["frame_id"], "map", "{first}");
-        assert!(
-            first["timestamp"]["sec"].is_u64() && first["timestamp"]["nsec"].is_u64(),
-            "{first}"
-        );
+        let json_schema = deploy::foxglove::schema::Schema::named(name)
+            .unwrap()
+            .json_schema();
+        let json_schema: serde_json::Value = serde_json::from_str(json_schema).unwrap();
+        if let Err(e) = lps_tests::foxglove::conforms(&json_schema, &first) {
+            panic!("{topic}: not a {name}: {e}\n{first}");
+        }
     }
+    // The map: each wall a box, the free space an outline, each camera at its place.
+    let scene: serde_json::Value =
+        serde_json::from_slice(&rec.first_messages["/lps/scene"]).unwrap();
+    let entities = scene["entities"].as_array().unwrap();
+    assert!(
+        entities
+            .iter()
+            .any(|e| e["id"] == "map" && !e["lines"].as_array().unwrap().is_empty())
+    );
+    assert!(entities.iter().any(|e| e["id"] == "camera/C1"), "{scene}");
     let first: serde_json::Value =
         serde_json::from_slice(&rec.first_messages["/lps/r1/pose"]).unwrap();
     let (x, q) = (
@@ -128,11 +149,13 @@ async fn run_paper_test(name: &str) -> RobotReport {
     .unwrap();
     let opts = RunOptions {
         web: None,
+        foxglove: None,
         record: Some(deploy::record::RecordTo {
             path: recording.clone(),
             info: deploy::record::RecordInfo {
                 scenario_toml: toml,
                 method: "default".to_string(),
+                frames: false,
             },
         }),
         listen: free_port(),

@@ -23,7 +23,6 @@ use subtle::ConstantTimeEq;
 use tokio::sync::watch;
 
 use super::link::{FleetLink, LinkError};
-use super::scene::{CameraJson, SceneJson};
 use super::{Auth, SceneSource};
 
 /// The largest request body taken, bytes: a mission with every via point fits many times.
@@ -200,19 +199,7 @@ async fn api_map(State(c): State<Arc<Console>>, headers: HeaderMap) -> Response 
     if let Err(r) = c.watching(&headers) {
         return r;
     }
-    let scene = &c.scene;
-    let body = SceneJson {
-        map: scene.map.clone(),
-        cameras: c
-            .link
-            .cameras()
-            .iter()
-            .map(|cam| CameraJson::of(cam, scene.coverage_height_m, scene.range_m))
-            .collect(),
-        coverage_height_m: scene.coverage_height_m,
-        robot_radius_m: scene.robot_radius_m,
-    };
-    axum::Json(body).into_response()
+    axum::Json(c.scene.with_cameras(&c.link.cameras())).into_response()
 }
 
 /// `GET /events`: server-sent events, `state` with the fleet's state each time a new one comes

@@ -23,7 +23,7 @@ use tokio::task::JoinHandle;
 
 pub use api::MAX_BODY_BYTES;
 pub use link::FleetLink;
-use scene::MapJson;
+use scene::{CameraJson, MapJson, SceneJson};
 
 /// Where `lps up` and `lps demo` serve the console unless told otherwise.
 pub const DEFAULT_WEB: &str = "127.0.0.1:8080";
@@ -160,6 +160,19 @@ impl SceneSource {
         }
     }
 
+    /// The map with `cameras` and their coverage.
+    pub fn with_cameras(&self, cameras: &[Camera]) -> SceneJson {
+        SceneJson {
+            map: self.map.clone(),
+            cameras: cameras
+                .iter()
+                .map(|cam| CameraJson::of(cam, self.coverage_height_m, self.range_m))
+                .collect(),
+            coverage_height_m: self.coverage_height_m,
+            robot_radius_m: self.robot_radius_m,
+        }
+    }
+
     /// No map: a fleet started from camera files only.
     pub fn without_map() -> SceneSource {
         SceneSource {
@@ -176,32 +189,61 @@ const DEFAULT_BEACON_HEIGHT_M: f64 = 0.3;
 /// A camera's range when no scenario says, metres.
 const DEFAULT_RANGE_M: f64 = 12.0;
 
-/// A running console.
+/// A running HTTP server (the console, the Foxglove server): where it listens, and its stop.
 #[derive(Debug)]
 pub struct WebServer {
     /// Where it listens.
     pub addr: SocketAddr,
+    /// What it is, for its errors ("the console").
+    what: &'static str,
     stop: Option<oneshot::Sender<()>>,
     task: JoinHandle<std::io::Result<()>>,
 }
 
 impl WebServer {
+    /// Serve `router` on `listener` until [`WebServer::stop`]; `closing` turns true then, so
+    /// that long-lived connections (event streams, WebSockets) end and the server can.
+    pub fn spawn(
+        what: &'static str,
+        listener: tokio::net::TcpListener,
+        router: axum::Router,
+        closing: tokio::sync::watch::Sender<bool>,
+    ) -> Result<WebServer> {
+        let addr = listener.local_addr()?;
+        let (stop, stopped) = oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            axum::serve(listener, router)
+                .with_graceful_shutdown(async move {
+                    let _ = stopped.await;
+                    let _ = closing.send(true);
+                })
+                .await
+        });
+        Ok(WebServer {
+            addr,
+            what,
+            stop: Some(stop),
+            task,
+        })
+    }
+
     /// The page's address, for people.
     pub fn url(&self) -> String {
         format!("http://{}/", self.addr)
     }
 
-    /// Stop serving (open event streams end) and wait for it.
+    /// Stop serving (open connections end) and wait for it.
     pub async fn stop(mut self) -> Result<()> {
         if let Some(tx) = self.stop.take() {
             let _ = tx.send(());
         }
+        let what = self.what;
         match tokio::time::timeout(std::time::Duration::from_secs(5), &mut self.task).await {
-            Ok(Ok(r)) => Ok(r.context("the console")?),
-            Ok(Err(e)) => bail!("the console stopped: {e}"),
+            Ok(Ok(r)) => Ok(r.context(what)?),
+            Ok(Err(e)) => bail!("{what} stopped: {e}"),
             Err(_) => {
                 self.task.abort();
-                bail!("the console did not stop within 5 s (a connection held it): stopped it")
+                bail!("{what} did not stop within 5 s (a connection held it): stopped it")
             }
         }
     }
@@ -297,7 +339,6 @@ pub async fn serve(opts: &WebOptions, link: FleetLink, scene: SceneSource) -> Re
         }
         Err(e) => return Err(e).with_context(|| format!("--web {}: cannot listen", opts.addr)),
     };
-    let addr = listener.local_addr()?;
     let commands_need_token = opts.auth.token.is_some();
     let (closing, closing_rx) = tokio::sync::watch::channel(false);
     let state = Arc::new(api::Console::new(
@@ -307,22 +348,7 @@ pub async fn serve(opts: &WebOptions, link: FleetLink, scene: SceneSource) -> Re
         commands_need_token,
         closing_rx,
     ));
-    let router = api::router(state);
-    let (stop, stopped) = oneshot::channel::<()>();
-    let task = tokio::spawn(async move {
-        axum::serve(listener, router)
-            .with_graceful_shutdown(async move {
-                let _ = stopped.await;
-                // The event streams end with the server.
-                let _ = closing.send(true);
-            })
-            .await
-    });
-    Ok(WebServer {
-        addr,
-        stop: Some(stop),
-        task,
-    })
+    WebServer::spawn("the console", listener, api::router(state), closing)
 }
 
 #[cfg(test)]

@@ -26,5 +26,5 @@ pub use intake::{Intake, LOG_INTERVAL};
 pub use options::{DEFAULT_LISTEN, LOOPBACK_ANY_PORT, NetError, NetMode, NetOptions, run_role};
 pub use wire::{
     Urgency, get_each, publish, publisher, put, queryable, reply_error, reply_json, serve_counters,
-    serve_json, subscribe, subscribe_json, token,
+    serve_json, subscribe, subscribe_json, token, watched,
 };

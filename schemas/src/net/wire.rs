@@ -3,6 +3,7 @@
 //! error replies, the liveliness token, and bounded queries.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use zenoh::Session;
@@ -25,6 +26,9 @@ pub enum Urgency {
     /// Express, at real-time priority, dropped rather than queued when the link is congested:
     /// a late wheel message is worse than a lost one (odometry, setpoints).
     RealTime,
+    /// Large and droppable, at low priority, batched (camera frames): never in the way of the
+    /// pipeline's own messages.
+    Bulk,
 }
 
 /// Declare a postcard publisher on `key`.
@@ -39,6 +43,13 @@ pub async fn publisher(
         .express(true);
     let declared = match urgency {
         Urgency::Express => builder.await,
+        Urgency::Bulk => {
+            builder
+                .express(false)
+                .congestion_control(CongestionControl::Drop)
+                .priority(Priority::DataLow)
+                .await
+        }
         Urgency::RealTime => {
             builder
                 .congestion_control(CongestionControl::Drop)
@@ -47,6 +58,21 @@ pub async fn publisher(
         }
     };
     declared.map_err(|e| NetError::declare("publisher", &key, e))
+}
+
+/// Whether anyone subscribes to `publisher`'s key, kept up to date by Zenoh for as long as the
+/// returned listener lives (a publisher of large data sends only while it is watched).
+pub async fn watched(
+    publisher: &Publisher<'_>,
+) -> Result<(Arc<AtomicBool>, zenoh::matching::MatchingListener<()>), NetError> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    let listener = publisher
+        .matching_listener()
+        .callback(move |s| f.store(s.matching(), Ordering::Relaxed))
+        .await
+        .map_err(|e| NetError::declare("matching listener", publisher.key_expr().as_str(), e))?;
+    Ok((flag, listener))
 }
 
 /// Encode `msg` (postcard) and put it on `publisher`.
