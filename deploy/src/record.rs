@@ -105,11 +105,15 @@ pub struct Summary {
     pub steps: u64,
 }
 
-struct Wire {
-    key: String,
-    encoding: String,
-    bytes: Vec<u8>,
-    received_ns: u64,
+/// A sample of the wire as the recorder got it.
+#[derive(Debug, Clone)]
+pub struct Wire {
+    pub key: String,
+    /// Its Zenoh encoding (`application/x-postcard`, `application/json`).
+    pub encoding: String,
+    pub bytes: Vec<u8>,
+    /// When it arrived, on the recording's clock, ns.
+    pub received_ns: u64,
 }
 
 /// A recording whose file is open and whose tap takes the fleet's records, waiting for the
@@ -119,7 +123,7 @@ pub struct Pending {
     /// The map and cameras, drawn once the clock is known.
     scene: Option<crate::web::scene::SceneJson>,
     frames: bool,
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: RecordWriter<BufWriter<File>>,
     tap_rx: mpsc::Receiver<Tapped>,
     tap_tx: mpsc::Sender<Tapped>,
 }
@@ -134,26 +138,7 @@ impl Pending {
     /// Create `path` and write the `lps` metadata.
     pub fn create(path: &Path, info: &RecordInfo) -> Result<Pending> {
         let file = File::create(path).with_context(|| format!("--record {}", path.display()))?;
-        let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(CHUNK_BYTES))
-            .profile("")
-            .library(concat!("lps ", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
-        let metadata = BTreeMap::from([
-            ("record_version".to_string(), RECORD_VERSION.to_string()),
-            ("wire_version".to_string(), WIRE_VERSION.to_string()),
-            ("json_version".to_string(), JSON_VERSION.to_string()),
-            ("scenario_toml".to_string(), info.scenario_toml.clone()),
-            ("method".to_string(), info.method.clone()),
-            ("frames".to_string(), info.frames.to_string()),
-        ]);
-        writer
-            .write_metadata(&mcap::records::Metadata {
-                name: METADATA_NAME.to_string(),
-                metadata,
-            })
+        let writer = RecordWriter::new(BufWriter::new(file), info)
             .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
         let (tap_tx, tap_rx) = mpsc::channel::<Tapped>(QUEUE);
         let scene = schemas::scenario::Scenario::from_toml_str(path, &info.scenario_toml)
@@ -185,16 +170,8 @@ impl Pending {
             tap_rx,
             tap_tx,
         } = self;
-        let mut channels = Channels::default();
         if let Some(scene) = &scene {
-            let now = clock.now_ns();
-            let update = view::scene_update(scene, now);
-            channels.write_foxglove(
-                &mut writer,
-                (view::SCENE_TOPIC, Schema::SceneUpdate),
-                (now, now),
-                &update,
-            )?;
+            writer.scene(scene, clock.now_ns())?;
         }
         let session = net.open().await.context("the recorder's Zenoh session")?;
         let (wire_tx, wire_rx) = mpsc::channel::<Wire>(QUEUE);
@@ -220,13 +197,11 @@ impl Pending {
         drop(wire_tx);
         let (stop, stopped) = watch::channel(false);
         let task = tokio::spawn(async move {
-            let written = write_loop(&mut writer, channels, (tap_rx, wire_rx), stopped).await;
+            let written = write_loop(&mut writer, (tap_rx, wire_rx), stopped).await;
             drop(subscribers);
             let _ = session.close().await;
-            writer
-                .finish()
-                .map_err(|e| anyhow!("finishing the recording: {e}"))?;
-            written
+            let summary = writer.finish()?;
+            written.map(|()| summary)
         });
         Ok(Recorder {
             path,
@@ -435,57 +410,156 @@ pub(crate) fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
     }
 }
 
+/// The recording's writer: wire samples and the fleet's tapped records into their channels.
+/// [`Pending::start`] feeds it from the network; a benchmark may feed it directly.
+pub struct RecordWriter<W: std::io::Write + std::io::Seek> {
+    writer: mcap::Writer<W>,
+    channels: Channels,
+    summary: Summary,
+    /// The clock of the fleet's latest input: the log time of what it outputs.
+    last_clock: u64,
+}
+
+impl<W: std::io::Write + std::io::Seek> std::fmt::Debug for RecordWriter<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordWriter")
+            .field("summary", &self.summary)
+            .finish()
+    }
+}
+
+impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
+    /// An MCAP recording on `out`, with the `lps` metadata of `info`.
+    pub fn new(out: W, info: &RecordInfo) -> Result<RecordWriter<W>> {
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_BYTES))
+            .profile("")
+            .library(concat!("lps ", env!("CARGO_PKG_VERSION")))
+            .create(out)
+            .map_err(|e| anyhow!("{e}"))?;
+        let metadata = BTreeMap::from([
+            ("record_version".to_string(), RECORD_VERSION.to_string()),
+            ("wire_version".to_string(), WIRE_VERSION.to_string()),
+            ("json_version".to_string(), JSON_VERSION.to_string()),
+            ("scenario_toml".to_string(), info.scenario_toml.clone()),
+            ("method".to_string(), info.method.clone()),
+            ("frames".to_string(), info.frames.to_string()),
+        ]);
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: METADATA_NAME.to_string(),
+                metadata,
+            })
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(RecordWriter {
+            writer,
+            channels: Channels::default(),
+            summary: Summary::default(),
+            last_clock: 0,
+        })
+    }
+
+    /// The map and cameras, on `/lps/scene`, at `now_ns`.
+    pub fn scene(&mut self, scene: &crate::web::scene::SceneJson, now_ns: u64) -> Result<()> {
+        let update = view::scene_update(scene, now_ns);
+        self.channels.write_foxglove(
+            &mut self.writer,
+            (view::SCENE_TOPIC, Schema::SceneUpdate),
+            (now_ns, now_ns),
+            &update,
+        )?;
+        self.summary.messages += 1;
+        Ok(())
+    }
+
+    /// A wire sample on its key's channel.
+    pub fn wire(&mut self, w: &Wire) -> Result<()> {
+        self.channels.write_wire(&mut self.writer, w)?;
+        self.summary.messages += 1;
+        Ok(())
+    }
+
+    /// A record of the fleet's tap: an input, an estimate (and its Foxglove pose and robot),
+    /// a planned path.
+    pub fn tapped(&mut self, t: Tapped) -> Result<()> {
+        let (writer, channels) = (&mut self.writer, &mut self.channels);
+        match t {
+            Tapped::Step(now, input) => {
+                self.last_clock = now.clock_ns;
+                let step = Step::of(now, &input);
+                let stamp = match &input {
+                    fleet::service::Input::Observation(o) => o.stamp_ns,
+                    fleet::service::Input::Odometry(o) => o.stamp_ns,
+                    _ => now.clock_ns,
+                };
+                let times = (now.clock_ns, stamp);
+                channels.write(writer, (INPUTS_TOPIC, "postcard"), times, &step.encode())?;
+                self.summary.steps += 1;
+                self.summary.messages += 1;
+            }
+            Tapped::Estimate(p) => {
+                let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
+                let times = (self.last_clock, p.stamp_ns);
+                channels.write(writer, (ESTIMATES_TOPIC, "postcard"), times, &bytes)?;
+                let topic = view::pose_topic(&p.robot);
+                let pose = view::pose_in_frame(&p);
+                channels.write_foxglove(writer, (&topic, Schema::PoseInFrame), times, &pose)?;
+                let robot = view::robot_update(&p, fleet::missions::DEFAULT_ROBOT_RADIUS_M);
+                let on = (view::ROBOTS_TOPIC, Schema::SceneUpdate);
+                channels.write_foxglove(writer, on, times, &robot)?;
+                self.summary.messages += 3;
+            }
+            Tapped::Path {
+                robot,
+                stamp_ns,
+                poses,
+            } => {
+                let poses = poses.iter().map(|q| (q.x_m, q.y_m, q.yaw_rad));
+                let path = view::poses_in_frame(stamp_ns, poses);
+                let topic = view::path_topic(&robot);
+                let times = (self.last_clock, stamp_ns);
+                channels.write_foxglove(writer, (&topic, Schema::PosesInFrame), times, &path)?;
+                self.summary.messages += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Close the chunk under way, so that what is written so far survives a crash.
+    pub fn flush(&mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .map_err(|e| anyhow!("flushing the recording: {e}"))
+    }
+
+    /// Write the summary and the footer; what was written.
+    pub fn finish(mut self) -> Result<Summary> {
+        self.writer
+            .finish()
+            .map_err(|e| anyhow!("finishing the recording: {e}"))?;
+        Ok(self.summary)
+    }
+}
+
 async fn write_loop<W: std::io::Write + std::io::Seek>(
-    writer: &mut mcap::Writer<W>,
-    mut channels: Channels,
+    out: &mut RecordWriter<W>,
     (mut tap, mut wire): (mpsc::Receiver<Tapped>, mpsc::Receiver<Wire>),
     mut stopped: watch::Receiver<bool>,
-) -> Result<Summary> {
-    let mut summary = Summary::default();
+) -> Result<()> {
     let mut flush = tokio::time::interval(FLUSH_PERIOD);
-    let mut last_clock = 0u64;
     let mut stopping = false;
     let mut closing_by: Option<tokio::time::Instant> = None;
     loop {
         tokio::select! {
             t = tap.recv() => match t {
-                Some(Tapped::Step(now, input)) => {
-                    last_clock = now.clock_ns;
-                    let step = Step::of(now, &input);
-                    let stamp = match &input {
-                        fleet::service::Input::Observation(o) => o.stamp_ns,
-                        fleet::service::Input::Odometry(o) => o.stamp_ns,
-                        _ => now.clock_ns,
-                    };
-                    channels.write(writer, (INPUTS_TOPIC, "postcard"), (now.clock_ns, stamp), &step.encode())?;
-                    summary.steps += 1;
-                    summary.messages += 1;
-                }
-                Some(Tapped::Estimate(p)) => {
-                    let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
-                    let times = (last_clock, p.stamp_ns);
-                    channels.write(writer, (ESTIMATES_TOPIC, "postcard"), times, &bytes)?;
-                    let topic = view::pose_topic(&p.robot);
-                    channels.write_foxglove(writer, (&topic, Schema::PoseInFrame), times, &view::pose_in_frame(&p))?;
-                    let robot = view::robot_update(&p, fleet::missions::DEFAULT_ROBOT_RADIUS_M);
-                    channels.write_foxglove(writer, (view::ROBOTS_TOPIC, Schema::SceneUpdate), times, &robot)?;
-                    summary.messages += 3;
-                }
-                Some(Tapped::Path { robot, stamp_ns, poses }) => {
-                    let path = view::poses_in_frame(stamp_ns, poses.iter().map(|q| (q.x_m, q.y_m, q.yaw_rad)));
-                    let topic = view::path_topic(&robot);
-                    channels.write_foxglove(writer, (&topic, Schema::PosesInFrame), (last_clock, stamp_ns), &path)?;
-                    summary.messages += 1;
-                }
+                Some(t) => out.tapped(t)?,
                 None => break,
             },
             w = wire.recv() => if let Some(w) = w {
-                channels.write_wire(writer, &w)?;
-                summary.messages += 1;
+                out.wire(&w)?;
             },
-            _ = flush.tick() => {
-                writer.flush().map_err(|e| anyhow!("flushing the recording: {e}"))?;
-            }
+            _ = flush.tick() => out.flush()?,
             _ = stopped.wait_for(|s| *s), if !stopping => {
                 stopping = true;
                 wire.close();
@@ -500,8 +574,7 @@ async fn write_loop<W: std::io::Write + std::io::Seek>(
     }
     // The fleet has gone (its tap is closed): what the wire still holds.
     while let Ok(w) = wire.try_recv() {
-        channels.write_wire(writer, &w)?;
-        summary.messages += 1;
+        out.wire(&w)?;
     }
-    Ok(summary)
+    Ok(())
 }
