@@ -173,20 +173,29 @@ fn second(robots: usize, cameras: usize, truth: bool) -> Vec<Event> {
     events.into_iter().map(|(_, e)| e).collect()
 }
 
-/// Write one second of `events` (cloned: each iteration takes its own) into memory.
-fn record(events: &[Event]) {
-    let info = RecordInfo {
-        scenario_toml: String::new(),
-        method: "default".into(),
-        frames: false,
-    };
-    let mut w = RecordWriter::new(Cursor::new(Vec::with_capacity(1 << 22)), &info).unwrap();
+/// Feed `events` to `w` (cloned: each iteration takes its own).
+fn feed<W: std::io::Write + std::io::Seek>(w: &mut RecordWriter<W>, events: &[Event]) {
     for e in events {
         match e {
             Event::Wire(s) => w.wire(s).unwrap(),
             Event::Tap(t) => w.tapped(clone_tapped(t)).unwrap(),
         }
     }
+}
+
+fn info() -> RecordInfo {
+    RecordInfo {
+        scenario_toml: String::new(),
+        method: "default".into(),
+        frames: false,
+    }
+}
+
+/// Write one second of `events` into memory.
+fn record(events: &[Event]) {
+    let out = Cursor::new(Vec::with_capacity(1 << 22));
+    let mut w = RecordWriter::new(out, &info()).unwrap();
+    feed(&mut w, events);
     std::hint::black_box(w.finish().unwrap());
 }
 
@@ -206,20 +215,11 @@ fn clone_tapped(t: &Tapped) -> Tapped {
     }
 }
 
+/// The bytes and messages one second of `events` makes.
 fn bytes_of(events: &[Event]) -> (usize, u64) {
-    let info = RecordInfo {
-        scenario_toml: String::new(),
-        method: "default".into(),
-        frames: false,
-    };
     let mut buf = Cursor::new(Vec::new());
-    let mut w = RecordWriter::new(&mut buf, &info).unwrap();
-    for e in events {
-        match e {
-            Event::Wire(s) => w.wire(s).unwrap(),
-            Event::Tap(t) => w.tapped(clone_tapped(t)).unwrap(),
-        }
-    }
+    let mut w = RecordWriter::new(&mut buf, &info()).unwrap();
+    feed(&mut w, events);
     let n = w.finish().unwrap().messages;
     (buf.into_inner().len(), n)
 }
