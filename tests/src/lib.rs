@@ -8,6 +8,7 @@ pub mod browser;
 pub mod foxglove;
 pub mod http;
 pub mod traffic;
+pub mod zenohd;
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};

@@ -1,65 +1,14 @@
-//! The router configuration of a distributed deployment (`deploy/zenoh/router.json5`) run by
-//! the Zenoh library this workspace links, in router mode on loopback, with every role a client
-//! that authenticates with its own user: what the access-control rules let through, and what
-//! they stop. (`zenohd` is the same library behind a command line.)
+//! The router configurations of a distributed deployment (`deploy/zenoh/router.json5`, and
+//! `router-2.json5` joining it) run unchanged by real `zenohd` routers on loopback, every role a
+//! client with its own config (`client-{role}.json5`) and user: what the access-control rules
+//! let through and what they stop, on each router of a mesh; and a wrong password refused.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use lps_tests::free_endpoint;
+use lps_tests::zenohd::{Zenohd, client_as, config, password};
 use zenoh::Session;
-
-const ROUTER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/zenoh/router.json5");
-const CLIENT: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../deploy/zenoh/client-fleet.json5"
-);
-const USERS: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../deploy/zenoh/users.txt.example"
-);
-
-/// The router config with its listen endpoint and users file replaced.
-fn router_config(endpoint: &str, users: &Path) -> zenoh::Config {
-    let mut c = zenoh::Config::from_file(ROUTER).expect("router.json5 parses");
-    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
-        .unwrap();
-    c.insert_json5(
-        "transport/auth/usrpwd/dictionary_file",
-        &format!("\"{}\"", users.display()),
-    )
-    .unwrap();
-    c
-}
-
-/// The fleet's client config, connected to `endpoint` as `user`.
-fn client_config(endpoint: &str, user: &str, password: &str) -> zenoh::Config {
-    let mut c = zenoh::Config::from_file(CLIENT).expect("client-fleet.json5 parses");
-    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-        .unwrap();
-    c.insert_json5("transport/auth/usrpwd/user", &format!("\"{user}\""))
-        .unwrap();
-    c.insert_json5("transport/auth/usrpwd/password", &format!("\"{password}\""))
-        .unwrap();
-    c
-}
-
-/// The example users file's password of `user`.
-fn password(user: &str) -> String {
-    std::fs::read_to_string(USERS)
-        .unwrap()
-        .lines()
-        .find_map(|l| l.strip_prefix(&format!("{user}:")).map(str::to_string))
-        .unwrap_or_else(|| panic!("{user} in users.txt.example"))
-}
-
-async fn as_user(endpoint: &str, user: &str) -> Session {
-    zenoh::open(client_config(endpoint, user, &password(user)))
-        .await
-        .unwrap_or_else(|e| panic!("{user} connects: {e}"))
-}
 
 /// Everything a session receives under `lps/**`, as (key, payload).
 type Inbox = Arc<Mutex<Vec<(String, String)>>>;
@@ -104,25 +53,15 @@ async fn delivered(from: &Session, key: &str, marker_key: &str, inbox: &Inbox) -
     }
 }
 
-fn users_file() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lps-acl-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("users.txt");
-    std::fs::copy(USERS, &path).unwrap();
-    path
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_router_lets_each_role_put_only_its_own_keys() {
-    let ep = free_endpoint();
-    let router = zenoh::open(router_config(&ep, &users_file()))
-        .await
-        .expect("the router starts with router.json5");
-    let operator = as_user(&ep, "operator").await;
+    let router = Zenohd::start("router.json5", None);
+    let ep = router.endpoint.as_str();
+    let operator = client_as("operator", ep).await;
     let (inbox, _sub) = listen(&operator).await;
-    let robot = as_user(&ep, "robot-r1").await;
-    let fleet = as_user(&ep, "fleet").await;
-    let edge = as_user(&ep, "edge").await;
+    let robot = client_as("robot", ep).await;
+    let fleet = client_as("fleet", ep).await;
+    let edge = client_as("edge", ep).await;
     // Let the subscription reach the router.
     tokio::time::sleep(Duration::from_millis(300)).await;
 
@@ -148,18 +87,72 @@ async fn the_router_lets_each_role_put_only_its_own_keys() {
     assert!(delivered(&operator, mission, mission, &edge_inbox).await);
     assert!(!delivered(&operator, "lps/robots/r1/setpoint", mission, &edge_inbox).await);
 
-    for s in [edge, fleet, robot, operator, router] {
+    // An operator cannot put odometry either.
+    assert!(!delivered(&operator, r1_odo, mission, &edge_inbox).await);
+
+    for s in [edge, fleet, robot, operator] {
         s.close().await.unwrap();
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_wrong_password_is_refused() {
-    let ep = free_endpoint();
-    let router = zenoh::open(router_config(&ep, &users_file()))
-        .await
-        .unwrap();
-    let refused = zenoh::open(client_config(&ep, "fleet", "not-the-password")).await;
+async fn a_wrong_password_is_refused_and_the_right_one_taken() {
+    let router = Zenohd::start("router.json5", None);
+    let with = |pw: &str| {
+        let mut c = zenoh::Config::from_file(config("client-fleet.json5")).unwrap();
+        c.insert_json5("connect/endpoints", &format!("[\"{}\"]", router.endpoint))
+            .unwrap();
+        c.insert_json5("transport/auth/usrpwd/password", &format!("\"{pw}\""))
+            .unwrap();
+        c
+    };
+    let refused = zenoh::open(with("not-the-password")).await;
     assert!(refused.is_err(), "a client with a wrong password connected");
-    router.close().await.unwrap();
+    let taken = zenoh::open(with(&password("fleet"))).await;
+    assert!(taken.is_ok(), "the fleet's own password was refused");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_routers_in_a_mesh_carry_each_role_s_keys_and_each_checks_its_own_clients() {
+    let first = Zenohd::start("router.json5", None);
+    let second = Zenohd::start("router-2.json5", Some(&first.endpoint));
+    // An operator on the first floor's router, the robot and an edge on the second's.
+    let operator = client_as("operator", &first.endpoint).await;
+    let (inbox, _sub) = listen(&operator).await;
+    let robot = client_as("robot", &second.endpoint).await;
+    let edge = client_as("edge", &second.endpoint).await;
+    let fleet = client_as("fleet", &first.endpoint).await;
+    let (robot_inbox, _robot_sub) = listen(&robot).await;
+    // Let the subscriptions reach both routers.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    let r1_odo = "lps/robots/r1/odometry";
+    let obs = "lps/cameras/C1/observations";
+    // Across the mesh: the robot's odometry and the edge's observations reach the first router.
+    assert!(delivered(&robot, r1_odo, r1_odo, &inbox).await);
+    assert!(delivered(&edge, obs, obs, &inbox).await);
+    // The second router checks its own clients: no setpoints from the robot or an edge.
+    assert!(!delivered(&robot, "lps/robots/r1/setpoint", r1_odo, &inbox).await);
+    assert!(!delivered(&edge, "lps/robots/r1/setpoint", obs, &inbox).await);
+    // The fleet's setpoints reach the robot on the other router; an operator's do not.
+    let setpoint = "lps/robots/r1/setpoint";
+    assert!(delivered(&fleet, setpoint, setpoint, &robot_inbox).await);
+    let mission = "lps/robots/r1/mission";
+    assert!(delivered(&operator, mission, mission, &robot_inbox).await);
+    assert!(!delivered(&operator, setpoint, mission, &robot_inbox).await);
+
+    for s in [edge, fleet, robot, operator] {
+        s.close().await.unwrap();
+    }
+}
+
+/// The two routers share one set of rules: each checks its own clients the same way.
+#[test]
+fn both_routers_have_the_same_users_and_access_control() {
+    let read = |name: &str| {
+        let c = zenoh::Config::from_file(config(name)).unwrap();
+        let v: serde_json::Value = serde_json::to_value(&c).unwrap();
+        (v["access_control"].clone(), v["transport"]["link"].clone())
+    };
+    assert_eq!(read("router.json5"), read("router-2.json5"));
 }

@@ -1,0 +1,144 @@
+//! Real Zenoh routers for the tests: `zenohd` (the registry binary at the workspace's Zenoh
+//! version, which `.ci/run` installs when missing) running a config of `deploy/zenoh/` in a
+//! directory of its own (with a copy of `users.txt.example` as its `users.txt`), on a free
+//! loopback port. Stopped (killed) when dropped. Self-contained (std, tempfile, zenoh), so
+//! that the `lps` command's own tests include it too (`#[path]`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The `deploy/zenoh/` directory (from either crate that includes this file).
+pub fn config_dir() -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let own = here.join("zenoh");
+    if own.join("router.json5").is_file() {
+        own
+    } else {
+        here.join("../deploy/zenoh")
+    }
+}
+
+/// A config file of `deploy/zenoh/`.
+pub fn config(name: &str) -> PathBuf {
+    config_dir().join(name)
+}
+
+/// The `zenohd` to run: `$LPS_ZENOHD`, else `zenohd` on the `PATH`, else Cargo's bin directory.
+pub fn binary() -> PathBuf {
+    if let Some(p) = std::env::var_os("LPS_ZENOHD") {
+        return PathBuf::from(p);
+    }
+    let on_path = std::env::var_os("PATH")
+        .into_iter()
+        .flat_map(|p| std::env::split_paths(&p).collect::<Vec<_>>())
+        .map(|d| d.join("zenohd"))
+        .find(|p| p.is_file());
+    let cargo_bin = std::env::var_os("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo")))
+        .map(|c| c.join("bin/zenohd"));
+    on_path
+        .or(cargo_bin.filter(|p| p.is_file()))
+        .unwrap_or_else(|| {
+            panic!(
+                "no zenohd: `cargo install zenohd@1.10.2 --locked` (.ci/run does), or set LPS_ZENOHD"
+            )
+        })
+}
+
+/// A running `zenohd`.
+#[derive(Debug)]
+pub struct Zenohd {
+    child: Child,
+    /// Where it listens (`tcp/127.0.0.1:PORT`).
+    pub endpoint: String,
+    _dir: tempfile::TempDir,
+}
+
+impl Zenohd {
+    /// `zenohd -c CONFIG` in a fresh directory holding `users.txt`, listening on a free
+    /// loopback port and, when `connect` is given, connecting there (a second router of a mesh).
+    pub fn start(config_name: &str, connect: Option<&str>) -> Zenohd {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::copy(config("users.txt.example"), dir.path().join("users.txt")).unwrap();
+        let endpoint = {
+            let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+            format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
+        };
+        let mut cmd = Command::new(binary());
+        cmd.current_dir(dir.path())
+            .arg("-c")
+            .arg(config(config_name))
+            .arg("--cfg")
+            .arg(format!("listen/endpoints:[\"{endpoint}\"]"))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(
+                std::fs::File::create(dir.path().join("zenohd.log")).unwrap(),
+            ));
+        if let Some(c) = connect {
+            cmd.arg("--cfg").arg(format!("connect/endpoints:[\"{c}\"]"));
+        }
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("{}: {e}", binary().display()));
+        let z = Zenohd {
+            child,
+            endpoint,
+            _dir: dir,
+        };
+        z.wait_listening(Duration::from_secs(10));
+        z
+    }
+
+    fn wait_listening(&self, timeout: Duration) {
+        let addr = self.endpoint.trim_start_matches("tcp/");
+        let deadline = Instant::now() + timeout;
+        while std::net::TcpStream::connect(addr).is_err() {
+            assert!(
+                Instant::now() < deadline,
+                "zenohd did not listen on {addr} within {timeout:?}: {}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// What it logged.
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(self._dir.path().join("zenohd.log")).unwrap_or_default()
+    }
+
+    /// Kill it (SIGKILL) and wait for it.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for Zenohd {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// The example users file's password of `user`.
+pub fn password(user: &str) -> String {
+    std::fs::read_to_string(config("users.txt.example"))
+        .unwrap()
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{user}:")).map(str::to_string))
+        .unwrap_or_else(|| panic!("{user} in users.txt.example"))
+}
+
+/// A session as `role`'s client config (`client-{role}.json5`) says, connected to `endpoint`.
+pub async fn client_as(role: &str, endpoint: &str) -> zenoh::Session {
+    let mut c = zenoh::Config::from_file(config(&format!("client-{role}.json5")))
+        .unwrap_or_else(|e| panic!("client-{role}.json5: {e}"));
+    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    zenoh::open(c)
+        .await
+        .unwrap_or_else(|e| panic!("{role} connects to {endpoint}: {e}"))
+}
