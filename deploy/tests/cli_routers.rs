@@ -2,7 +2,8 @@
 //! a mesh (`deploy/zenoh/router.json5` and `router-2.json5`): the fleet on the first router,
 //! the robot and the edges on the second, each a client with its own config and user; the
 //! operator's `lps status` and `lps goto` on the first. The robot is localized and driven across
-//! the mesh.
+//! the mesh; the first router killed mid-mission and restarted, every role comes back by itself
+//! within 10 s and the mission goes on to its goal.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -113,4 +114,57 @@ fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
     let (ok, out, err) = operator(&["goto", "r1", "0.5", "0.0", "--speed", "0.3"], &first);
     assert!(ok, "{out}{err}");
     assert!(out.contains("r1 Reached at"), "{out}{err}");
+
+    // The first router killed mid-mission and restarted where it was: every role comes back
+    // by itself, and the mission goes on to its goal.
+    let (ok, out, err) = operator(
+        &["goto", "r1", "1.5", "0.0", "--speed", "0.3", "--no-wait"],
+        &first,
+    );
+    assert!(ok, "{out}{err}");
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut first = first;
+    let endpoint = first.endpoint.clone();
+    first.kill();
+    std::thread::sleep(Duration::from_secs(2));
+    let first = Zenohd::start_on("router.json5", &endpoint, None);
+    let back = Instant::now();
+    loop {
+        let (ok, out, _) = operator(&["status", "--json"], &first);
+        let fresh = ok
+            && serde_json::from_str::<serde_json::Value>(&out).is_ok_and(|v| {
+                let online = v["cameras"]
+                    .as_array()
+                    .map_or(0, |cs| cs.iter().filter(|c| c["online"] == true).count());
+                let r = &v["robots"][0];
+                online == 4
+                    && r["mode"] == "vision"
+                    && r["last_update_age_ns"].as_u64() < Some(500_000_000)
+            });
+        if fresh {
+            break;
+        }
+        assert!(
+            back.elapsed() < Duration::from_secs(10),
+            "the roles did not come back within 10 s of the router's restart: {out}"
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    println!(
+        "every role back {:.1} s after the restart",
+        back.elapsed().as_secs_f64()
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let (_, out, _) = operator(&["status", "--json"], &first);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+        let r = &v["robots"][0];
+        if r["mission"]["status"] == "reached" {
+            let x = r["estimate"]["pose"]["x_m"].as_f64().unwrap();
+            assert!((x - 1.5).abs() < 0.02, "reached at x = {x}");
+            break;
+        }
+        assert!(Instant::now() < deadline, "the mission did not go on: {r}");
+        std::thread::sleep(Duration::from_millis(250));
+    }
 }

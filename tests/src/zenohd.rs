@@ -60,12 +60,18 @@ impl Zenohd {
     /// `zenohd -c CONFIG` in a fresh directory holding `users.txt`, listening on a free
     /// loopback port and, when `connect` is given, connecting there (a second router of a mesh).
     pub fn start(config_name: &str, connect: Option<&str>) -> Zenohd {
-        let dir = tempfile::tempdir().unwrap();
-        std::fs::copy(config("users.txt.example"), dir.path().join("users.txt")).unwrap();
         let endpoint = {
             let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
             format!("tcp/127.0.0.1:{}", l.local_addr().unwrap().port())
         };
+        Zenohd::start_on(config_name, &endpoint, connect)
+    }
+
+    /// [`Zenohd::start`] on a given `endpoint` (a router restarted where it was).
+    pub fn start_on(config_name: &str, endpoint: &str, connect: Option<&str>) -> Zenohd {
+        let endpoint = endpoint.to_string();
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::copy(config("users.txt.example"), dir.path().join("users.txt")).unwrap();
         let mut cmd = Command::new(binary());
         cmd.current_dir(dir.path())
             .arg("-c")
