@@ -160,6 +160,10 @@ pub struct FleetArgs {
     pub web: deploy::web::WebArgs,
     #[command(flatten)]
     pub foxglove: deploy::foxglove::FoxgloveArgs,
+    /// Keep accepted missions, and the cameras and robots learned, in an embedded database in
+    /// this directory; a fleet restarted with it resumes every mission under way.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
     /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads
     /// it); needs --scenario, and no --camera or --beacons beside it.
     #[arg(long, value_name = "FILE.mcap")]
@@ -349,6 +353,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         missions,
         ros2: args.ros2_args.options(args.ros2),
         tap: pending.as_ref().map(|p| p.tap()),
+        state_dir: args.state_dir.clone(),
     };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let mut service = tokio::spawn(fleet::transport::run(opts, async {

@@ -226,6 +226,7 @@ impl World {
             missions: core.missions,
             ros2,
             tap,
+            state_dir: None,
         };
         let stopped = stopper(&stop_rx);
         roles.push((

@@ -59,12 +59,9 @@ fn operator(args: &[&str], router: &Zenohd) -> (bool, String, String) {
     lps(&all)
 }
 
-#[test]
-fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
-    let first = Zenohd::start("router.json5", None);
-    let second = Zenohd::start("router-2.json5", Some(&first.endpoint));
-    let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &first);
-    let robot_args = [
+/// The robot r1 and the four cameras of test 2, each a role of its own, on `router`.
+fn field_roles(router: &Zenohd) -> Vec<Role> {
+    let robot = [
         "robot",
         "--scenario",
         SCENARIO,
@@ -73,17 +70,20 @@ fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
         "--drive",
         "sim",
     ];
-    let _robot = Role::start(&robot_args, "robot", &second);
-    let _edges: Vec<Role> = ["C1", "C2", "C3", "C4"]
-        .iter()
-        .map(|c| {
-            Role::start(
-                &["edge", "--scenario", SCENARIO, "--camera", c],
-                "edge",
-                &second,
-            )
-        })
-        .collect();
+    let mut roles = vec![Role::start(&robot, "robot", router)];
+    for c in ["C1", "C2", "C3", "C4"] {
+        let edge = ["edge", "--scenario", SCENARIO, "--camera", c];
+        roles.push(Role::start(&edge, "edge", router));
+    }
+    roles
+}
+
+#[test]
+fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
+    let first = Zenohd::start("router.json5", None);
+    let second = Zenohd::start("router-2.json5", Some(&first.endpoint));
+    let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &first);
+    let _field = field_roles(&second);
 
     // The operator, on the first router, sees the robot localized by the cameras.
     let deadline = Instant::now() + Duration::from_secs(40);
@@ -165,6 +165,154 @@ fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
             break;
         }
         assert!(Instant::now() < deadline, "the mission did not go on: {r}");
+        std::thread::sleep(Duration::from_millis(250));
+    }
+}
+
+/// Robot r1's true x (metres), each with when it was heard.
+type Truth = std::sync::Arc<std::sync::Mutex<Vec<(Instant, f64)>>>;
+
+/// Robot r1's true positions as the simulator puts them, heard on `router` (on the returned
+/// runtime, for as long as it lives).
+fn watch_truth(router: &Zenohd) -> (tokio::runtime::Runtime, Truth) {
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    let endpoint = router.endpoint.clone();
+    rt.block_on(async move {
+        let mut c = zenoh::Config::from_file(config("client-operator.json5")).unwrap();
+        c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+            .unwrap();
+        let session = zenoh::open(c).await.unwrap();
+        let sub = session
+            .declare_subscriber(schemas::keys::sim_truth("r1"))
+            .callback(move |s| {
+                if let Ok(t) =
+                    schemas::decode::<schemas::messages::SimTruth>(&s.payload().to_bytes())
+                {
+                    sink.lock().unwrap().push((Instant::now(), t.pose.x_m));
+                }
+            })
+            .await
+            .unwrap();
+        // Held for the runtime's life.
+        std::mem::forget(sub);
+        std::mem::forget(session);
+    });
+    (rt, seen)
+}
+
+fn robot_state(router: &Zenohd) -> serde_json::Value {
+    let (_, out, _) = operator(&["status", "--json"], router);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+    v["robots"][0].clone()
+}
+
+#[test]
+fn a_fleet_killed_mid_mission_resumes_it_from_its_state_directory() {
+    let router = Zenohd::start("router.json5", None);
+    let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("fleet-state");
+    let fleet_args = [
+        "fleet",
+        "--scenario",
+        SCENARIO,
+        "--state-dir",
+        state_dir.to_str().unwrap(),
+    ];
+    let mut fleet = Role::start(&fleet_args, "fleet", &router);
+    let _field = field_roles(&router);
+    let (_rt, truth) = watch_truth(&router);
+    let deadline = Instant::now() + Duration::from_secs(40);
+    while robot_state(&router)["mode"] != "vision" {
+        assert!(Instant::now() < deadline, "r1 not localized within 40 s");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let goto = [
+        "goto",
+        "r1",
+        "1.5",
+        "0.0",
+        "--speed",
+        "0.3",
+        "--id",
+        "far",
+        "--no-wait",
+    ];
+    let (ok, out, err) = operator(&goto, &router);
+    assert!(ok, "{out}{err}");
+    std::thread::sleep(Duration::from_millis(2000));
+
+    // SIGKILL mid-mission: the robot's own watchdog brakes at the setpoint's deadline (three
+    // control periods, 150 ms) and it stands still after its braking distance.
+    let _ = fleet.0.kill();
+    let _ = fleet.0.wait();
+    let killed = Instant::now();
+    std::thread::sleep(Duration::from_millis(1500));
+    let x_from = |from_ms: u64| -> Vec<f64> {
+        let t = truth.lock().unwrap();
+        t.iter()
+            .filter(|(at, _)| *at > killed + Duration::from_millis(from_ms))
+            .map(|(_, x)| *x)
+            .collect()
+    };
+    let (since_kill, at_rest) = (x_from(0), x_from(1000));
+    assert!(at_rest.len() > 10, "no truth heard after the kill");
+    let rolled = since_kill.last().unwrap() - since_kill.first().unwrap();
+    let still = at_rest.last().unwrap() - at_rest.first().unwrap();
+    // At 0.3 m/s: 45 mm to the deadline, then about 90 mm of braking.
+    assert!(
+        rolled < 0.15,
+        "the robot went on {rolled} m without a fleet"
+    );
+    assert!(
+        still.abs() < 0.001,
+        "the robot still moves a second after: {still} m"
+    );
+    let stopped_at = *at_rest.last().unwrap();
+    assert!(
+        stopped_at > 0.1 && stopped_at < 1.4,
+        "stopped at x = {stopped_at}"
+    );
+    println!(
+        "without its fleet the robot rolled {:.0} mm and stood",
+        rolled * 1e3
+    );
+
+    // Restarted with its state: localized again and the same mission resumed within 5 s.
+    let _fleet = Role::start(&fleet_args, "fleet", &router);
+    let restarted = Instant::now();
+    loop {
+        let r = robot_state(&router);
+        if r["mode"] == "vision"
+            && r["mission"]["id"] == "far"
+            && r["mission"]["status"] == "active"
+        {
+            break;
+        }
+        assert!(
+            restarted.elapsed() < Duration::from_secs(5),
+            "the mission was not resumed within 5 s of the restart: {r}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    println!(
+        "resumed {:.1} s after the restart",
+        restarted.elapsed().as_secs_f64()
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let r = robot_state(&router);
+        if r["mission"]["status"] == "reached" {
+            assert_eq!(r["mission"]["id"], "far");
+            let x = r["estimate"]["pose"]["x_m"].as_f64().unwrap();
+            assert!((x - 1.5).abs() < 0.02, "reached at x = {x}");
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the resumed mission was not reached: {r}"
+        );
         std::thread::sleep(Duration::from_millis(250));
     }
 }

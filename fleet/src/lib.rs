@@ -7,6 +7,7 @@
 pub mod ekf;
 pub mod estimator;
 pub mod grouping;
+pub mod keep;
 pub mod localize;
 pub mod missions;
 pub mod plan;

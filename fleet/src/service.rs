@@ -156,6 +156,12 @@ impl FleetService {
         })
     }
 
+    /// Whether `robot` has a mission under way (driving, or waiting on the way); missions queued
+    /// behind it are under way too, in turn.
+    pub fn mission_underway(&self, robot: &str) -> bool {
+        self.missions.is_underway(robot)
+    }
+
     pub fn estimator(&self) -> &Estimator {
         &self.estimator
     }

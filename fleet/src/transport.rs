@@ -60,6 +60,9 @@ pub struct FleetOptions {
     /// Hand every input (with its time) and every estimate to a recorder, in order. A full
     /// channel drops them (logged): the service never waits for a recorder.
     pub tap: Option<mpsc::Sender<Tapped>>,
+    /// Keep accepted missions and what was learned in this directory (`--state-dir`), and take
+    /// them back at the start.
+    pub state_dir: Option<std::path::PathBuf>,
 }
 
 /// The fleet's ROS 2 endpoints: which domain, which distribution's keys.
@@ -76,6 +79,8 @@ pub enum FleetError {
     Net(#[from] NetError),
     #[error(transparent)]
     Setup(#[from] ServiceError),
+    #[error(transparent)]
+    Keep(#[from] crate::keep::KeepError),
 }
 
 /// What the callbacks queue for the service task: an input, or a query to answer with the
@@ -107,15 +112,20 @@ pub async fn run(opts: FleetOptions, shutdown: impl Future<Output = ()>) -> Resu
         missions,
         ros2,
         tap,
+        state_dir,
     } = opts;
     let service = FleetService::new(estimator, missions, cameras, robots)?;
+    let keeper = match &state_dir {
+        Some(dir) => Some(crate::keep::Keeper::open(dir)?),
+        None => None,
+    };
     net::run_role(&net, |session| {
         serve(
             session,
             service,
             clock,
             ros2,
-            tap.map(Recorder::new),
+            (tap.map(Recorder::new), keeper),
             shutdown,
         )
     })
@@ -178,7 +188,7 @@ async fn serve(
     mut service: FleetService,
     clock: Arc<dyn Clock>,
     ros2: Option<Ros2Options>,
-    mut recorder: Option<Recorder>,
+    (mut recorder, mut keeper): (Option<Recorder>, Option<crate::keep::Keeper>),
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), FleetError> {
     let session = &session;
@@ -225,6 +235,22 @@ async fn serve(
         ros2: bridge.as_mut(),
     };
     out.send(None, outputs).await;
+    // What a previous run kept: the cameras and robots it knew, the missions under way.
+    if let Some(k) = keeper.as_mut() {
+        let restored = k.take_restored();
+        if !restored.is_empty() {
+            tracing::info!(
+                "the state directory gives back {:?} (missions per robot)",
+                k.kept_missions()
+            );
+        }
+        for input in restored {
+            let now = now(&clock);
+            let outputs = Recorder::handle(&mut recorder, &mut service, input.clone(), now);
+            kept_or_said(k.after(&input, &service, now));
+            out.send(None, outputs).await;
+        }
+    }
     tokio::pin!(shutdown);
     loop {
         let wait = service
@@ -261,10 +287,38 @@ async fn serve(
                 (input, Some(q))
             }
         };
+        let kept = keeper
+            .as_ref()
+            .and_then(|_| keeps(&input).then(|| input.clone()));
         let outputs = Recorder::handle(&mut recorder, &mut service, input, now);
+        // Kept before anything goes out: no answer shows a mission taken that a crash would lose.
+        if let (Some(k), Some(input)) = (keeper.as_mut(), kept) {
+            kept_or_said(k.after(&input, &service, now));
+        }
         out.send(query.as_ref(), outputs).await;
     }
     Ok(())
+}
+
+/// A write to the state directory that failed (a full disk, say) is said loudly; the fleet goes
+/// on guiding its robots, without the promise that a crash loses nothing.
+fn kept_or_said(r: Result<(), crate::keep::KeepError>) {
+    if let Err(e) = r {
+        tracing::error!("{e}: what the fleet takes now would be lost in a crash");
+    }
+}
+
+/// Whether the keeper looks at `input` (what is learned, missions and cancels, the control
+/// tick when missions end).
+fn keeps(input: &Input) -> bool {
+    matches!(
+        input,
+        Input::Camera(_)
+            | Input::Advert { .. }
+            | Input::Mission { .. }
+            | Input::CancelMission { .. }
+            | Input::ControlTick
+    )
 }
 
 /// What the service declares on the network; dropping it undeclares them.

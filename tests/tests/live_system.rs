@@ -329,6 +329,7 @@ async fn fleet_fed_over_zenoh(late: Option<u64>) -> schemas::messages::RobotStat
         missions: fleet::missions::MissionOptions::from_scenario(&sc).unwrap(),
         ros2: None,
         tap: None,
+        state_dir: None,
     };
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let fleet = tokio::spawn(fleet::transport::run(opts, async {

@@ -180,6 +180,7 @@ async fn a_ros2_robot_and_ros2_cameras_are_localized_guided_and_read_back_on_ros
         missions: fleet::missions::MissionOptions::from_scenario(&sc).unwrap(),
         ros2: Some(fleet::transport::Ros2Options::default()),
         tap: None,
+        state_dir: None,
     };
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
