@@ -316,3 +316,94 @@ fn a_fleet_killed_mid_mission_resumes_it_from_its_state_directory() {
         std::thread::sleep(Duration::from_millis(250));
     }
 }
+
+/// Which of `names` the fleet's state shows online, and r1's mode.
+fn online(router: &Zenohd, names: &[&str]) -> (Vec<String>, serde_json::Value) {
+    let (_, out, _) = operator(&["status", "--json"], router);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+    let up = v["cameras"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|c| c["online"] == true)
+        .filter_map(|c| c["camera"].as_str())
+        .filter(|c| names.contains(c))
+        .map(str::to_string)
+        .collect();
+    (up, v["robots"][0]["mode"].clone())
+}
+
+/// Wait up to `within` for `done`, polling `f`; how long it took.
+fn until<T>(within: Duration, mut f: impl FnMut() -> T, done: impl Fn(&T) -> bool) -> Duration
+where
+    T: std::fmt::Debug,
+{
+    let t0 = Instant::now();
+    loop {
+        let v = f();
+        if done(&v) {
+            return t0.elapsed();
+        }
+        assert!(t0.elapsed() < within, "not within {within:?}: {v:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn the_far_router_s_cameras_go_offline_with_it_and_come_back_by_themselves() {
+    let first = Zenohd::start("router.json5", None);
+    let mut second = Zenohd::start("router-2.json5", Some(&first.endpoint));
+    let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &first);
+    // The robot and C1 (which sees its start) on the first floor, C2–C4 on the second.
+    let robot = [
+        "robot",
+        "--scenario",
+        SCENARIO,
+        "--id",
+        "r1",
+        "--drive",
+        "sim",
+    ];
+    let _near = [
+        Role::start(&robot, "robot", &first),
+        Role::start(
+            &["edge", "--scenario", SCENARIO, "--camera", "C1"],
+            "edge",
+            &first,
+        ),
+    ];
+    let far = ["C2", "C3", "C4"];
+    let _far: Vec<Role> = far
+        .iter()
+        .map(|c| {
+            Role::start(
+                &["edge", "--scenario", SCENARIO, "--camera", c],
+                "edge",
+                &second,
+            )
+        })
+        .collect();
+    let all_up = |(up, mode): &(Vec<String>, serde_json::Value)| up.len() == 3 && *mode == "vision";
+    until(Duration::from_secs(40), || online(&first, &far), all_up);
+
+    // The second router gone (its link and its clients' with it): its cameras offline within
+    // 2 s, the robot still in vision through C1.
+    let endpoint = second.endpoint.clone();
+    second.kill();
+    let down = until(
+        Duration::from_secs(2),
+        || online(&first, &far),
+        |(up, _)| up.is_empty(),
+    );
+    let (_, mode) = online(&first, &far);
+    assert_eq!(mode, "vision", "the robot left vision with the far cameras");
+    // Back where it was: the edges reconnect by themselves, observations flow within 2 s.
+    std::thread::sleep(Duration::from_secs(3));
+    let _second = Zenohd::start_on("router-2.json5", &endpoint, Some(&first.endpoint));
+    let up = until(Duration::from_secs(2), || online(&first, &far), all_up);
+    println!(
+        "far cameras offline {:.1} s after their router went, online {:.1} s after it came back",
+        down.as_secs_f64(),
+        up.as_secs_f64()
+    );
+}

@@ -28,6 +28,12 @@ pub struct NetOptions {
     pub config_file: Option<PathBuf>,
 }
 
+/// A lost router is tried again after this, then twice as long each time up to
+/// [`RETRY_MAX_MS`].
+pub const RETRY_INIT_MS: u64 = 250;
+/// The longest wait between two tries to reach a lost router.
+pub const RETRY_MAX_MS: u64 = 1000;
+
 /// Errors setting up the network.
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {
@@ -151,6 +157,15 @@ impl NetOptions {
         if !self.connect.is_empty() {
             set("connect/endpoints", list(&self.connect))?;
         }
+        if self.config_file.is_none() {
+            // Back within a second of a router's return (Zenoh's default waits up to 4 s).
+            set(
+                "connect/retry",
+                format!(
+                    "{{period_init_ms: {RETRY_INIT_MS}, period_max_ms: {RETRY_MAX_MS}, period_increase_factor: 2}}"
+                ),
+            )?;
+        }
         Ok(c)
     }
 
@@ -189,6 +204,11 @@ mod tests {
         let c = NetOptions::hub("tcp/127.0.0.1:17447").to_config().unwrap();
         let s = format!("{c}");
         assert!(s.contains("17447"), "{s}");
+        let client = NetOptions::client_of(vec!["tcp/10.0.0.1:7447".into()]);
+        let c: serde_json::Value = serde_json::to_value(client.to_config().unwrap()).unwrap();
+        let retry = &c["connect"]["retry"];
+        assert_eq!(retry["period_init_ms"], RETRY_INIT_MS, "{retry}");
+        assert_eq!(retry["period_max_ms"], RETRY_MAX_MS, "{retry}");
     }
 
     #[test]
