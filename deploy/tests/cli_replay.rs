@@ -206,3 +206,30 @@ fn frames_and_foxglove_options_are_checked() {
     assert!(!ok);
     assert!(err.contains("--foxglove localhost"), "{err}");
 }
+
+#[test]
+fn the_recorded_demo_replays_to_its_estimates_to_the_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("demo.mcap");
+    let out = dir.path().join("out");
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let (_, _, err) = lps(&[
+        "demo",
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+        "--out",
+        s(&out),
+        "--record",
+        s(&file),
+    ]);
+    assert!(err.contains("recorded"), "{err}");
+    let rec = deploy::replay::read(&file).unwrap();
+    let robots: std::collections::BTreeSet<&str> =
+        rec.estimates.iter().map(|p| p.robot.as_str()).collect();
+    assert_eq!(robots.len(), 4, "{robots:?}");
+    let (ok, out, err) = lps(&["replay", "--check", s(&file)]);
+    assert!(ok, "{out}{err}");
+    assert!(out.contains("identical to the bit"), "{out}{err}");
+}
