@@ -59,8 +59,8 @@ fn operator(args: &[&str], router: &Zenohd) -> (bool, String, String) {
     lps(&all)
 }
 
-/// The robot r1 and the four cameras of test 2, each a role of its own, on `router`.
-fn field_roles(router: &Zenohd) -> Vec<Role> {
+/// Robot r1 of test 2 as a role of its own on `router`.
+fn robot_role(router: &Zenohd) -> Role {
     let robot = [
         "robot",
         "--scenario",
@@ -70,11 +70,19 @@ fn field_roles(router: &Zenohd) -> Vec<Role> {
         "--drive",
         "sim",
     ];
-    let mut roles = vec![Role::start(&robot, "robot", router)];
-    for c in ["C1", "C2", "C3", "C4"] {
-        let edge = ["edge", "--scenario", SCENARIO, "--camera", c];
-        roles.push(Role::start(&edge, "edge", router));
-    }
+    Role::start(&robot, "robot", router)
+}
+
+/// Test 2's camera `camera` as an edge of its own on `router`.
+fn edge_role(camera: &str, router: &Zenohd) -> Role {
+    let edge = ["edge", "--scenario", SCENARIO, "--camera", camera];
+    Role::start(&edge, "edge", router)
+}
+
+/// The robot r1 and the four cameras of test 2, each a role of its own, on `router`.
+fn field_roles(router: &Zenohd) -> Vec<Role> {
+    let mut roles = vec![robot_role(router)];
+    roles.extend(["C1", "C2", "C3", "C4"].map(|c| edge_role(c, router)));
     roles
 }
 
@@ -355,34 +363,9 @@ fn the_far_router_s_cameras_go_offline_with_it_and_come_back_by_themselves() {
     let mut second = Zenohd::start("router-2.json5", Some(&first.endpoint));
     let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &first);
     // The robot and C1 (which sees its start) on the first floor, C2–C4 on the second.
-    let robot = [
-        "robot",
-        "--scenario",
-        SCENARIO,
-        "--id",
-        "r1",
-        "--drive",
-        "sim",
-    ];
-    let _near = [
-        Role::start(&robot, "robot", &first),
-        Role::start(
-            &["edge", "--scenario", SCENARIO, "--camera", "C1"],
-            "edge",
-            &first,
-        ),
-    ];
+    let _near = [robot_role(&first), edge_role("C1", &first)];
     let far = ["C2", "C3", "C4"];
-    let _far: Vec<Role> = far
-        .iter()
-        .map(|c| {
-            Role::start(
-                &["edge", "--scenario", SCENARIO, "--camera", c],
-                "edge",
-                &second,
-            )
-        })
-        .collect();
+    let _far = far.map(|c| edge_role(c, &second));
     let all_up = |(up, mode): &(Vec<String>, serde_json::Value)| up.len() == 3 && *mode == "vision";
     until(Duration::from_secs(40), || online(&first, &far), all_up);
 
