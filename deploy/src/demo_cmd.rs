@@ -10,7 +10,6 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use deploy::demo::{RunOptions, run};
 use deploy::picture::write_trajectories;
-use deploy::record::RecordTo;
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {
@@ -36,17 +35,13 @@ pub struct DemoArgs {
     pub web: deploy::web::WebArgs,
     #[command(flatten)]
     pub foxglove: deploy::foxglove::FoxgloveArgs,
-    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
-    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
-    #[arg(long, requires = "record")]
-    pub record_frames: bool,
+    #[command(flatten)]
+    pub record: deploy::record::RecordArgs,
 }
 
 pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
     let web = args.web.options(Some(deploy::web::DEFAULT_WEB))?;
-    args.foxglove.addr()?;
+    let foxglove = args.foxglove.addr()?;
     let mut scenario = deploy::load_scenario(&args.scenario)?;
     if let Some(x) = args.time_scale {
         if !(x.is_finite() && x > 0.0 && x <= 100.0) {
@@ -71,16 +66,8 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         progress: true,
         ros2: args.ros2_args.options(args.ros2),
         web,
-        foxglove: args.foxglove.addr()?,
-        record: match &args.record {
-            Some(path) => Some(RecordTo::scenario_run(
-                path,
-                &args.scenario,
-                "default",
-                args.record_frames,
-            )?),
-            None => None,
-        },
+        foxglove,
+        record: args.record.to(&args.scenario, "default")?,
     };
     let rec = run(&scenario, &opts).await?;
     let report = rec.report(&scenario);

@@ -47,6 +47,28 @@ const CLOSE_WAIT: Duration = Duration::from_secs(10);
 /// Records waiting for the writer; beyond, they are dropped (the fleet's tap logs it).
 const QUEUE: usize = 65_536;
 
+/// `--record FILE.mcap [--record-frames]`, as `lps demo`, `lps up` and `lps fleet` take them.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecordArgs {
+    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads
+    /// it). `lps fleet` records only with --scenario, and no --camera or --beacons beside it.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
+    #[arg(long, requires = "record")]
+    pub record_frames: bool,
+}
+
+impl RecordArgs {
+    /// Where to record a run of the scenario file `scenario` fused with `method`, if asked.
+    pub fn to(&self, scenario: &Path, method: &str) -> Result<Option<RecordTo>> {
+        self.record
+            .as_deref()
+            .map(|path| RecordTo::scenario_run(path, scenario, method, self.record_frames))
+            .transpose()
+    }
+}
+
 /// Where to record and what a replay will need.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordTo {

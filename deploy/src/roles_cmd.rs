@@ -164,13 +164,8 @@ pub struct FleetArgs {
     /// this directory; a fleet restarted with it resumes every mission under way.
     #[arg(long, value_name = "DIR")]
     pub state_dir: Option<PathBuf>,
-    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads
-    /// it); needs --scenario, and no --camera or --beacons beside it.
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
-    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
-    #[arg(long, requires = "record")]
-    pub record_frames: bool,
+    #[command(flatten)]
+    pub record: deploy::record::RecordArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -274,12 +269,8 @@ pub struct UpArgs {
     pub web: deploy::web::WebArgs,
     #[command(flatten)]
     pub foxglove: deploy::foxglove::FoxgloveArgs,
-    /// Record every LPS message and the fleet's inputs to this MCAP file (`lps replay` reads it).
-    #[arg(long, value_name = "FILE.mcap")]
-    pub record: Option<PathBuf>,
-    /// With --record: the camera frames too (large: about 0.4 MB a frame before compression).
-    #[arg(long, requires = "record")]
-    pub record_frames: bool,
+    #[command(flatten)]
+    pub record: deploy::record::RecordArgs,
 }
 
 fn load_scenario(path: &std::path::Path) -> Result<Scenario> {
@@ -295,7 +286,7 @@ async fn ctrl_c() {
 pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let web = args.web.options(None)?;
     let foxglove = args.foxglove.addr()?;
-    let pending = match (&args.record, &args.scenario) {
+    let pending = match (&args.record.record, &args.scenario) {
         (None, _) => None,
         (Some(_), None) => {
             bail!("--record needs --scenario FILE (a replay rebuilds the fleet from it)")
@@ -305,15 +296,10 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
                 "--record takes the fleet's cameras and robots from --scenario alone: leave out --camera and --beacons"
             )
         }
-        (Some(path), Some(sc)) => {
-            let to = deploy::record::RecordTo::scenario_run(
-                path,
-                sc,
-                args.method.name(),
-                args.record_frames,
-            )?;
-            Some(deploy::record::Pending::create(&to.path, &to.info)?)
-        }
+        (Some(_), Some(sc)) => match args.record.to(sc, args.method.name())? {
+            Some(to) => Some(deploy::record::Pending::create(&to.path, &to.info)?),
+            None => None,
+        },
     };
 
     let mut scene = deploy::web::SceneSource::without_map();
@@ -359,15 +345,18 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let mut service = tokio::spawn(fleet::transport::run(opts, async {
         let _ = stopped.await;
     }));
+    let beside = net.beside();
     let recorder = match pending {
         None => None,
-        Some(p) => Some(p.start(&net.beside(), Arc::new(HostClock)).await?),
+        Some(p) => Some(p.start(&beside, Arc::new(HostClock)).await?),
     };
+    let watched = (viewer_cameras, scene);
     let viewers = deploy::viewers::Viewers::beside(
         web.as_ref(),
         foxglove,
-        &net.beside(),
-        (viewer_cameras, scene),
+        &beside,
+        watched,
+        Arc::new(HostClock),
         "lps fleet",
     )
     .await;
@@ -603,15 +592,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         }
         sc.sim.time_scale = s;
     }
-    let record = match &args.record {
-        Some(path) => Some(deploy::record::RecordTo::scenario_run(
-            path,
-            &args.scenario,
-            "default",
-            args.record_frames,
-        )?),
-        None => None,
-    };
+    let record = args.record.to(&args.scenario, "default")?;
     let (world, recorder) = deploy::record::start_world(
         &sc,
         &args.listen,

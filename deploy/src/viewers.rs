@@ -1,12 +1,12 @@
-//! What watches an embedded system (`lps up`, `lps demo`): the operator's console and the live
-//! Foxglove server, each when asked for, started and stopped together.
+//! What watches the fleet (`lps up`, `lps demo`, `lps fleet`): the operator's console and the
+//! live Foxglove server, each when asked for, started and stopped together.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
 
 use anyhow::Result;
 use schemas::camera::Camera;
-use schemas::clock::HostClock;
+use schemas::clock::Clock;
 use schemas::net::NetOptions;
 use schemas::scenario::Scenario;
 
@@ -23,8 +23,7 @@ pub struct Viewers {
 
 impl Viewers {
     /// Start the console (`web`) and the Foxglove server (`foxglove`) that are asked for, on
-    /// `world`, telling the user (`who`: `lps up`, ...) where they are. When one cannot start,
-    /// none is left running.
+    /// `world`: peers of its hub, with its scenario's map and cameras, on its clock.
     pub async fn start(
         web: Option<&WebOptions>,
         foxglove: Option<SocketAddr>,
@@ -32,23 +31,20 @@ impl Viewers {
         scenario: &Scenario,
         who: &str,
     ) -> Result<Viewers> {
-        let console = crate::web::start_asked(web, world, scenario, who).await?;
-        match crate::foxglove::start_asked(foxglove, world, scenario, who).await {
-            Ok(foxglove) => Ok(Viewers { console, foxglove }),
-            Err(e) => {
-                crate::web::stop_if_running(console).await;
-                Err(e)
-            }
-        }
+        let net = NetOptions::peer_of(world.listen());
+        let watched = (scenario.cameras.clone(), SceneSource::of_scenario(scenario));
+        Viewers::beside(web, foxglove, &net, watched, world.clock(), who).await
     }
 
-    /// Start the viewers asked for beside a role (`lps fleet`), through `net`, with the role's
-    /// cameras and scene.
+    /// Start the viewers asked for through `net`, with the cameras and scene they show and the
+    /// clock that stamps what carries no stamp, telling the user (`who`: `lps up`, ...) where
+    /// they are. When one cannot start, none is left running.
     pub async fn beside(
         web: Option<&WebOptions>,
         foxglove: Option<SocketAddr>,
         net: &NetOptions,
         (cameras, scene): (Vec<Camera>, SceneSource),
+        clock: Arc<dyn Clock>,
         who: &str,
     ) -> Result<Viewers> {
         let console = match web {
@@ -59,12 +55,14 @@ impl Viewers {
                 Some(c)
             }
         };
-        let clock = Arc::new(HostClock);
         let foxglove = match foxglove {
             None => None,
             Some(addr) => match crate::foxglove::start(addr, net, cameras, scene, clock).await {
                 Ok(f) => {
-                    eprintln!("{who}: Foxglove (or Lichtblick) connects to {}", f.url());
+                    eprintln!(
+                        "{who}: Foxglove (or Lichtblick) connects to {} (see the README for the panels)",
+                        f.url()
+                    );
                     Some(f)
                 }
                 Err(e) => {

@@ -84,28 +84,26 @@ impl Keeper {
             missions: BTreeMap::new(),
             restored: Vec::new(),
         };
-        let (mut cameras, mut adverts, mut missions) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut cameras, mut adverts) = (Vec::new(), Vec::new());
         for (key, json) in kept {
-            let read = keeper.read_entry(&key, &json);
-            match read {
+            match keeper.read_entry(&key, &json) {
                 Ok(Some(input @ Input::Camera(_))) => cameras.push(input),
-                Ok(Some(input @ Input::Advert { .. })) => adverts.push(input),
-                Ok(Some(_)) | Ok(None) => {}
+                Ok(Some(input)) => adverts.push(input),
+                Ok(None) => {}
                 Err(why) => tracing::warn!("{}: {key}: {why}: left out", keeper.path.display()),
             }
-            if let Some(robot) = key.strip_prefix("mission/")
-                && let Some(list) = keeper.missions.get(robot)
-            {
-                missions.extend(list.iter().map(|m| Input::Mission {
-                    robot: robot.to_string(),
-                    mission: Mission {
-                        queue: true,
-                        ..m.clone()
-                    },
-                }));
-            }
         }
-        keeper.restored = cameras.into_iter().chain(adverts).chain(missions).collect();
+        let missions = keeper.missions.iter().flat_map(|(robot, list)| {
+            list.iter().map(|m| Input::Mission {
+                robot: robot.clone(),
+                mission: Mission {
+                    queue: true,
+                    ..m.clone()
+                },
+            })
+        });
+        let restored = cameras.into_iter().chain(adverts).chain(missions).collect();
+        keeper.restored = restored;
         Ok(keeper)
     }
 
@@ -221,8 +219,8 @@ impl Keeper {
                 if !mission.queue {
                     list.clear();
                 }
-                // A restored mission comes back as it was kept: keep it once.
-                if !list.contains(mission) && !list.iter().any(|m| same_but_queue(m, mission)) {
+                // A restored mission comes back queued: keep it once.
+                if !list.iter().any(|m| same_but_queue(m, mission)) {
                     list.push(mission.clone());
                 }
                 self.write_missions(robot)

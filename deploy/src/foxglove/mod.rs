@@ -66,27 +66,6 @@ pub async fn start(
     }
 }
 
-/// The live server of an embedded system (`lps up`, `lps demo`) when one is asked for,
-/// telling the user (`who`) where it is.
-pub async fn start_asked(
-    addr: Option<SocketAddr>,
-    world: &crate::world::World,
-    scenario: &schemas::scenario::Scenario,
-    who: &str,
-) -> Result<Option<FoxgloveServer>> {
-    let Some(addr) = addr else {
-        return Ok(None);
-    };
-    let net = NetOptions::peer_of(world.listen());
-    let scene = SceneSource::of_scenario(scenario);
-    let s = start(addr, &net, scenario.cameras.clone(), scene, world.clock()).await?;
-    eprintln!(
-        "{who}: Foxglove (or Lichtblick) connects to {} (see the README for the panels)",
-        s.url()
-    );
-    Ok(Some(s))
-}
-
 /// Stop a live server if one runs; a stop that went wrong is logged.
 pub async fn stop_if_running(server: Option<FoxgloveServer>) {
     if let Some(s) = server

@@ -260,11 +260,7 @@ impl Hub {
         let ch = lock(&self.channels);
         let c = ch.list.get(id.checked_sub(1)? as usize)?;
         (c.schema == Some(Schema::RawImage))
-            .then(|| {
-                c.topic
-                    .strip_prefix("/lps/cameras/")?
-                    .strip_suffix("/image")
-            })
+            .then(|| view::image_camera(&c.topic))
             .flatten()
             .map(str::to_string)
     }

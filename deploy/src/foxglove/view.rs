@@ -40,6 +40,11 @@ pub fn image_topic(camera: &str) -> String {
     format!("/lps/cameras/{camera}/image")
 }
 
+/// The camera whose frames `topic` carries, if it is an [`image_topic`].
+pub fn image_camera(topic: &str) -> Option<&str> {
+    topic.strip_prefix("/lps/cameras/")?.strip_suffix("/image")
+}
+
 /// The height walls are drawn to, metres.
 const WALL_HEIGHT_M: f64 = 0.6;
 const WALL_THICKNESS_M: f64 = 0.05;
@@ -264,6 +269,12 @@ mod tests {
         assert!((h[1].2 - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert_eq!(h[2].2, h[1].2);
         assert_eq!(headed(&[]).count(), 0);
+    }
+
+    #[test]
+    fn an_image_topic_names_its_camera_back() {
+        assert_eq!(image_camera(&image_topic("C1")), Some("C1"));
+        assert_eq!(image_camera("/lps/r1/pose"), None);
     }
 
     #[test]

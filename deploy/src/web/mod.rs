@@ -300,22 +300,6 @@ pub async fn start_on(
     start(opts, &net, scenario.cameras.clone(), scene).await
 }
 
-/// [`start_on`] when a console is asked for (`opts`), telling the user (`who`: `lps up`, ...)
-/// where it is.
-pub async fn start_asked(
-    opts: Option<&WebOptions>,
-    world: &crate::world::World,
-    scenario: &schemas::scenario::Scenario,
-    who: &str,
-) -> Result<Option<Running>> {
-    let Some(opts) = opts else {
-        return Ok(None);
-    };
-    let console = start_on(opts, world, scenario).await?;
-    eprintln!("{who}: the console is at {}", console.url());
-    Ok(Some(console))
-}
-
 /// Stop a console if one runs; a stop that went wrong is logged (the run it served is over).
 pub async fn stop_if_running(console: Option<Running>) {
     if let Some(c) = console
