@@ -11,10 +11,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use schemas::beacon::{BeaconDesign, BeaconRegistry};
 use schemas::camera::Camera;
-use schemas::clock::HostClock;
+use schemas::clock::{Clock, HostClock};
 use schemas::net::{DEFAULT_LISTEN, NetMode, NetOptions};
 use schemas::ros2::rmw::{self, HashMode};
 use schemas::scenario::Scenario;
+use schemas::timesync::{ClockError, RoleTime, SkewedClock};
 
 use deploy::world;
 
@@ -54,6 +55,44 @@ impl NetArgs {
             connect: self.connect.clone(),
             config_file: self.config.clone(),
         }
+    }
+}
+
+/// The simulated world's host clock: it reads the true time plus an offset and a drift, while
+/// the physics (truth, rendering, exposure instants) keeps the true time.
+#[derive(Debug, Clone, Args)]
+pub struct ClockArgs {
+    /// This host's clock reads the true time plus this many milliseconds (the simulated world).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub clock_offset_ms: f64,
+    /// ... and runs this many parts per million fast (negative: slow), from the role's start.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub clock_drift_ppm: f64,
+}
+
+impl ClockArgs {
+    /// The error, drifting from now.
+    pub fn error(&self) -> Result<ClockError> {
+        Ok(ClockError::new(
+            self.clock_offset_ms,
+            self.clock_drift_ppm,
+            HostClock.now_ns(),
+        )?)
+    }
+
+    /// The times of an edge or a robot agent: its host clock, set against the fleet's.
+    pub fn role_time(&self) -> Result<Arc<RoleTime>> {
+        Ok(Arc::new(RoleTime::synced(self.error()?)))
+    }
+
+    /// The fleet's clock: the host's, read through the error.
+    pub fn fleet_clock(&self) -> Result<Arc<dyn Clock>> {
+        let error = self.error()?;
+        Ok(if error.is_none() {
+            Arc::new(HostClock)
+        } else {
+            Arc::new(SkewedClock::new(Arc::new(HostClock), error))
+        })
     }
 }
 
@@ -166,6 +205,8 @@ pub struct FleetArgs {
     pub state_dir: Option<PathBuf>,
     #[command(flatten)]
     pub record: deploy::record::RecordArgs,
+    #[command(flatten)]
+    pub clock: ClockArgs,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -179,7 +220,9 @@ pub struct EdgeArgs {
     /// the name of one of the scenario's cameras (`--camera C1`).
     #[arg(long)]
     pub camera: PathBuf,
-    /// `sim` (render from the simulator's truth; needs --scenario), a directory of images, or
+    /// `sim` (render from the simulator's truth; needs --scenario), `projected` (what the
+    /// detector would report, projected from the truth with its noise, no frames: for scale;
+    /// needs --scenario), a directory of images, or
     /// `ros2:TOPIC`: a ROS 2 camera's sensor_msgs/msg/Image (mono8 or mono16, the camera file's
     /// size), each frame stamped with its header stamp, e.g. `ros2:/camera/image_raw`.
     #[arg(long, default_value = "sim")]
@@ -207,13 +250,16 @@ pub struct EdgeArgs {
     pub ros2: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
+    #[command(flatten)]
+    pub clock: ClockArgs,
 }
 
 #[derive(Debug, Args)]
 pub struct RobotArgs {
-    /// The robot's id (a Zenoh key chunk).
-    #[arg(long)]
-    pub id: String,
+    /// The robot's id (a Zenoh key chunk). With --drive sim, several (`--id r1,r2` or `--id r1
+    /// --id r2`) run in one process on one session; `--id all`: every robot of the scenario.
+    #[arg(long = "id", required = true, value_delimiter = ',')]
+    pub ids: Vec<String>,
     /// The robot's beacon design (one registry entry, or a registry holding only it).
     #[arg(long)]
     pub beacon: Option<PathBuf>,
@@ -238,11 +284,18 @@ pub struct RobotArgs {
     /// --drive ros2: the wheel base, metres [default: the scenario's robot's, else 0.35]
     #[arg(long)]
     pub wheel_base: Option<f64>,
+    /// --drive sim: publish the simulator's truth this often, Hz [default: every physics
+    /// step]; fewer truth messages for many robots, the cameras carrying each robot along its
+    /// arc in between.
+    #[arg(long)]
+    pub truth_rate: Option<f64>,
     /// The ROS 2 robot of `--drive ros2`.
     #[command(flatten)]
     pub ros2: Ros2Args,
     #[command(flatten)]
     pub net: NetArgs,
+    #[command(flatten)]
+    pub clock: ClockArgs,
 }
 
 #[derive(Debug, Args)]
@@ -284,6 +337,7 @@ async fn ctrl_c() {
 }
 
 pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
+    let clock = args.clock.fleet_clock()?;
     let web = args.web.options(None)?;
     let foxglove = args.foxglove.addr()?;
     let pending = match (&args.record.record, &args.scenario) {
@@ -335,7 +389,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         },
         cameras,
         robots,
-        clock: Arc::new(HostClock),
+        clock: clock.clone(),
         missions,
         ros2: args.ros2_args.options(args.ros2),
         tap: pending.as_ref().map(|p| p.tap()),
@@ -348,7 +402,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
     let beside = net.beside();
     let recorder = match pending {
         None => None,
-        Some(p) => Some(p.start(&beside, Arc::new(HostClock)).await?),
+        Some(p) => Some(p.start(&beside, clock.clone()).await?),
     };
     let watched = (viewer_cameras, scene);
     let viewers = deploy::viewers::Viewers::beside(
@@ -356,7 +410,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         foxglove,
         &beside,
         watched,
-        Arc::new(HostClock),
+        clock.clone(),
         "lps fleet",
     )
     .await;
@@ -422,16 +476,23 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
     };
     // A real camera: the detector's defaults (the simulated XC-ST70CE-like sensor's gain).
     let mut detect = edge::detect::DetectConfig::default();
-    let source = if args.source == "sim" {
+    let source = if args.source == "sim" || args.source == "projected" {
         let Some(path) = &args.scenario else {
-            bail!("--source sim needs --scenario FILE (its lighting, sensor and robots)");
+            bail!(
+                "--source {} needs --scenario FILE (its lighting, sensor and robots)",
+                args.source
+            );
         };
         let sc = load_scenario(path)?;
         if registry.designs.is_empty() {
             registry = sc.beacon_registry();
         }
         detect = world::detect_config(&sc);
-        world::sim_source(&sc, &camera)?
+        if args.source == "sim" {
+            world::sim_source(&sc, &camera)?
+        } else {
+            world::projected_source(&sc, &camera)?
+        }
     } else if let Some(topic) = args.source.strip_prefix("ros2:") {
         edge::transport::SourceSpec::Ros2 {
             topic: ros2_topic(&format!("--source {:?}", args.source), topic)?,
@@ -442,7 +503,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         let dir = PathBuf::from(&args.source);
         if !dir.is_dir() {
             bail!(
-                "--source {}: neither `sim`, `ros2:TOPIC` nor a directory of images",
+                "--source {}: neither `sim`, `projected`, `ros2:TOPIC` nor a directory of images",
                 args.source
             );
         }
@@ -461,6 +522,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         source,
         net: args.net.options(),
         clock: Arc::new(HostClock),
+        time: args.clock.role_time()?,
     };
     edge::transport::run(opts, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
@@ -480,6 +542,7 @@ pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
         ("--twist-stamped", args.twist_stamped),
         ("--wheel-base", args.wheel_base.is_some()),
     ];
+
     if let Some((flag, _)) = ros2_only.iter().find(|(_, given)| *given) {
         bail!("{flag} is for --drive ros2; --drive sim takes its robot from --scenario");
     }
@@ -487,33 +550,70 @@ pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
         bail!("--drive sim needs --scenario FILE (the robot's start pose and error model)");
     };
     let sc = load_scenario(path)?;
-    let Some(spec) = sc.robot(&args.id) else {
-        bail!("{}: no robot {:?} in the scenario", path.display(), args.id);
+    let ids: Vec<String> = if args.ids == ["all"] {
+        sc.robots.iter().map(|r| r.id.clone()).collect()
+    } else {
+        args.ids.clone()
     };
-    let mut spec = spec.clone();
-    if let Some(b) = &args.beacon {
-        spec.beacon = BeaconDesign::load(b)?;
-        if spec.beacon.robot != args.id {
-            bail!(
-                "{}: the design is robot {}'s, not {}'s",
-                b.display(),
-                spec.beacon.robot,
-                args.id
-            );
-        }
+    if args.beacon.is_some() && ids.len() > 1 {
+        bail!("--beacon FILE is one robot's design: give one --id with it");
     }
-    let opts = world::robot_options(&sc, &spec, args.net.options(), Arc::new(HostClock))?;
-    robot_agent::transport::run(opts, ctrl_c()).await?;
+    // The robots of one host share its clock, and its exchanges with the fleet's.
+    let time = args.clock.role_time()?;
+    let mut all = Vec::with_capacity(ids.len());
+    for id in &ids {
+        let Some(spec) = sc.robot(id) else {
+            let known: Vec<&str> = sc.robots.iter().map(|r| r.id.as_str()).collect();
+            bail!(
+                "{}: no robot {id:?} in the scenario (its robots: {})",
+                path.display(),
+                known.join(", ")
+            );
+        };
+        let mut spec = spec.clone();
+        if let Some(b) = &args.beacon {
+            spec.beacon = BeaconDesign::load(b)?;
+            if &spec.beacon.robot != id {
+                bail!(
+                    "{}: the design is robot {}'s, not {id}'s",
+                    b.display(),
+                    spec.beacon.robot,
+                );
+            }
+        }
+        let mut opts = world::robot_options(
+            &sc,
+            &spec,
+            args.net.options(),
+            Arc::new(HostClock),
+            time.clone(),
+        )?;
+        if let Some(hz) = args.truth_rate {
+            if !(hz.is_finite() && hz > 0.0) {
+                bail!("--truth-rate must be a positive number of Hz, not {hz}");
+            }
+            opts.truth_every = (sc.sim.physics_rate_hz / hz).round().max(1.0) as u64;
+        }
+        all.push(opts);
+    }
+    robot_agent::transport::run_many(all, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
 }
 
 /// `lps robot --drive ros2`: the robot agent driving a ROS 2 base over the agent's session.
 async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
+    let [id] = args.ids.as_slice() else {
+        bail!("--drive ros2 drives one robot: give one --id");
+    };
+    if args.truth_rate.is_some() {
+        bail!("--truth-rate is for --drive sim: a ROS 2 robot has no simulator's truth");
+    }
+    let id = id.clone();
     let spec = match &args.scenario {
         Some(path) => {
             let sc = load_scenario(path)?;
-            let Some(spec) = sc.robot(&args.id) else {
-                bail!("{}: no robot {:?} in the scenario", path.display(), args.id);
+            let Some(spec) = sc.robot(&id) else {
+                bail!("{}: no robot {:?} in the scenario", path.display(), id);
             };
             Some(spec.clone())
         }
@@ -522,12 +622,12 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
     let beacon = match (&args.beacon, &spec) {
         (Some(b), _) => {
             let design = BeaconDesign::load(b)?;
-            if design.robot != args.id {
+            if design.robot != id {
                 bail!(
                     "{}: the design is robot {}'s, not {}'s",
                     b.display(),
                     design.robot,
-                    args.id
+                    id
                 );
             }
             design
@@ -535,7 +635,7 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
         (None, Some(spec)) => spec.beacon.clone(),
         (None, None) => bail!(
             "--drive ros2 needs the robot's beacon design: --beacon FILE, or --scenario FILE with robot {:?}",
-            args.id
+            id
         ),
     };
     let wheel_base_m = args
@@ -555,7 +655,7 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
             max_accel_mps2: fleet::missions::DEFAULT_MAX_ACCEL_MPS2,
         },
     };
-    let mut config = robot_agent::ros2_drive::Ros2DriveConfig::new(&args.id, wheel_base_m);
+    let mut config = robot_agent::ros2_drive::Ros2DriveConfig::new(&id, wheel_base_m);
     if let Some(t) = &args.cmd_vel {
         config.cmd_vel_topic = ros2_topic("--cmd-vel", t)?;
     }
@@ -567,16 +667,18 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
     config.mode = args.ros2.mode();
     config.validate()?;
     let opts = robot_agent::transport::RobotOptions {
-        id: args.id.clone(),
+        id: id.clone(),
         beacon,
         wheel_base_m,
         limits,
         drive: robot_agent::transport::DriveSpec::Ros2(config),
         net: args.net.options(),
         clock: Arc::new(HostClock),
+        time: args.clock.role_time()?,
         step_ns: robot_agent::transport::DEFAULT_STEP_NS,
         odometry_every: robot_agent::transport::DEFAULT_ODOMETRY_EVERY,
         publish_truth: false,
+        truth_every: 1,
     };
     robot_agent::transport::run(opts, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)

@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use schemas::codec::decode_json;
 use schemas::keys;
-use schemas::messages::{FleetState, LocalizationMode, MissionProgress, MissionStatus};
+use schemas::messages::{FleetState, LocalizationMode, MissionProgress, MissionStatus, RoleClock};
 use schemas::net::NetOptions;
 
 #[derive(Debug, Args)]
@@ -92,6 +92,24 @@ fn mission_line(robot: &str, m: &MissionProgress) -> Option<String> {
     Some(line + "\n")
 }
 
+/// A role's clock in words (`clock of edge C1: +40.012 ms ± 0.085 ms, drift +0.3 ppm, last
+/// exchange 0.4 s ago (round trip 0.21 ms, 23 exchanges)`).
+fn clock_line(c: &RoleClock, now_ns: u64) -> String {
+    let who = format!("clock of {} {}", c.role, c.id);
+    let Some(r) = &c.report else {
+        return format!("{who}: not set yet\n");
+    };
+    let ago = now_ns.saturating_sub(r.last_exchange_ns) as f64 * 1e-9;
+    format!(
+        "{who}: {:+.3} ms ± {:.3} ms, drift {:+.1} ppm, last exchange {ago:.1} s ago (round trip {:.2} ms, {} exchanges)\n",
+        r.offset_ns as f64 * 1e-6,
+        r.uncertainty_ns as f64 * 1e-6,
+        r.drift_ppm,
+        r.round_trip_ns as f64 * 1e-6,
+        r.exchanges
+    )
+}
+
 /// The fleet state as a human table.
 pub fn table(state: &FleetState) -> String {
     let mut s = format!(
@@ -157,6 +175,9 @@ pub fn table(state: &FleetState) -> String {
             l.samples
         );
     }
+    for c in &state.clocks {
+        s += &clock_line(c, state.stamp_ns);
+    }
     let bad: u64 = state.counters.values().map(|c| c.malformed).sum();
     let dropped: u64 = state.counters.values().map(|c| c.dropped).sum();
     s += &format!("messages: {bad} malformed, {dropped} dropped\n");
@@ -184,5 +205,28 @@ mod tests {
             )
         );
         assert_eq!(mission_line("r1", &MissionProgress::idle()), None);
+    }
+
+    #[test]
+    fn a_role_clock_says_its_offset_uncertainty_and_last_exchange() {
+        let mut c = RoleClock {
+            role: "edge".into(),
+            id: "C1".into(),
+            report: None,
+            heard_ns: 5,
+        };
+        assert_eq!(clock_line(&c, 10), "clock of edge C1: not set yet\n");
+        c.report = Some(schemas::messages::ClockReport {
+            offset_ns: -25_012_345,
+            uncertainty_ns: 85_000,
+            drift_ppm: 0.31,
+            last_exchange_ns: 1_000_000_000,
+            round_trip_ns: 210_000,
+            exchanges: 23,
+        });
+        assert_eq!(
+            clock_line(&c, 1_400_000_000),
+            "clock of edge C1: -25.012 ms ± 0.085 ms, drift +0.3 ppm, last exchange 0.4 s ago (round trip 0.21 ms, 23 exchanges)\n"
+        );
     }
 }

@@ -16,6 +16,7 @@ use schemas::keys::{self, Role};
 use schemas::messages::SimClock;
 use schemas::net::NetOptions;
 use schemas::scenario::{RobotSpec, Scenario};
+use schemas::timesync::RoleTime;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 use zenoh::bytes::Encoding;
@@ -41,24 +42,45 @@ pub fn sim_source(
 ) -> Result<edge::transport::SourceSpec> {
     let world = Arc::new(edge::sim::world::SimWorld::new(scenario)?);
     let renderer = edge::source::ScenarioCamera::new(world, &camera.name)?;
-    let wheel_base_m = scenario
-        .robots
-        .first()
-        .map(|r| r.wheel_base_m)
-        .unwrap_or(fleet::service::DEFAULT_WHEEL_BASE_M);
     Ok(edge::transport::SourceSpec::Sim {
         renderer: Box::new(renderer),
         frame_period_ns: scenario.frame_period_ns(),
-        wheel_base_m,
+        wheel_base_m: first_wheel_base(scenario),
     })
 }
 
-/// The robot agent of `spec` with the simulated drive.
+/// The projected camera of `camera` in `scenario`: the detector's observations without frames.
+pub fn projected_source(
+    scenario: &Scenario,
+    camera: &schemas::camera::Camera,
+) -> Result<edge::transport::SourceSpec> {
+    let world = Arc::new(edge::sim::world::SimWorld::new(scenario)?);
+    let seed = scenario.sim.seed ^ fnv(&camera.name);
+    let projected = edge::sim::projected::ProjectedCamera::new(world, &camera.name, seed)?;
+    Ok(edge::transport::SourceSpec::Projected {
+        camera: Box::new(projected),
+        frame_period_ns: scenario.frame_period_ns(),
+        wheel_base_m: first_wheel_base(scenario),
+    })
+}
+
+/// The wheel base used to extrapolate a robot's truth a few ms ahead.
+fn first_wheel_base(scenario: &Scenario) -> f64 {
+    scenario
+        .robots
+        .first()
+        .map(|r| r.wheel_base_m)
+        .unwrap_or(fleet::service::DEFAULT_WHEEL_BASE_M)
+}
+
+/// The robot agent of `spec` with the simulated drive: its physics on `clock`, its stamps in
+/// `time`.
 pub fn robot_options(
     scenario: &Scenario,
     spec: &RobotSpec,
     net: NetOptions,
     clock: Arc<dyn Clock>,
+    time: Arc<RoleTime>,
 ) -> Result<robot_agent::transport::RobotOptions> {
     let seed = scenario.sim.seed ^ fnv(&spec.id);
     let drive =
@@ -78,9 +100,11 @@ pub fn robot_options(
         drive: robot_agent::transport::DriveSpec::Local(Box::new(drive)),
         net,
         clock,
+        time,
         step_ns,
         odometry_every,
         publish_truth: true,
+        truth_every: 1,
     })
 }
 
@@ -235,7 +259,13 @@ impl World {
         ));
 
         for spec in &scenario.robots {
-            let opts = robot_options(scenario, spec, peer(), clock.clone())?;
+            let opts = robot_options(
+                scenario,
+                spec,
+                peer(),
+                clock.clone(),
+                Arc::new(RoleTime::shared()),
+            )?;
             let stopped = stopper(&stop_rx);
             roles.push((
                 format!("robot {}", spec.id),
@@ -269,6 +299,7 @@ impl World {
             source: sim_source(scenario, &cam)?,
             net: NetOptions::peer_of(&self.listen),
             clock: self.clock.clone(),
+            time: Arc::new(RoleTime::shared()),
             camera: cam,
         };
         let (tx, rx) = watch::channel(false);

@@ -8,76 +8,12 @@
 
 mod common;
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::lps;
+#[path = "common/routers.rs"]
+mod routers;
 
-#[path = "../../tests/src/zenohd.rs"]
-#[allow(dead_code)]
-mod zenohd;
-
-use zenohd::{Zenohd, config};
-
-const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
-
-/// A role as its own `lps` process, a client of `router` with `client-{role}.json5`.
-struct Role(Child);
-
-impl Role {
-    fn start(args: &[&str], role: &str, router: &Zenohd) -> Role {
-        let cfg = config(&format!("client-{role}.json5"));
-        let child = Command::new(env!("CARGO_BIN_EXE_lps"))
-            .args(args)
-            .arg("--config")
-            .arg(&cfg)
-            .args(["--connect", &router.endpoint])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        Role(child)
-    }
-}
-
-impl Drop for Role {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn operator(args: &[&str], router: &Zenohd) -> (bool, String, String) {
-    let cfg = config("client-operator.json5");
-    let mut all: Vec<&str> = args.to_vec();
-    all.extend([
-        "--config",
-        cfg.to_str().unwrap(),
-        "--connect",
-        &router.endpoint,
-    ]);
-    lps(&all)
-}
-
-/// Robot r1 of test 2 as a role of its own on `router`.
-fn robot_role(router: &Zenohd) -> Role {
-    let robot = [
-        "robot",
-        "--scenario",
-        SCENARIO,
-        "--id",
-        "r1",
-        "--drive",
-        "sim",
-    ];
-    Role::start(&robot, "robot", router)
-}
-
-/// Test 2's camera `camera` as an edge of its own on `router`.
-fn edge_role(camera: &str, router: &Zenohd) -> Role {
-    let edge = ["edge", "--scenario", SCENARIO, "--camera", camera];
-    Role::start(&edge, "edge", router)
-}
+use routers::{Role, SCENARIO, Zenohd, edge_role, operator, robot_role, watch_truth};
 
 /// The robot r1 and the four cameras of test 2, each a role of its own, on `router`.
 fn field_roles(router: &Zenohd) -> Vec<Role> {
@@ -177,39 +113,6 @@ fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
     }
 }
 
-/// Robot r1's true x (metres), each with when it was heard.
-type Truth = std::sync::Arc<std::sync::Mutex<Vec<(Instant, f64)>>>;
-
-/// Robot r1's true positions as the simulator puts them, heard on `router` (on the returned
-/// runtime, for as long as it lives).
-fn watch_truth(router: &Zenohd) -> (tokio::runtime::Runtime, Truth) {
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let sink = seen.clone();
-    let endpoint = router.endpoint.clone();
-    rt.block_on(async move {
-        let mut c = zenoh::Config::from_file(config("client-operator.json5")).unwrap();
-        c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-            .unwrap();
-        let session = zenoh::open(c).await.unwrap();
-        let sub = session
-            .declare_subscriber(schemas::keys::sim_truth("r1"))
-            .callback(move |s| {
-                if let Ok(t) =
-                    schemas::decode::<schemas::messages::SimTruth>(&s.payload().to_bytes())
-                {
-                    sink.lock().unwrap().push((Instant::now(), t.pose.x_m));
-                }
-            })
-            .await
-            .unwrap();
-        // Held for the runtime's life.
-        std::mem::forget(sub);
-        std::mem::forget(session);
-    });
-    (rt, seen)
-}
-
 fn robot_state(router: &Zenohd) -> serde_json::Value {
     let (_, out, _) = operator(&["status", "--json"], router);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
@@ -261,7 +164,7 @@ fn a_fleet_killed_mid_mission_resumes_it_from_its_state_directory() {
         let t = truth.lock().unwrap();
         t.iter()
             .filter(|(at, _)| *at > killed + Duration::from_millis(from_ms))
-            .map(|(_, x)| *x)
+            .map(|(_, t)| t.pose.x_m)
             .collect()
     };
     let (since_kill, at_rest) = (x_from(0), x_from(1000));

@@ -8,10 +8,13 @@
 //!   noise, 8-bit quantisation and saturation.
 //! - [`world`]: a scenario's cameras rendering the robots at given poses: occlusion by walls
 //!   and the field of view, one trigger for all cameras.
+//! - [`projected`]: what a camera's detector would report, projected from the truth with the
+//!   detector's noise, without rendering (for scale).
 //!
 //! Frames and units: world metres (Z up), camera and pixels as OpenCV's (origin at the centre of
 //! the top-left pixel); intensities are grey levels (0–255) of the 8-bit output.
 
+pub mod projected;
 pub mod render;
 pub mod world;
 

@@ -25,16 +25,18 @@ use schemas::beacon::{BeaconDesign, BeaconRegistry};
 use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, Prediction, SimTruth};
+use schemas::messages::{BeaconAdvert, Observation, Prediction, SimTruth};
 use schemas::net::ros2::{RosNode, RosSubscription};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use schemas::ros2::msg::Image;
 use schemas::ros2::rmw::{self, HashMode};
+use schemas::timesync::RoleTime;
 use tokio::sync::Notify;
 
 use crate::agent::EdgeCore;
 use crate::detect::{DetectConfig, FrameView};
 use crate::sim::TruthBoard;
+use crate::sim::projected::ProjectedCamera;
 use crate::source::{DirSource, SimFrameRenderer, gray_from_ros_image, ros_image_stamp_ns};
 
 /// The trigger is approached with the runtime's timer (1 ms resolution: it woke the capture
@@ -61,6 +63,13 @@ pub enum SourceSpec {
         /// Wheel base used to extrapolate a robot's truth a few ms ahead when needed.
         wheel_base_m: f64,
     },
+    /// The simulated camera's observations without frames: each robot's discs projected from
+    /// the truth with the detector's noise ([`crate::sim::projected`]), on the same trigger.
+    Projected {
+        camera: Box<ProjectedCamera>,
+        frame_period_ns: u64,
+        wheel_base_m: f64,
+    },
     /// The images of a directory, one every `1/rate_hz` seconds of the clock.
     Dir {
         dir: PathBuf,
@@ -85,7 +94,11 @@ pub struct EdgeOptions {
     pub full_scan_every: u64,
     pub source: SourceSpec,
     pub net: NetOptions,
+    /// The true time: the host's clock (the physics' clock in the simulated world), on which
+    /// the camera is triggered.
     pub clock: Arc<dyn Clock>,
+    /// The edge's times: how a capture instant is stamped in fleet time.
+    pub time: Arc<RoleTime>,
 }
 
 /// Errors that stop the edge agent.
@@ -135,6 +148,7 @@ async fn serve(
         full_scan_every,
         source,
         clock,
+        time,
         ..
     } = opts;
     let session = &session;
@@ -142,9 +156,13 @@ async fn serve(
     let intake = Arc::new(Intake::new());
     let shared = Arc::new(Mutex::new(Shared::default()));
 
-    let _pred_sub = {
+    // Predictions make the detector's windows of interest; the projected camera has no
+    // detector to give them to.
+    let _pred_sub = if matches!(source, SourceSpec::Projected { .. }) {
+        None
+    } else {
         let shared = shared.clone();
-        net::subscribe(
+        let sub = net::subscribe(
             session,
             keys::all_predictions(),
             "predictions",
@@ -155,7 +173,8 @@ async fn serve(
                 }
             },
         )
-        .await?
+        .await?;
+        Some(sub)
     };
     let _beacon_sub = {
         let (shared, counters) = (shared.clone(), intake.clone());
@@ -168,7 +187,10 @@ async fn serve(
         )
         .await?
     };
-    let _truth_sub = if matches!(source, SourceSpec::Sim { .. }) {
+    let _truth_sub = if matches!(
+        source,
+        SourceSpec::Sim { .. } | SourceSpec::Projected { .. }
+    ) {
         let shared = shared.clone();
         let sub = net::subscribe(
             session,
@@ -201,6 +223,16 @@ async fn serve(
         net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;
     let frames_out = FramesOut::declare(session, &cam_name).await?;
     spawn_advert_queries(session, &intake, &shared);
+    let _clock_sync = time.claim_exchanges().then(|| {
+        net::clock::spawn_clock_sync(
+            session,
+            Role::Edge,
+            &cam_name,
+            clock.clone(),
+            time.clone(),
+            intake.clone(),
+        )
+    });
 
     let mut core = EdgeCore::new(camera, registry, detect).with_full_scan_every(full_scan_every);
     let mut frames = Frames::open(source, core.camera(), session, &intake, clock.now_ns()).await?;
@@ -208,10 +240,20 @@ async fn serve(
     let mut seq: u64 = 0;
     loop {
         let (stamp, image) = match frames
-            .next(clock.as_ref(), &shared, &intake, &mut shutdown)
+            .next(clock.as_ref(), &time, &shared, &intake, &mut shutdown)
             .await
         {
             Capture::Frame(stamp, image) => (stamp, image),
+            Capture::Observed(mut obs) => {
+                if time.ready() {
+                    seq += 1;
+                    obs.seq = seq;
+                    if let Err(e) = net::publish(&publisher, &obs).await {
+                        tracing::warn!(camera = cam_name, "{e}");
+                    }
+                }
+                continue;
+            }
             Capture::Skip(why) => {
                 tracing::warn!(camera = cam_name, "{why}");
                 continue;
@@ -219,6 +261,10 @@ async fn serve(
             Capture::End => break,
         };
         take_gathered(&shared, &mut core);
+        if !time.ready() {
+            // No fleet time yet (no fleet has answered): a stamp would be a guess.
+            continue;
+        }
         frames_out.send(&cam_name, stamp, &image).await;
         let Ok(frame) = FrameView::new(image.width(), image.height(), image.as_raw()) else {
             continue;
@@ -341,6 +387,11 @@ enum Frames {
         trigger: Trigger,
         wheel_base_m: f64,
     },
+    Projected {
+        camera: Box<ProjectedCamera>,
+        trigger: Trigger,
+        wheel_base_m: f64,
+    },
     Dir {
         source: DirSource,
         trigger: Trigger,
@@ -352,6 +403,8 @@ enum Frames {
 enum Capture {
     /// A frame and its capture time, ns.
     Frame(u64, GrayImage),
+    /// What the detector would have made of a frame (the projected camera).
+    Observed(Observation),
     /// No frame this time: why (a render or file error).
     Skip(String),
     /// The source ran out, or shut down while waiting.
@@ -476,6 +529,15 @@ impl Frames {
                 trigger: Trigger::new(frame_period_ns, now_ns),
                 wheel_base_m,
             },
+            SourceSpec::Projected {
+                camera,
+                frame_period_ns,
+                wheel_base_m,
+            } => Frames::Projected {
+                camera,
+                trigger: Trigger::new(frame_period_ns, now_ns),
+                wheel_base_m,
+            },
             SourceSpec::Dir {
                 dir,
                 rate_hz,
@@ -535,11 +597,12 @@ impl Frames {
         })
     }
 
-    /// The next frame: the simulated camera and a directory on the trigger, a ROS 2 camera as
-    /// its frames come.
+    /// The next frame, stamped in fleet time: the simulated camera and a directory on the
+    /// trigger, a ROS 2 camera as its frames come (their header stamps on the host's clock).
     async fn next(
         &mut self,
         clock: &dyn Clock,
+        time: &RoleTime,
         shared: &Mutex<Shared>,
         intake: &Intake,
         shutdown: &mut Pin<&mut impl Future<Output = ()>>,
@@ -560,9 +623,25 @@ impl Frames {
                 // Rendering is CPU work: hand this worker's other tasks to the runtime's other
                 // threads while it runs.
                 match tokio::task::block_in_place(|| renderer.render(stamp_ns, &truth)) {
-                    Ok(img) => Capture::Frame(stamp_ns, img),
+                    Ok(img) => Capture::Frame(time.stamp(stamp_ns), img),
                     Err(e) => Capture::Skip(format!("frame at {stamp_ns} not rendered: {e}")),
                 }
+            }
+            Frames::Projected {
+                camera,
+                trigger,
+                wheel_base_m,
+            } => {
+                let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
+                    return Capture::End;
+                };
+                // The truth as it is now, each robot carried along its arc from its latest
+                // sample: the projected camera does not wait for the next one.
+                let truth = shared
+                    .lock()
+                    .map(|sh| sh.truth.truth_at(stamp_ns, *wheel_base_m))
+                    .unwrap_or_default();
+                Capture::Observed(camera.observe(0, time.stamp(stamp_ns), &truth))
             }
             Frames::Dir { source, trigger } => {
                 let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
@@ -570,7 +649,7 @@ impl Frames {
                 };
                 match source.next_frame(stamp_ns) {
                     None => Capture::End,
-                    Some(Ok(f)) => Capture::Frame(stamp_ns, f.image),
+                    Some(Ok(f)) => Capture::Frame(time.stamp(stamp_ns), f.image),
                     Some(Err(e)) => Capture::Skip(e.to_string()),
                 }
             }
@@ -585,7 +664,9 @@ impl Frames {
                     Ok((stamp_ns, gray))
                 });
                 match frame {
-                    Ok((stamp_ns, gray)) => return Capture::Frame(stamp_ns, gray),
+                    Ok((stamp_ns, gray)) => {
+                        return Capture::Frame(time.fleet_of_host(stamp_ns), gray);
+                    }
                     Err(e) => intake.refuse(ROS2_IMAGE_STREAM, &key, &e.to_string()),
                 }
             },

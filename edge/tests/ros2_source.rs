@@ -81,6 +81,7 @@ async fn ros2_images_become_observations_stamped_by_their_headers() {
         },
         net: NetOptions::peer_of(&ep),
         clock: Arc::new(HostClock),
+        time: Arc::new(schemas::timesync::RoleTime::shared()),
     };
     let (stop, rx) = tokio::sync::oneshot::channel::<()>();
     let edge = tokio::spawn(edge::transport::run(opts, async {

@@ -533,6 +533,7 @@ impl Estimator {
             rates_hz: BTreeMap::new(),
             counters,
             latency: self.latency.stats(),
+            clocks: Vec::new(),
         }
     }
 }

@@ -10,14 +10,16 @@
 
 use std::collections::BTreeMap;
 use std::future::Future;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, MissionRequest, Observation, Odometry};
+use schemas::messages::{
+    BeaconAdvert, ClockQuery, MissionRequest, Observation, Odometry, RoleClock,
+};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
 use tokio::sync::mpsc;
 use zenoh::Session;
@@ -196,7 +198,15 @@ async fn serve(
     let (tx, mut rx) = mpsc::channel::<Wire>(INPUT_QUEUE);
     let wall = Wall(Instant::now());
 
+    let clocks = RoleClocks::default();
     let _declared = declare(session, &tx, &intake).await?;
+    let _clock = {
+        let (clocks, clock_now) = (clocks.clone(), clock.clone());
+        net::clock::serve_fleet_clock(session, clock.clone(), intake.clone(), move |q| {
+            clocks.heard(q, clock_now.now_ns())
+        })
+        .await?
+    };
     let mut bridge = match ros2 {
         None => None,
         Some(o) => {
@@ -231,6 +241,7 @@ async fn serve(
         session,
         tx: &tx,
         intake: &intake,
+        clocks: &clocks,
         setpoints: &mut setpoints,
         ros2: bridge.as_mut(),
     };
@@ -511,6 +522,7 @@ struct Adapters<'a> {
     session: &'a Session,
     tx: &'a mpsc::Sender<Wire>,
     intake: &'a Arc<Intake>,
+    clocks: &'a RoleClocks,
     setpoints: &'a mut SetpointPublishers,
     ros2: Option<&'a mut Ros2Bridge>,
 }
@@ -552,7 +564,11 @@ impl Adapters<'_> {
                 Output::Reply { key, reply, .. } => {
                     if let Some(q) = query {
                         match reply.as_ref() {
-                            StateReply::Fleet(s) => net::reply_json(q, &key, s).await,
+                            StateReply::Fleet(s) => {
+                                let mut s = s.clone();
+                                s.clocks = self.clocks.all();
+                                net::reply_json(q, &key, &s).await
+                            }
                             StateReply::Robot(s) => net::reply_json(q, &key, s.as_ref()).await,
                         }
                     }
@@ -569,6 +585,47 @@ impl Adapters<'_> {
                 ),
             }
         }
+    }
+}
+
+/// What each edge and robot agent last told of its clock on `lps/fleet/clock` (the adapter's:
+/// the core reads no clock but its own).
+#[derive(Debug, Clone, Default)]
+struct RoleClocks(Arc<Mutex<BTreeMap<(String, String), RoleClock>>>);
+
+/// Role clocks remembered, at most: the oldest heard is forgotten past it.
+const MAX_ROLE_CLOCKS: usize = 4096;
+
+impl RoleClocks {
+    fn heard(&self, q: ClockQuery, now_ns: u64) {
+        let Ok(mut all) = self.0.lock() else {
+            return;
+        };
+        if all.len() >= MAX_ROLE_CLOCKS
+            && !all.contains_key(&(q.role.clone(), q.id.clone()))
+            && let Some(oldest) = all
+                .iter()
+                .min_by_key(|(_, c)| c.heard_ns)
+                .map(|(k, _)| k.clone())
+        {
+            all.remove(&oldest);
+        }
+        all.insert(
+            (q.role.clone(), q.id.clone()),
+            RoleClock {
+                role: q.role,
+                id: q.id,
+                report: q.report,
+                heard_ns: now_ns,
+            },
+        );
+    }
+
+    fn all(&self) -> Vec<RoleClock> {
+        self.0
+            .lock()
+            .map(|all| all.values().cloned().collect())
+            .unwrap_or_default()
     }
 }
 

@@ -17,6 +17,7 @@ use schemas::codec::JSON_ENCODING;
 use schemas::keys::{self, Role};
 use schemas::messages::{BeaconAdvert, Odometry, Setpoint, SimTruth};
 use schemas::net::{self, Intake, NetError, NetOptions, Urgency};
+use schemas::timesync::RoleTime;
 use zenoh::bytes::Encoding;
 
 use crate::drive::{Drive, ReadingStamp};
@@ -47,11 +48,19 @@ pub struct RobotOptions {
     pub limits: WheelLimits,
     pub drive: DriveSpec,
     pub net: NetOptions,
+    /// The true time: the host's clock (the physics' clock in the simulated world), on which
+    /// the drive is stepped.
     pub clock: Arc<dyn Clock>,
+    /// The agent's times: its odometry stamps and its reading of setpoint deadlines, in fleet
+    /// time.
+    pub time: Arc<RoleTime>,
     pub step_ns: u64,
     pub odometry_every: u64,
     /// Publish ground truth (simulated drives).
     pub publish_truth: bool,
+    /// Publish the truth every this many steps (1: every step); a camera carries a robot along
+    /// its arc between two samples.
+    pub truth_every: u64,
 }
 
 /// Errors that stop the robot agent.
@@ -65,6 +74,59 @@ pub enum RobotError {
 
 /// Run the robot agent until `shutdown` completes. The wheels are stopped on the way out.
 pub async fn run(opts: RobotOptions, shutdown: impl Future<Output = ()>) -> Result<(), RobotError> {
+    check(&opts)?;
+    let net = opts.net.clone();
+    net::run_role(&net, |session| serve(session, opts, shutdown)).await
+}
+
+/// Run several robot agents (one host driving several simulated robots) on one session, the
+/// first one's `net`, until `shutdown` completes or one of them fails (which stops the others).
+pub async fn run_many(
+    all: Vec<RobotOptions>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), RobotError> {
+    let Some(first) = all.first() else {
+        return Ok(());
+    };
+    for opts in &all {
+        check(opts)?;
+    }
+    let net = first.net.clone();
+    net::run_role(&net, |session| async move {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let mut agents = tokio::task::JoinSet::new();
+        for opts in all {
+            let (session, mut stopped) = (session.clone(), stopped.clone());
+            agents.spawn(serve(session, opts, async move {
+                let _ = stopped.wait_for(|s| *s).await;
+            }));
+        }
+        tokio::pin!(shutdown);
+        let mut result = Ok(());
+        tokio::select! {
+            _ = &mut shutdown => {}
+            Some(ended) = agents.join_next() => result = joined(ended),
+        }
+        let _ = stop.send(true);
+        while let Some(ended) = agents.join_next().await {
+            result = result.and(joined(ended));
+        }
+        result
+    })
+    .await
+}
+
+fn joined(ended: Result<Result<(), RobotError>, tokio::task::JoinError>) -> Result<(), RobotError> {
+    ended.unwrap_or_else(|e| {
+        Err(RobotError::Setup {
+            id: "?".into(),
+            reason: format!("a robot agent's task ended: {e}"),
+        })
+    })
+}
+
+/// A valid id, and the beacon design its own.
+fn check(opts: &RobotOptions) -> Result<(), RobotError> {
     keys::validate_id(&opts.id).map_err(|e| RobotError::Setup {
         id: opts.id.clone(),
         reason: e.to_string(),
@@ -75,8 +137,7 @@ pub async fn run(opts: RobotOptions, shutdown: impl Future<Output = ()>) -> Resu
             reason: format!("the beacon design is robot {}'s", opts.beacon.robot),
         });
     }
-    let net = opts.net.clone();
-    net::run_role(&net, |session| serve(session, opts, shutdown)).await
+    Ok(())
 }
 
 async fn serve(
@@ -92,9 +153,11 @@ async fn serve(
         limits,
         drive,
         clock,
+        time,
         step_ns,
         odometry_every,
         publish_truth,
+        truth_every,
         ..
     } = opts;
     let intake_counters = Arc::new(Intake::new());
@@ -105,16 +168,21 @@ async fn serve(
     let setpoints = Arc::new(Mutex::new(setpoints));
 
     let _setpoint_sub = {
-        let (setpoints, counters, clock) =
-            (setpoints.clone(), intake_counters.clone(), clock.clone());
+        let (setpoints, counters, clock, time) = (
+            setpoints.clone(),
+            intake_counters.clone(),
+            clock.clone(),
+            time.clone(),
+        );
         net::subscribe(
             session,
             &keys::setpoint(&id),
             "setpoint",
             &intake_counters,
             move |key, sp: Setpoint| {
-                // The intake refuses a setpoint for another robot, a stale or an old one.
-                let now = clock.now_ns();
+                // The intake refuses a setpoint for another robot, a stale or an old one: its
+                // deadline is read in fleet time.
+                let now = time.stamp(clock.now_ns());
                 if let Ok(mut intake) = setpoints.lock()
                     && let Err(why) = intake.offer(&sp, now)
                 {
@@ -141,6 +209,16 @@ async fn serve(
     )
     .await?;
     let _token = net::token(session, Role::Robot, &id).await?;
+    let _clock_sync = time.claim_exchanges().then(|| {
+        net::clock::spawn_clock_sync(
+            session,
+            Role::Robot,
+            &id,
+            clock.clone(),
+            time.clone(),
+            intake_counters.clone(),
+        )
+    });
     let advert_key = keys::beacon(&id);
     session
         .put(&advert_key, advert_json)
@@ -191,7 +269,7 @@ async fn serve(
         }
         let (vl, vr) = match setpoints.lock() {
             Ok(mut s) => {
-                let c = s.command(next_ns);
+                let c = s.command(time.stamp(next_ns));
                 (c.v_left_mps, c.v_right_mps)
             }
             Err(_) => (0.0, 0.0),
@@ -205,13 +283,18 @@ async fn serve(
         if step.is_multiple_of(odometry_every.max(1)) {
             let (left_m, right_m) = drive.wheel_distances_m();
             // A drive with its own stamps: each reading once, at its time.
+            // Stamped in fleet time: a step's at its instant, a drive's own on the host clock.
             let stamp_ns = match drive.reading_stamp() {
-                ReadingStamp::Step => Some(next_ns),
-                ReadingStamp::At(t) => (last_reading != Some(t)).then_some(t),
+                ReadingStamp::Step => Some(time.stamp(next_ns)),
+                ReadingStamp::At(t) => (last_reading != Some(t)).then(|| time.fleet_of_host(t)),
                 ReadingStamp::NotYet => None,
             };
-            if let Some(stamp_ns) = stamp_ns {
-                last_reading = Some(stamp_ns);
+            // No fleet time yet (no fleet has answered): the cumulative distances lose nothing
+            // by waiting for it.
+            if let Some(stamp_ns) = stamp_ns.filter(|_| time.ready()) {
+                if let ReadingStamp::At(t) = drive.reading_stamp() {
+                    last_reading = Some(t);
+                }
                 odo_seq += 1;
                 let odo = Odometry {
                     robot: id.clone(),
@@ -225,7 +308,10 @@ async fn serve(
                 }
             }
         }
-        if publish_truth && let Some((pose, v_left_mps, v_right_mps)) = drive.truth() {
+        if publish_truth
+            && step.is_multiple_of(truth_every.max(1))
+            && let Some((pose, v_left_mps, v_right_mps)) = drive.truth()
+        {
             let truth = SimTruth {
                 robot: id.clone(),
                 stamp_ns: next_ns,

@@ -408,9 +408,11 @@ async fn the_agent_drives_a_ros2_base() {
         drive: robot_agent::transport::DriveSpec::Ros2(Ros2DriveConfig::new("r1", B)),
         net: NetOptions::peer_of(&ep),
         clock: clock.clone(),
+        time: Arc::new(schemas::timesync::RoleTime::shared()),
         step_ns: robot_agent::transport::DEFAULT_STEP_NS,
         odometry_every: robot_agent::transport::DEFAULT_ODOMETRY_EVERY,
         publish_truth: true,
+        truth_every: 1,
     };
     let (stop, rx) = tokio::sync::oneshot::channel::<()>();
     let agent = tokio::spawn(robot_agent::transport::run(opts, async {

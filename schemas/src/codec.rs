@@ -19,9 +19,9 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::messages::{
-    AgentCounters, BeaconAdvert, CameraFrame, FleetState, Invalid, JSON_VERSION, Mission,
-    MissionRequest, Observation, Odometry, Prediction, RobotState, Setpoint, SimClock, SimTruth,
-    WIRE_VERSION,
+    AgentCounters, BeaconAdvert, CameraFrame, ClockQuery, ClockReply, FleetState, Invalid,
+    JSON_VERSION, Mission, MissionRequest, Observation, Odometry, Prediction, RobotState, Setpoint,
+    SimClock, SimTruth, WIRE_VERSION,
 };
 
 /// Zenoh encoding to set on postcard puts (`Encoding::from(POSTCARD_ENCODING)`), with the
@@ -59,7 +59,7 @@ macro_rules! message {
     )+};
 }
 
-message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock, CameraFrame);
+message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock, CameraFrame, ClockQuery, ClockReply);
 message!(JsonMessage: Mission, MissionRequest, RobotState, FleetState, BeaconAdvert, AgentCounters);
 
 /// Which part of a postcard payload was being read when it ended or broke.

@@ -15,6 +15,7 @@
 //! | `lps/robots/{id}/state` | [`robot_state`], wildcard [`all_robot_states`] |
 //! | `lps/robots/{id}/beacon` | [`beacon`], wildcard [`all_beacons`] |
 //! | `lps/fleet/state` | [`FLEET_STATE`] |
+//! | `lps/fleet/clock` | [`FLEET_CLOCK`] |
 //! | `lps/alive/{role}/{id}` | [`alive`], wildcards [`all_alive`], [`alive_of_role`] |
 //! | `lps/sim/truth/{id}` | [`sim_truth`], wildcard [`all_sim_truth`] |
 //! | `lps/sim/clock` | [`SIM_CLOCK`] |
@@ -30,6 +31,9 @@ pub const ROOT: &str = "lps";
 pub const ALL: &str = "lps/**";
 /// Fleet-wide state queryable (JSON [`crate::messages::FleetState`]).
 pub const FLEET_STATE: &str = "lps/fleet/state";
+/// The fleet's clock queryable (postcard [`crate::messages::ClockQuery`] in,
+/// [`crate::messages::ClockReply`] out): every role's clock is set against it.
+pub const FLEET_CLOCK: &str = "lps/fleet/clock";
 /// Simulation clock (postcard [`crate::messages::SimClock`]).
 pub const SIM_CLOCK: &str = "lps/sim/clock";
 
@@ -333,6 +337,8 @@ pub enum Key<'a> {
     },
     /// `lps/fleet/state`
     FleetState,
+    /// `lps/fleet/clock`
+    FleetClock,
     /// `lps/alive/{role}/{id}`
     Alive {
         /// Kind of node.
@@ -395,6 +401,7 @@ pub fn parse_key(key: &str) -> Option<Key<'_>> {
     }
     let parsed = match chunks.get(..count)? {
         [ROOT, "fleet", "state"] => Key::FleetState,
+        [ROOT, "fleet", "clock"] => Key::FleetClock,
         [ROOT, "sim", "clock"] => Key::SimClock,
         [ROOT, "sim", "truth", robot] => Key::SimTruth { robot },
         [ROOT, "cameras", camera, "observations"] => Key::Observations { camera },
@@ -413,7 +420,7 @@ pub fn parse_key(key: &str) -> Option<Key<'_>> {
         _ => return None,
     };
     let id = match parsed {
-        Key::FleetState | Key::SimClock => return Some(parsed),
+        Key::FleetState | Key::FleetClock | Key::SimClock => return Some(parsed),
         Key::Alive { id, .. } => id,
         other => other.robot().or(other.camera())?,
     };

@@ -8,7 +8,8 @@
 //!    [`beacon`]: the T beacon (paper §2.1) and the beacon registry file.
 //! 3. [`messages`], [`codec`]: the wire (postcard messages with a wire version, one
 //!    `encode`/`decode` pair); [`ros2`]: ROS 2's wire (CDR messages, rmw_zenoh's keys).
-//! 4. [`simclock`], [`clock`]: sim time with a time scale; [`target`]: the calibration target
+//! 4. [`simclock`], [`clock`]: sim time with a time scale; [`timesync`]: a role's clock set
+//!    against the fleet's; [`target`]: the calibration target
 //!    pattern file and the pose file; [`scenario`]: scenario files (the simulated world: map,
 //!    cameras, robots, lighting, missions, sim settings); `net` (feature `zenoh`): the role
 //!    set-up shared by every transport.
@@ -30,5 +31,6 @@ pub mod ros2;
 pub mod scenario;
 pub mod simclock;
 pub mod target;
+pub mod timesync;
 
 pub use codec::{decode, encode};

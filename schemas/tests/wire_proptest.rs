@@ -359,6 +359,7 @@ fn fleet_state() -> impl Strategy<Value = FleetState> {
                 rates_hz,
                 counters,
                 latency,
+                clocks: Vec::new(),
             },
         )
 }

@@ -30,8 +30,14 @@ async fn rig() -> Rig {
     let truth = TruthLog::record(&hub).await;
     let clock = Arc::new(SimClockSource::new(1_000_000_000, 1.0));
     let spec = &sc.robots[0];
-    let opts =
-        deploy::world::robot_options(&sc, spec, NetOptions::peer_of(&ep), clock.clone()).unwrap();
+    let opts = deploy::world::robot_options(
+        &sc,
+        spec,
+        NetOptions::peer_of(&ep),
+        clock.clone(),
+        Arc::new(schemas::timesync::RoleTime::shared()),
+    )
+    .unwrap();
     let (stop, rx) = tokio::sync::oneshot::channel::<()>();
     let agent = tokio::spawn(async move {
         robot_agent::transport::run(opts, async {

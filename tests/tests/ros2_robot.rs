@@ -239,6 +239,7 @@ async fn a_ros2_robot_and_ros2_cameras_are_localized_guided_and_read_back_on_ros
             },
             net: schemas::net::NetOptions::client_of(vec![ep.clone()]),
             clock: clock.clone(),
+            time: Arc::new(schemas::timesync::RoleTime::shared()),
         };
         let s = stopped(stop_rx.clone());
         roles.push(tokio::spawn(async move {
@@ -261,9 +262,11 @@ async fn a_ros2_robot_and_ros2_cameras_are_localized_guided_and_read_back_on_ros
         drive: robot_agent::transport::DriveSpec::Ros2(drive),
         net: schemas::net::NetOptions::client_of(vec![ep.clone()]),
         clock: clock.clone(),
+        time: Arc::new(schemas::timesync::RoleTime::shared()),
         step_ns: 5_000_000,
         odometry_every: 4,
         publish_truth: false,
+        truth_every: 1,
     };
     {
         let s = stopped(stop_rx.clone());

@@ -1,7 +1,7 @@
 //! The messages of the LPS wire, one type per key of docs/DESIGN.md.
 //!
 //! Hot-path messages are postcard ([`crate::codec::WireMessage`]): [`Observation`],
-//! [`Prediction`], [`Odometry`], [`Setpoint`], [`SimTruth`], [`SimClock`], [`CameraFrame`]. On the wire each is
+//! [`Prediction`], [`Odometry`], [`Setpoint`], [`SimTruth`], [`SimClock`], [`CameraFrame`], [`ClockQuery`], [`ClockReply`]. On the wire each is
 //! the varint [`WIRE_VERSION`] followed by the struct's fields in declaration order, so **the
 //! field order here is the wire layout** (pinned by `schemas/tests/wire_golden.rs`).
 //! Monitoring replies, missions and beacon adverts are JSON ([`crate::codec::JsonMessage`]):
@@ -24,6 +24,7 @@
 //! path to use.
 
 mod advert;
+mod clock;
 mod frame;
 mod mission;
 mod motion;
@@ -34,6 +35,7 @@ mod validate;
 mod values;
 
 pub use advert::{AdvertError, BeaconAdvert, BeaconElements};
+pub use clock::{ClockQuery, ClockReply, ClockReport, RoleClock};
 pub use frame::{CameraFrame, MAX_FRAME_PIXELS};
 pub use mission::{Mission, MissionCancel, MissionRequest};
 pub use motion::{Odometry, Prediction, Setpoint};

@@ -313,6 +313,10 @@ pub struct FleetState {
     /// Pipeline latency over all robots, capture to estimate published.
     #[serde(default)]
     pub latency: Option<LatencyStats>,
+    /// Each edge's and robot agent's clock as it last told the fleet (distributed roles: their
+    /// offset to the fleet's clock, its uncertainty and their last exchange).
+    #[serde(default)]
+    pub clocks: Vec<super::RoleClock>,
 }
 
 impl FleetState {
@@ -328,6 +332,10 @@ impl FleetState {
         }
         for (name, rate) in &self.rates_hz {
             at_least(&format!("rates_hz[{name:?}]"), *rate, 0.0)?;
+        }
+        for (i, c) in self.clocks.iter().enumerate() {
+            c.validate()
+                .map_err(|e| e.within(format_args!("clocks[{i}]")))?;
         }
         Ok(())
     }

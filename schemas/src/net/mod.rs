@@ -12,10 +12,12 @@
 //!   real-time priority), [`serve_json`] (a queryable answering a fixed JSON document),
 //!   [`token`] (liveliness), [`get_each`] (a bounded query); and [`publish`] / [`reply_json`].
 //! - [`learn_advert`]: the one rule by which every role learns a robot's beacon from an advert.
+//! - [`clock`]: the clock exchange on `lps/fleet/clock`, the fleet's side and every other role's.
 //! - [`ros2`]: a ROS 2 node as rmw_zenoh makes one: its publishers and subscriptions, with
 //!   their keys, attachments and liveliness tokens.
 
 mod advert;
+pub mod clock;
 mod intake;
 mod options;
 pub mod ros2;

@@ -1,0 +1,240 @@
+//! Clocks that disagree, on a real `zenohd`: test 2's robot drives its square seen by C1 and C2,
+//! once with every host's clock true and once with the edges' clocks 40 ms ahead and 25 ms
+//! behind and the robot's 60 ms ahead and 100 ppm fast (`--clock-offset-ms`,
+//! `--clock-drift-ppm`). Each role sets its clock against the fleet's over Zenoh and stamps in
+//! fleet time, so the fleet's localization error stays within 10 % of the true-clocks run, and
+//! each role's reported offset is within 0.5 ms of the error it was given.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+#[path = "common/routers.rs"]
+mod routers;
+
+use std::time::{Duration, Instant};
+
+use routers::{Role, SCENARIO, Truth, Zenohd, config, operator, watch_truth};
+use schemas::clock::{Clock, HostClock};
+use schemas::messages::{ClockReport, RobotState};
+
+/// One role's clock error: offset (ms) and drift (ppm).
+#[derive(Clone, Copy)]
+struct Skew(f64, f64);
+
+impl Skew {
+    fn args(self) -> [String; 4] {
+        [
+            "--clock-offset-ms".into(),
+            self.0.to_string(),
+            "--clock-drift-ppm".into(),
+            self.1.to_string(),
+        ]
+    }
+}
+
+/// What one run of the square measured.
+struct Run {
+    /// Mean distance of the fleet's estimates from the truth at their stamps while the robot
+    /// drove, mm.
+    mean_error_mm: f64,
+    estimates: usize,
+    /// Each role's last clock report: role, id, report.
+    clocks: Vec<(String, String, ClockReport)>,
+    /// The true time the robot's drift counts from, ns.
+    robot_since_ns: u64,
+}
+
+/// The robot's state as the fleet answers it, asked on a session of its own.
+struct Asker {
+    rt: tokio::runtime::Runtime,
+    session: zenoh::Session,
+}
+
+impl Asker {
+    fn new(router: &Zenohd) -> Asker {
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        let endpoint = router.endpoint.clone();
+        let session = rt.block_on(async move {
+            let mut c = zenoh::Config::from_file(config("client-operator.json5")).unwrap();
+            c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+                .unwrap();
+            zenoh::open(c).await.unwrap()
+        });
+        Asker { rt, session }
+    }
+
+    fn robot(&self) -> Option<RobotState> {
+        self.rt.block_on(async {
+            let replies = self
+                .session
+                .get(schemas::keys::robot_state("r1"))
+                .timeout(Duration::from_secs(1))
+                .await
+                .ok()?;
+            while let Ok(reply) = replies.recv_async().await {
+                if let Ok(s) = reply.result() {
+                    return schemas::codec::decode_json::<RobotState>(&s.payload().to_bytes()).ok();
+                }
+            }
+            None
+        })
+    }
+}
+
+/// The truth at `stamp_ns` (true time), interpolated between the poses heard around it.
+fn truth_at(truth: &Truth, stamp_ns: u64) -> Option<(f64, f64)> {
+    let t = truth.lock().unwrap();
+    let i = t.partition_point(|(_, s)| s.stamp_ns < stamp_ns);
+    let (a, b) = (&t.get(i.checked_sub(1)?)?.1, &t.get(i)?.1);
+    let f = (stamp_ns - a.stamp_ns) as f64 / (b.stamp_ns - a.stamp_ns).max(1) as f64;
+    Some((
+        a.pose.x_m + f * (b.pose.x_m - a.pose.x_m),
+        a.pose.y_m + f * (b.pose.y_m - a.pose.y_m),
+    ))
+}
+
+/// Test 2's square driven by r1 seen by C1 and C2, with these clock errors.
+fn square(edges: [Skew; 2], robot: Skew) -> Run {
+    let router = Zenohd::start("router.json5", None);
+    let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &router);
+    let with = |base: &[&str], skew: Skew| -> Vec<String> {
+        let mut v: Vec<String> = base.iter().map(|s| s.to_string()).collect();
+        v.extend(skew.args());
+        v
+    };
+    let start = |args: Vec<String>, role: &str| {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        Role::start(&args, role, &router)
+    };
+    let _edges = [("C1", edges[0]), ("C2", edges[1])].map(|(cam, skew)| {
+        let base = ["edge", "--scenario", SCENARIO, "--camera", cam];
+        start(with(&base, skew), "edge")
+    });
+    let robot_since_ns = HostClock.now_ns();
+    let base = ["robot", "--scenario", SCENARIO, "--id", "r1"];
+    let _robot = start(with(&base, robot), "robot");
+    let (_rt, truth) = watch_truth(&router);
+    let asker = Asker::new(&router);
+
+    let deadline = Instant::now() + Duration::from_secs(40);
+    while asker.robot().is_none_or(|r| {
+        r.mode != schemas::messages::LocalizationMode::Vision || r.cameras.len() < 2
+    }) {
+        assert!(
+            Instant::now() < deadline,
+            "r1 not seen by both cameras within 40 s: {:?}\n{}",
+            asker.robot(),
+            router.log()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let goto = [
+        "goto",
+        "r1",
+        "0.0",
+        "0.0",
+        "--via",
+        "2.8,0.0",
+        "--via",
+        "2.8,-1.6",
+        "--via",
+        "0.0,-1.6",
+        "--speed",
+        "0.3",
+        "--id",
+        "square",
+        "--no-wait",
+    ];
+    let (ok, out, err) = operator(&goto, &router);
+    assert!(ok, "{out}{err}");
+
+    let mut errors_m = Vec::new();
+    let mut last_stamp = 0;
+    let deadline = Instant::now() + Duration::from_secs(90);
+    loop {
+        let r = asker.robot();
+        assert!(
+            Instant::now() < deadline,
+            "the square was not driven within 90 s: {r:?}"
+        );
+        let Some(r) = r else { continue };
+        let status = r.mission.status;
+        if status == schemas::messages::MissionStatus::Reached {
+            break;
+        }
+        if let Some(e) = &r.estimate
+            && e.stamp_ns != last_stamp
+            && status == schemas::messages::MissionStatus::Active
+        {
+            last_stamp = e.stamp_ns;
+            // The truth may not be heard up to the stamp yet: ask again for it later.
+            std::thread::sleep(Duration::from_millis(30));
+            if let Some((x, y)) = truth_at(&truth, e.stamp_ns) {
+                errors_m.push((e.pose.x_m - x).hypot(e.pose.y_m - y));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(40));
+    }
+
+    let (ok, out, err) = operator(&["status", "--json"], &router);
+    assert!(ok, "{out}{err}");
+    let state: schemas::messages::FleetState = serde_json::from_str(&out).unwrap();
+    let clocks = state
+        .clocks
+        .into_iter()
+        .filter_map(|c| Some((c.role, c.id, c.report?)))
+        .collect();
+    assert!(errors_m.len() > 100, "{} estimates", errors_m.len());
+    Run {
+        mean_error_mm: errors_m.iter().sum::<f64>() / errors_m.len() as f64 * 1e3,
+        estimates: errors_m.len(),
+        clocks,
+        robot_since_ns,
+    }
+}
+
+#[test]
+fn roles_with_clocks_off_stamp_in_fleet_time_and_localize_as_well_as_with_true_clocks() {
+    let true_clocks = square([Skew(0.0, 0.0); 2], Skew(0.0, 0.0));
+    let (c1, c2, r1) = (Skew(40.0, 0.0), Skew(-25.0, 0.0), Skew(60.0, 100.0));
+    let off = square([c1, c2], r1);
+    println!(
+        "mean error: true clocks {:.3} mm over {} estimates; clocks off {:.3} mm over {}",
+        true_clocks.mean_error_mm, true_clocks.estimates, off.mean_error_mm, off.estimates
+    );
+    assert!(
+        off.mean_error_mm <= true_clocks.mean_error_mm * 1.1,
+        "clocks off: {:.3} mm, true clocks: {:.3} mm",
+        off.mean_error_mm,
+        true_clocks.mean_error_mm
+    );
+
+    // Each role's offset where its last exchange was (the fleet's clock is the true one).
+    let given = |role: &str, id: &str, at_ns: u64| -> f64 {
+        let Skew(ms, ppm) = match (role, id) {
+            ("edge", "C1") => c1,
+            ("edge", "C2") => c2,
+            ("robot", "r1") => r1,
+            other => panic!("a clock report from {other:?}"),
+        };
+        ms * 1e6 + ppm * 1e-6 * (at_ns as f64 - off.robot_since_ns as f64)
+    };
+    assert_eq!(off.clocks.len(), 3, "{:?}", off.clocks);
+    for (role, id, report) in &off.clocks {
+        let truth = given(role, id, report.last_exchange_ns);
+        let error_ms = (report.offset_ns as f64 - truth) * 1e-6;
+        println!(
+            "{role} {id}: offset {:+.3} ms (given {:+.3} ms), ± {:.3} ms, drift {:+.1} ppm, {} exchanges",
+            report.offset_ns as f64 * 1e-6,
+            truth * 1e-6,
+            report.uncertainty_ns as f64 * 1e-6,
+            report.drift_ppm,
+            report.exchanges
+        );
+        assert!(
+            error_ms.abs() < 0.5,
+            "{role} {id}: reported offset {} ns, given {truth} ns",
+            report.offset_ns
+        );
+    }
+}

@@ -1,0 +1,172 @@
+//! The clock exchange on `lps/fleet/clock` ([`crate::timesync`]): the fleet answers each query
+//! with its clock's reading, taken in the queryable's callback so that no queue sits between
+//! the query's arrival and the reading; every other role of a distributed deployment asks
+//! [`BURST`] times in quick succession when it starts (and until a fleet answers), then every
+//! [`PERIOD`], and tells the fleet its estimate in each query.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+use zenoh::query::{Query, Queryable};
+
+use super::{Intake, NetError};
+use crate::clock::Clock;
+use crate::codec::POSTCARD_ENCODING;
+use crate::keys::{self, Role};
+use crate::messages::{ClockQuery, ClockReply};
+use crate::timesync::{Exchange, RoleTime};
+
+/// The counters' stream of the clock queries (fleet) and replies (roles).
+pub const CLOCK_STREAM: &str = "clock";
+/// Exchanges at start, [`BURST_GAP`] apart, for a first estimate within half a second.
+pub const BURST: u32 = 8;
+pub const BURST_GAP: Duration = Duration::from_millis(50);
+/// Then one exchange every this long.
+pub const PERIOD: Duration = Duration::from_secs(1);
+/// A query unanswered this long is dropped (no fleet yet, or a cut link).
+pub const TIMEOUT: Duration = Duration::from_millis(500);
+
+/// Declare the fleet's clock queryable: each query is answered with `clock`'s reading as the
+/// callback takes it, and its payload (a [`ClockQuery`], counted under [`CLOCK_STREAM`] in
+/// `intake`) handed to `heard`. A query without a readable payload is still answered.
+pub async fn serve_fleet_clock(
+    session: &Session,
+    clock: Arc<dyn Clock>,
+    intake: Arc<Intake>,
+    heard: impl Fn(ClockQuery) + Send + Sync + 'static,
+) -> Result<Queryable<()>, NetError> {
+    session
+        .declare_queryable(keys::FLEET_CLOCK)
+        .callback(move |q: Query| {
+            let fleet_ns = clock.now_ns();
+            reply_now(&q, fleet_ns);
+            let asked = q.payload().map(|p| p.to_bytes());
+            let key = q.key_expr().as_str();
+            match asked {
+                Some(bytes) => {
+                    if let Some(query) = intake.decode::<ClockQuery>(CLOCK_STREAM, key, &bytes) {
+                        heard(query);
+                    }
+                }
+                None => intake.refuse(CLOCK_STREAM, key, "a clock query without a payload"),
+            }
+        })
+        .await
+        .map_err(|e| NetError::declare("queryable", keys::FLEET_CLOCK, e))
+}
+
+fn reply_now(q: &Query, fleet_ns: u64) {
+    let bytes = match crate::encode(&ClockReply { fleet_ns }) {
+        Ok(b) => b,
+        Err(e) => {
+            tracing::warn!("clock reply not encodable: {e}");
+            return;
+        }
+    };
+    let sent = zenoh::Wait::wait(
+        q.reply(keys::FLEET_CLOCK, bytes)
+            .encoding(Encoding::from(POSTCARD_ENCODING)),
+    );
+    if let Err(e) = sent {
+        tracing::debug!("clock reply failed: {e}");
+    }
+}
+
+/// The exchanges of one role, stopped when dropped.
+#[derive(Debug)]
+pub struct ClockSync(tokio::task::JoinHandle<()>);
+
+impl Drop for ClockSync {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+/// Exchange with the fleet's clock until the returned [`ClockSync`] is dropped: `clock` is the role's true time (the host clock; the physics' clock in the
+/// simulated world), `time` the role's times, which take each exchange. Replies that do not
+/// decode are counted under [`CLOCK_STREAM`] in `intake`.
+pub fn spawn_clock_sync(
+    session: &Session,
+    role: Role,
+    id: &str,
+    clock: Arc<dyn Clock>,
+    time: Arc<RoleTime>,
+    intake: Arc<Intake>,
+) -> ClockSync {
+    let (session, id) = (session.clone(), id.to_string());
+    ClockSync(tokio::spawn(async move {
+        // Quick exchanges for the first estimate, and again when a fleet first answers after a
+        // silence; one a period otherwise.
+        let (mut taken, mut unanswered): (u32, u32) = (0, 0);
+        loop {
+            let host_now = || time.host_ns(clock.now_ns());
+            let query = ClockQuery {
+                role: role.as_str().to_string(),
+                id: id.clone(),
+                report: time.report(),
+            };
+            let answered = match exchange(&session, &query, &host_now, &intake).await {
+                Some(ex) => match time.add(ex) {
+                    Ok(()) => true,
+                    Err(e) => {
+                        tracing::debug!("clock exchange dropped: {e}");
+                        false
+                    }
+                },
+                None => false,
+            };
+            if answered {
+                (taken, unanswered) = (taken.saturating_add(1), 0);
+            } else {
+                unanswered = unanswered.saturating_add(1);
+                if unanswered >= BURST {
+                    // A silence: the next fleet to answer gets a burst again.
+                    taken = 0;
+                }
+            }
+            let quick = if answered {
+                taken < BURST
+            } else {
+                unanswered < BURST
+            };
+            let wait = if quick { BURST_GAP } else { PERIOD };
+            tokio::time::sleep(wait).await;
+        }
+    }))
+}
+
+/// One exchange: `None` when no fleet answered in time or its reply did not decode.
+async fn exchange(
+    session: &Session,
+    query: &ClockQuery,
+    host_now: &impl Fn() -> u64,
+    intake: &Intake,
+) -> Option<Exchange> {
+    let payload = crate::encode(query).ok()?;
+    let sent_ns = host_now();
+    let replies = session
+        .get(keys::FLEET_CLOCK)
+        .payload(payload)
+        .encoding(Encoding::from(POSTCARD_ENCODING))
+        .timeout(TIMEOUT)
+        .await
+        .ok()?;
+    while let Ok(reply) = replies.recv_async().await {
+        let received_ns = host_now();
+        let Ok(sample) = reply.result() else {
+            continue;
+        };
+        let key = sample.key_expr().as_str();
+        let bytes = sample.payload().to_bytes();
+        if let Some(r) = intake.decode::<ClockReply>(CLOCK_STREAM, key, &bytes) {
+            return Some(Exchange {
+                sent_ns,
+                fleet_ns: r.fleet_ns,
+                received_ns,
+            });
+        }
+    }
+    None
+}
