@@ -33,6 +33,10 @@ pub struct NetOptions {
 pub const RETRY_INIT_MS: u64 = 250;
 /// The longest wait between two tries to reach a lost router.
 pub const RETRY_MAX_MS: u64 = 1000;
+/// A client's lease, ms, as the routers' (`deploy/zenoh/router.json5`): a router gives a cut
+/// client's session up after it, and so takes the client back at once when the link returns
+/// (with Zenoh's 10 s default it still holds the old session and refuses the new one).
+pub const CLIENT_LEASE_MS: u64 = 3000;
 
 /// Errors setting up the network.
 #[derive(Debug, thiserror::Error)]
@@ -165,6 +169,9 @@ impl NetOptions {
                     "{{period_init_ms: {RETRY_INIT_MS}, period_max_ms: {RETRY_MAX_MS}, period_increase_factor: 2}}"
                 ),
             )?;
+            if self.mode == NetMode::Client {
+                set("transport/link/tx/lease", CLIENT_LEASE_MS.to_string())?;
+            }
         }
         Ok(c)
     }
