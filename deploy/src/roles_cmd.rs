@@ -217,9 +217,11 @@ pub enum SourceKind {
 #[derive(Debug, Args)]
 pub struct EdgeArgs {
     /// The camera file (with extrinsics, to name robots by their metric T), or with --scenario
-    /// the name of one of the scenario's cameras (`--camera C1`).
-    #[arg(long)]
-    pub camera: PathBuf,
+    /// the name of one of the scenario's cameras (`--camera C1`). With --source sim or
+    /// projected, several (`--camera C1,C2` or `--camera C1 --camera C2`) run in one process on
+    /// one session: a camera host.
+    #[arg(long = "camera", required = true, value_delimiter = ',')]
+    pub cameras: Vec<PathBuf>,
     /// `sim` (render from the simulator's truth; needs --scenario), `projected` (what the
     /// detector would report, projected from the truth with its noise, no frames: for scale;
     /// needs --scenario), a directory of images, or
@@ -469,7 +471,30 @@ fn edge_camera(arg: &std::path::Path, scenario: Option<&std::path::Path>) -> Res
 }
 
 pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
-    let camera = edge_camera(&args.camera, args.scenario.as_deref())?;
+    let simulated = args.source == "sim" || args.source == "projected";
+    if args.cameras.len() > 1 && !simulated {
+        bail!(
+            "--source {}: one camera per process (several cameras share a process with --source sim or projected)",
+            args.source
+        );
+    }
+    // The cameras of one host share its clock, and its exchanges with the fleet's.
+    let time = args.clock.role_time()?;
+    let mut all = Vec::with_capacity(args.cameras.len());
+    for name in &args.cameras {
+        all.push(edge_options(&args, name, time.clone())?);
+    }
+    edge::transport::run_many(all, ctrl_c()).await?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The edge agent of `--camera NAME` (or camera file) with the rest of `args`.
+fn edge_options(
+    args: &EdgeArgs,
+    name: &std::path::Path,
+    time: Arc<RoleTime>,
+) -> Result<edge::transport::EdgeOptions> {
+    let camera = edge_camera(name, args.scenario.as_deref())?;
     let mut registry = match &args.beacons {
         Some(p) => BeaconRegistry::load(p)?,
         None => BeaconRegistry::default(),
@@ -514,7 +539,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         }
     };
     let detect = args.sensor.apply(detect)?;
-    let opts = edge::transport::EdgeOptions {
+    Ok(edge::transport::EdgeOptions {
         camera,
         registry,
         detect,
@@ -522,10 +547,8 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
         source,
         net: args.net.options(),
         clock: Arc::new(HostClock),
-        time: args.clock.role_time()?,
-    };
-    edge::transport::run(opts, ctrl_c()).await?;
-    Ok(ExitCode::SUCCESS)
+        time,
+    })
 }
 
 pub async fn robot(args: RobotArgs) -> Result<ExitCode> {

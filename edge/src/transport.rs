@@ -122,6 +122,24 @@ struct Shared {
 
 /// Run the edge agent until `shutdown` completes or a directory source runs out.
 pub async fn run(opts: EdgeOptions, shutdown: impl Future<Output = ()>) -> Result<(), EdgeError> {
+    run_many(vec![opts], shutdown).await
+}
+
+/// Run the edge agents of several cameras (one camera host) on one session, the first one's
+/// `net`, until `shutdown` completes or one of them ends (which stops the others).
+pub async fn run_many(
+    all: Vec<EdgeOptions>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), EdgeError> {
+    all.iter().try_for_each(check)?;
+    let Some(net) = all.first().map(|o| o.net.clone()) else {
+        return Ok(());
+    };
+    net::run_agents(&net, all, serve, shutdown).await
+}
+
+/// A valid camera id; a camera without extrinsics is said.
+fn check(opts: &EdgeOptions) -> Result<(), EdgeError> {
     keys::validate_id(&opts.camera.name).map_err(|e| EdgeError::Setup {
         camera: opts.camera.name.clone(),
         reason: e.to_string(),
@@ -132,8 +150,7 @@ pub async fn run(opts: EdgeOptions, shutdown: impl Future<Output = ()>) -> Resul
             "camera has no extrinsics: beacons are detected but robots are named only when the registry has a single design"
         );
     }
-    let net = opts.net.clone();
-    net::run_role(&net, |session| serve(session, opts, shutdown)).await
+    Ok(())
 }
 
 async fn serve(

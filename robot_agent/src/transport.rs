@@ -74,9 +74,7 @@ pub enum RobotError {
 
 /// Run the robot agent until `shutdown` completes. The wheels are stopped on the way out.
 pub async fn run(opts: RobotOptions, shutdown: impl Future<Output = ()>) -> Result<(), RobotError> {
-    check(&opts)?;
-    let net = opts.net.clone();
-    net::run_role(&net, |session| serve(session, opts, shutdown)).await
+    run_many(vec![opts], shutdown).await
 }
 
 /// Run several robot agents (one host driving several simulated robots) on one session, the
@@ -85,44 +83,11 @@ pub async fn run_many(
     all: Vec<RobotOptions>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), RobotError> {
-    let Some(first) = all.first() else {
+    all.iter().try_for_each(check)?;
+    let Some(net) = all.first().map(|o| o.net.clone()) else {
         return Ok(());
     };
-    for opts in &all {
-        check(opts)?;
-    }
-    let net = first.net.clone();
-    net::run_role(&net, |session| async move {
-        let (stop, stopped) = tokio::sync::watch::channel(false);
-        let mut agents = tokio::task::JoinSet::new();
-        for opts in all {
-            let (session, mut stopped) = (session.clone(), stopped.clone());
-            agents.spawn(serve(session, opts, async move {
-                let _ = stopped.wait_for(|s| *s).await;
-            }));
-        }
-        tokio::pin!(shutdown);
-        let mut result = Ok(());
-        tokio::select! {
-            _ = &mut shutdown => {}
-            Some(ended) = agents.join_next() => result = joined(ended),
-        }
-        let _ = stop.send(true);
-        while let Some(ended) = agents.join_next().await {
-            result = result.and(joined(ended));
-        }
-        result
-    })
-    .await
-}
-
-fn joined(ended: Result<Result<(), RobotError>, tokio::task::JoinError>) -> Result<(), RobotError> {
-    ended.unwrap_or_else(|e| {
-        Err(RobotError::Setup {
-            id: "?".into(),
-            reason: format!("a robot agent's task ended: {e}"),
-        })
-    })
+    net::run_agents(&net, all, serve, shutdown).await
 }
 
 /// A valid id, and the beacon design its own.

@@ -252,18 +252,29 @@ fn fit(samples: &VecDeque<Sample>) -> Option<Fit> {
         .collect();
     let mean_x = x.iter().sum::<f64>() / n;
     let mean_y = quick.iter().map(|s| s.offset_ns).sum::<f64>() / n;
-    let (offset_ns, drift) = if quick.len() >= 3 && at_ns - first >= DRIFT_SPAN_NS {
-        let sxx: f64 = x.iter().map(|xi| (xi - mean_x).powi(2)).sum();
+    let sxx: f64 = x.iter().map(|xi| (xi - mean_x).powi(2)).sum();
+    let slope = if quick.len() >= 4 && at_ns - first >= DRIFT_SPAN_NS && sxx > 0.0 {
         let sxy: f64 = x
             .iter()
             .zip(&quick)
             .map(|(xi, s)| (xi - mean_x) * (s.offset_ns - mean_y))
             .sum();
-        let drift = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-        (mean_y - drift * mean_x, drift)
+        let b = sxy / sxx;
+        // Kept only when the samples show it: more than three standard errors from none (a
+        // loaded network's scatter over a few seconds would otherwise fit a drift of hundreds
+        // of ppm).
+        let rss: f64 = x
+            .iter()
+            .zip(&quick)
+            .map(|(xi, s)| (s.offset_ns - mean_y - b * (xi - mean_x)).powi(2))
+            .sum();
+        let se = (rss / (n - 2.0) / sxx).sqrt();
+        (b.abs() > 3.0 * se).then_some(b)
     } else {
-        (mean_y, 0.0)
+        None
     };
+    let drift = slope.unwrap_or(0.0);
+    let offset_ns = mean_y - drift * mean_x;
     let line = |xi: f64| offset_ns + drift * xi;
     let rms = (x
         .iter()
@@ -464,6 +475,36 @@ mod tests {
             r.offset_ns
         );
         assert!(r.uncertainty_ns < 150_000, "{}", r.uncertainty_ns);
+        assert!(
+            r.drift_ppm.abs() < 5.0,
+            "no drift fitted to queues: {}",
+            r.drift_ppm
+        );
+    }
+
+    #[test]
+    fn a_loaded_network_s_scatter_is_not_taken_for_a_drift() {
+        let error = ClockError::new(5.0, 0.0, 0).unwrap();
+        let mut state: u64 = 12345;
+        let mut delay = move |below: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % below
+        };
+        // Every exchange queued on one leg or the other for up to 5 ms (round trips of 5–10 ms).
+        let f = run(error, 10 * S, S, 16, |_| {
+            let (a, b) = (delay(5_000_000), delay(5_000_000));
+            (2_500_000 + a, 2_500_000 + b)
+        });
+        let r = f.report().unwrap();
+        assert!(r.drift_ppm.abs() < 100.0, "drift {} ppm", r.drift_ppm);
+        assert!(
+            (r.offset_ns - 5_000_000).unsigned_abs() < r.uncertainty_ns,
+            "offset {} ± {}",
+            r.offset_ns,
+            r.uncertainty_ns
+        );
     }
 
     #[test]

@@ -56,7 +56,7 @@ fn every_shipped_scenario_loads() {
     for path in names {
         let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(!s.robots.is_empty(), "{}", path.display());
-        assert_eq!(s.cameras.len(), 4, "{}", path.display());
+        assert!(!s.cameras.is_empty(), "{}", path.display());
         assert!(s.cameras.iter().all(|c| c.camera_from_world.is_some()));
     }
 }
@@ -93,6 +93,23 @@ fn test2_square_is_seen_by_two_cameras_all_the_way() {
         let n = s.cameras_seeing(p, MARGIN_PX).len();
         assert!(n >= 2, "({:.2}, {:.2}) seen by {n} cameras", p.x, p.y);
     }
+}
+
+#[test]
+fn the_scale_building_has_fifty_robots_each_seen_where_it_stands() {
+    let s = load("scale-50x16.toml");
+    assert_eq!((s.robots.len(), s.cameras.len()), (50, 16));
+    let mut two = 0;
+    for r in &s.robots {
+        let p = Point3::new(r.start.x_m, r.start.y_m, 0.30);
+        let n = s.cameras_seeing(&p, MARGIN_PX).len();
+        assert!(n >= 1, "{} at ({}, {}) seen by no camera", r.id, p.x, p.y);
+        two += usize::from(n >= 2);
+    }
+    assert!(
+        two >= 25,
+        "only {two} of 50 robots seen by two cameras or more"
+    );
 }
 
 #[test]

@@ -25,7 +25,9 @@ mod wire;
 
 pub use advert::{AdvertRefused, BEACONS_STREAM, learn_advert};
 pub use intake::{Intake, LOG_INTERVAL};
-pub use options::{DEFAULT_LISTEN, LOOPBACK_ANY_PORT, NetError, NetMode, NetOptions, run_role};
+pub use options::{
+    DEFAULT_LISTEN, LOOPBACK_ANY_PORT, NetError, NetMode, NetOptions, Stop, run_agents, run_role,
+};
 pub use wire::{
     Urgency, get_each, publish, publisher, put, queryable, reply_error, reply_json, serve_counters,
     serve_json, subscribe, subscribe_json, token, watched,

@@ -65,6 +65,8 @@ pub enum NetError {
     Encode { key: String, message: String },
     #[error("cannot send on {key}: {message}")]
     Put { key: String, message: String },
+    #[error("an agent's task ended: {0}")]
+    Task(String),
 }
 
 impl NetError {
@@ -199,6 +201,50 @@ where
         .await
         .map_err(|e| E::from(NetError::Close(e.to_string())));
     served.and(closed)
+}
+
+/// A future that completes when the agents of [`run_agents`] are to stop.
+pub type Stop = std::pin::Pin<Box<dyn Future<Output = ()> + Send>>;
+
+/// Run several agents of one role kind (the cameras of a camera host, the robots of a robot
+/// host) on one session opened with `net`, each as `serve(session, agent, stop)`, until
+/// `shutdown` completes or one of them ends (which stops the others). The first error wins.
+pub async fn run_agents<A, E, Fut>(
+    net: &NetOptions,
+    agents: Vec<A>,
+    serve: impl Fn(Session, A, Stop) -> Fut,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), E>
+where
+    Fut: Future<Output = Result<(), E>> + Send + 'static,
+    E: From<NetError> + Send + 'static,
+{
+    run_role(net, |session| async move {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let mut running = tokio::task::JoinSet::new();
+        for agent in agents {
+            let mut stopped = stopped.clone();
+            let stop: Stop = Box::pin(async move {
+                let _ = stopped.wait_for(|s| *s).await;
+            });
+            running.spawn(serve(session.clone(), agent, stop));
+        }
+        let joined = |ended: Result<Result<(), E>, tokio::task::JoinError>| {
+            ended.unwrap_or_else(|e| Err(E::from(NetError::Task(e.to_string()))))
+        };
+        tokio::pin!(shutdown);
+        let mut result = Ok(());
+        tokio::select! {
+            _ = &mut shutdown => {}
+            Some(ended) = running.join_next() => result = joined(ended),
+        }
+        let _ = stop.send(true);
+        while let Some(ended) = running.join_next().await {
+            result = result.and(joined(ended));
+        }
+        result
+    })
+    .await
 }
 
 #[cfg(test)]
