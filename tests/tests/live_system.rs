@@ -264,9 +264,33 @@ async fn garbage_on_every_key_changes_no_estimate() {
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
+    // The fleet's clock answers a clock query whose payload is garbage, and counts it.
+    for n in [1usize, 7, 40] {
+        let replies = session
+            .get(keys::FLEET_CLOCK)
+            .payload(garbage(n))
+            .timeout(Duration::from_secs(2))
+            .await
+            .unwrap();
+        let reply = replies
+            .recv_async()
+            .await
+            .expect("the fleet's clock answers");
+        let bytes = reply.result().unwrap().payload().to_bytes();
+        schemas::decode::<schemas::messages::ClockReply>(&bytes).unwrap();
+    }
     let after = robot_state(&session, "r1").await.expect("still answering");
     let fleet = fleet_state(&session).await.expect("the fleet answers");
     world.stop().await.unwrap();
+    assert!(
+        fleet
+            .counters
+            .get("clock")
+            .is_some_and(|c| c.malformed >= 3),
+        "garbage clock queries not counted: {:?}",
+        fleet.counters
+    );
+    assert!(fleet.clocks.is_empty(), "{:?}", fleet.clocks);
 
     let e = after.estimate.unwrap();
     let moved =
