@@ -446,17 +446,19 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
 }
 
 /// `--camera`: a camera file, or (with a scenario) one of its cameras by name.
-fn edge_camera(arg: &std::path::Path, scenario: Option<&std::path::Path>) -> Result<Camera> {
+fn edge_camera(
+    arg: &std::path::Path,
+    scenario: Option<(&std::path::Path, &Scenario)>,
+) -> Result<Camera> {
     if arg.is_file() {
         return Ok(Camera::load(arg)?);
     }
     let name = arg.to_string_lossy();
-    let Some(path) = scenario else {
+    let Some((path, sc)) = scenario else {
         bail!(
             "--camera {name}: no such camera file (a scenario's camera is named with --scenario FILE)"
         );
     };
-    let sc = load_scenario(path)?;
     match sc.camera(&name) {
         Some(cam) => Ok(cam.clone()),
         None => {
@@ -478,45 +480,60 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
             args.source
         );
     }
+    // Loaded once for every camera of the process; a simulated host's cameras share one world.
+    let scenario = match &args.scenario {
+        Some(path) => Some((path.as_path(), load_scenario(path)?)),
+        None => None,
+    };
+    let cameras = args
+        .cameras
+        .iter()
+        .map(|name| edge_camera(name, scenario.as_ref().map(|(p, sc)| (*p, sc))))
+        .collect::<Result<Vec<_>>>()?;
+    let world = match (&scenario, simulated) {
+        (_, false) => None,
+        (Some((_, sc)), true) => Some(Arc::new(edge::sim::world::SimWorld::new(sc)?)),
+        (None, true) => bail!(
+            "--source {} needs --scenario FILE (its lighting, sensor and robots)",
+            args.source
+        ),
+    };
+    let registry = match &args.beacons {
+        Some(p) => BeaconRegistry::load(p)?,
+        None => BeaconRegistry::default(),
+    };
     // The cameras of one host share its clock, and its exchanges with the fleet's.
     let time = args.clock.role_time()?;
-    let mut all = Vec::with_capacity(args.cameras.len());
-    for name in &args.cameras {
-        all.push(edge_options(&args, name, time.clone())?);
-    }
+    let all = cameras
+        .into_iter()
+        .map(|camera| edge_options(&args, camera, &registry, world.as_ref(), time.clone()))
+        .collect::<Result<Vec<_>>>()?;
     edge::transport::run_many(all, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
 }
 
-/// The edge agent of `--camera NAME` (or camera file) with the rest of `args`.
+/// The edge agent of `camera` with the rest of `args`; `registry`: `--beacons`' (empty without
+/// it); `world`: the simulated world of `--source sim` or `projected`.
 fn edge_options(
     args: &EdgeArgs,
-    name: &std::path::Path,
+    camera: Camera,
+    registry: &BeaconRegistry,
+    world: Option<&Arc<edge::sim::world::SimWorld>>,
     time: Arc<RoleTime>,
 ) -> Result<edge::transport::EdgeOptions> {
-    let camera = edge_camera(name, args.scenario.as_deref())?;
-    let mut registry = match &args.beacons {
-        Some(p) => BeaconRegistry::load(p)?,
-        None => BeaconRegistry::default(),
-    };
+    let mut registry = registry.clone();
     // A real camera: the detector's defaults (the simulated XC-ST70CE-like sensor's gain).
     let mut detect = edge::detect::DetectConfig::default();
-    let source = if args.source == "sim" || args.source == "projected" {
-        let Some(path) = &args.scenario else {
-            bail!(
-                "--source {} needs --scenario FILE (its lighting, sensor and robots)",
-                args.source
-            );
-        };
-        let sc = load_scenario(path)?;
+    let source = if let Some(sim) = world {
+        let sc = sim.scenario();
         if registry.designs.is_empty() {
             registry = sc.beacon_registry();
         }
-        detect = world::detect_config(&sc);
+        detect = world::detect_config(sc);
         if args.source == "sim" {
-            world::sim_source(&sc, &camera)?
+            world::sim_source(sim, &camera)?
         } else {
-            world::projected_source(&sc, &camera)?
+            world::projected_source(sim, &camera)?
         }
     } else if let Some(topic) = args.source.strip_prefix("ros2:") {
         edge::transport::SourceSpec::Ros2 {

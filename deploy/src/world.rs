@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
+use edge::sim::world::SimWorld;
 use schemas::clock::{Clock, SimClockSource};
 use schemas::codec::POSTCARD_ENCODING;
 use schemas::keys::{self, Role};
@@ -35,13 +36,13 @@ pub fn detect_config(scenario: &Scenario) -> edge::detect::DetectConfig {
     config
 }
 
-/// The simulated camera of `camera` in `scenario`.
+/// The simulated camera of `camera` in `world` (one world may serve a host's cameras).
 pub fn sim_source(
-    scenario: &Scenario,
+    world: &Arc<SimWorld>,
     camera: &schemas::camera::Camera,
 ) -> Result<edge::transport::SourceSpec> {
-    let world = Arc::new(edge::sim::world::SimWorld::new(scenario)?);
-    let renderer = edge::source::ScenarioCamera::new(world, &camera.name)?;
+    let scenario = world.scenario();
+    let renderer = edge::source::ScenarioCamera::new(world.clone(), &camera.name)?;
     Ok(edge::transport::SourceSpec::Sim {
         renderer: Box::new(renderer),
         frame_period_ns: scenario.frame_period_ns(),
@@ -49,14 +50,14 @@ pub fn sim_source(
     })
 }
 
-/// The projected camera of `camera` in `scenario`: the detector's observations without frames.
+/// The projected camera of `camera` in `world`: the detector's observations without frames.
 pub fn projected_source(
-    scenario: &Scenario,
+    world: &Arc<SimWorld>,
     camera: &schemas::camera::Camera,
 ) -> Result<edge::transport::SourceSpec> {
-    let world = Arc::new(edge::sim::world::SimWorld::new(scenario)?);
+    let scenario = world.scenario();
     let seed = scenario.sim.seed ^ fnv(&camera.name);
-    let projected = edge::sim::projected::ProjectedCamera::new(world, &camera.name, seed)?;
+    let projected = edge::sim::projected::ProjectedCamera::new(world.clone(), &camera.name, seed)?;
     Ok(edge::transport::SourceSpec::Projected {
         camera: Box::new(projected),
         frame_period_ns: scenario.frame_period_ns(),
@@ -296,7 +297,7 @@ impl World {
             registry: scenario.beacon_registry(),
             detect: detect_config(scenario),
             full_scan_every: edge::agent::DEFAULT_FULL_SCAN_EVERY,
-            source: sim_source(scenario, &cam)?,
+            source: sim_source(&Arc::new(SimWorld::new(scenario)?), &cam)?,
             net: NetOptions::peer_of(&self.listen),
             clock: self.clock.clone(),
             time: Arc::new(RoleTime::shared()),

@@ -201,9 +201,9 @@ async fn serve(
     let clocks = RoleClocks::default();
     let _declared = declare(session, &tx, &intake).await?;
     let _clock = {
-        let (clocks, clock_now) = (clocks.clone(), clock.clone());
-        net::clock::serve_fleet_clock(session, clock.clone(), intake.clone(), move |q| {
-            clocks.heard(q, clock_now.now_ns())
+        let clocks = clocks.clone();
+        net::clock::serve_fleet_clock(session, clock.clone(), intake.clone(), move |q, now_ns| {
+            clocks.heard(q, now_ns)
         })
         .await?
     };

@@ -247,9 +247,10 @@ async fn serve(
         step += 1;
         if step.is_multiple_of(odometry_every.max(1)) {
             let (left_m, right_m) = drive.wheel_distances_m();
-            // A drive with its own stamps: each reading once, at its time.
-            // Stamped in fleet time: a step's at its instant, a drive's own on the host clock.
-            let stamp_ns = match drive.reading_stamp() {
+            // Each reading once, stamped in fleet time: a step's at its instant, a drive's own
+            // (on the host clock) at its time.
+            let reading = drive.reading_stamp();
+            let stamp_ns = match reading {
                 ReadingStamp::Step => Some(time.stamp(next_ns)),
                 ReadingStamp::At(t) => (last_reading != Some(t)).then(|| time.fleet_of_host(t)),
                 ReadingStamp::NotYet => None,
@@ -257,7 +258,7 @@ async fn serve(
             // No fleet time yet (no fleet has answered): the cumulative distances lose nothing
             // by waiting for it.
             if let Some(stamp_ns) = stamp_ns.filter(|_| time.ready()) {
-                if let ReadingStamp::At(t) = drive.reading_stamp() {
+                if let ReadingStamp::At(t) = reading {
                     last_reading = Some(t);
                 }
                 odo_seq += 1;

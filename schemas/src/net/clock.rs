@@ -30,12 +30,13 @@ pub const TIMEOUT: Duration = Duration::from_millis(500);
 
 /// Declare the fleet's clock queryable: each query is answered with `clock`'s reading as the
 /// callback takes it, and its payload (a [`ClockQuery`], counted under [`CLOCK_STREAM`] in
-/// `intake`) handed to `heard`. A query without a readable payload is still answered.
+/// `intake`) handed to `heard` with that reading. A query without a readable payload is still
+/// answered.
 pub async fn serve_fleet_clock(
     session: &Session,
     clock: Arc<dyn Clock>,
     intake: Arc<Intake>,
-    heard: impl Fn(ClockQuery) + Send + Sync + 'static,
+    heard: impl Fn(ClockQuery, u64) + Send + Sync + 'static,
 ) -> Result<Queryable<()>, NetError> {
     session
         .declare_queryable(keys::FLEET_CLOCK)
@@ -47,7 +48,7 @@ pub async fn serve_fleet_clock(
             match asked {
                 Some(bytes) => {
                     if let Some(query) = intake.decode::<ClockQuery>(CLOCK_STREAM, key, &bytes) {
-                        heard(query);
+                        heard(query, fleet_ns);
                     }
                 }
                 None => intake.refuse(CLOCK_STREAM, key, "a clock query without a payload"),
