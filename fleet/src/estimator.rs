@@ -96,6 +96,8 @@ struct Track {
     path: Vec<[f64; 2]>,
     answer: Option<MissionAnswer>,
     last_update_ns: Option<u64>,
+    /// The capture instant of the last prediction published: one per instant, in order.
+    predicted_ns: Option<u64>,
 }
 
 impl Track {
@@ -204,6 +206,7 @@ impl Estimator {
                 path: Vec::new(),
                 answer: None,
                 last_update_ns: None,
+                predicted_ns: None,
             },
         );
         Ok(())
@@ -441,12 +444,20 @@ impl Estimator {
         out
     }
 
-    /// Every localized robot's predicted pose at `at_ns` (for the windows of interest).
-    pub fn predictions(&self, at_ns: u64) -> Vec<Prediction> {
+    /// Every localized robot's predicted pose at `at_ns` (for the windows of interest), for the
+    /// robots not yet predicted at `at_ns` or later. A late group (a camera that missed its
+    /// trigger's wait) still corrects the filter, but the capture it would predict was already
+    /// predicted: a second pose for one instant, or one going back in time, would reach the
+    /// edges after they used the first and show twice on every pose stream.
+    fn predictions(&mut self, at_ns: u64) -> Vec<Prediction> {
         self.robots
-            .iter()
+            .iter_mut()
             .filter_map(|(id, t)| {
+                if t.predicted_ns.is_some_and(|s| s >= at_ns) {
+                    return None;
+                }
                 let p = t.ekf.predict(at_ns).ok()?;
+                t.predicted_ns = Some(at_ns);
                 Some(Prediction {
                     robot: id.clone(),
                     stamp_ns: at_ns,

@@ -185,3 +185,43 @@ fn refuses_a_camera_without_extrinsics() {
         Err(EstimatorError::CameraNotPlaced { .. })
     ));
 }
+
+#[test]
+fn a_camera_that_always_misses_the_wait_still_gives_one_prediction_per_capture() {
+    let (mut t, cams, d) = estimator();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let at = |ns: u64| Now {
+        clock_ns: ns,
+        wall_ns: ns,
+    };
+    let mut outcomes = vec![];
+    for k in 0..12 {
+        let stamp = 1_000_000_000 + k * PERIOD_NS;
+        let [c1, c2] =
+            [0, 1].map(|i| observation(&cams[i], stamp, &[(&d, [1.0, -1.0, 0.3])], 0.05, &mut rng));
+        outcomes.extend(t.on_observation(c1, at(stamp + 1_000_000)));
+        // c2 reports after the wait: its group is released without it, and it comes late.
+        outcomes.extend(t.poll(at(stamp + 10_000_000)));
+        outcomes.extend(t.on_observation(c2, at(stamp + 12_000_000)));
+        outcomes.extend(t.poll(at(stamp + 20_000_000)));
+    }
+    assert!(
+        outcomes.iter().filter(|o| o.late).count() >= 10,
+        "{outcomes:?}"
+    );
+    // The late groups corrected the filter...
+    assert!(
+        outcomes
+            .iter()
+            .filter(|o| o.late && o.updated == ["r1"])
+            .count()
+            >= 10
+    );
+    // ...and every capture was predicted once, in order.
+    let stamps: Vec<u64> = outcomes
+        .iter()
+        .flat_map(|o| o.predictions.iter().map(|p| p.stamp_ns))
+        .collect();
+    let wanted: Vec<u64> = (1..=12).map(|k| 1_000_000_000 + k * PERIOD_NS).collect();
+    assert_eq!(stamps, wanted);
+}
