@@ -42,7 +42,7 @@ pub fn binary() -> PathBuf {
         .or(cargo_bin.filter(|p| p.is_file()))
         .unwrap_or_else(|| {
             panic!(
-                "no zenohd: `cargo install zenohd@1.10.2 --locked` (.ci/run does), or set LPS_ZENOHD"
+                "no zenohd: `TCP_LINGER_TIMEOUT=1 cargo install zenohd@1.10.2 --locked` (.ci/run does), or set LPS_ZENOHD"
             )
         })
 }
