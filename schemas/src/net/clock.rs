@@ -101,14 +101,17 @@ pub fn spawn_clock_sync(
         // Quick exchanges for the first estimate, and again when a fleet first answers after a
         // silence; one a period otherwise.
         let (mut taken, mut unanswered): (u32, u32) = (0, 0);
+        let host_now = {
+            let (clock, time) = (clock.clone(), time.clone());
+            move || time.host_ns(clock.now_ns())
+        };
         loop {
-            let host_now = || time.host_ns(clock.now_ns());
             let query = ClockQuery {
                 role: role.as_str().to_string(),
                 id: id.clone(),
                 report: time.report(),
             };
-            let answered = match exchange(&session, &query, &host_now, &intake).await {
+            let answered = match exchange(&session, &query, host_now.clone(), &intake).await {
                 Some(ex) => match time.add(ex) {
                     Ok(()) => true,
                     Err(e) => {
@@ -138,24 +141,38 @@ pub fn spawn_clock_sync(
     }))
 }
 
-/// One exchange: `None` when no fleet answered in time or its reply did not decode.
+/// One exchange: `None` when no fleet answered in time or its reply did not decode. The reply
+/// is stamped in Zenoh's callback, as the fleet stamps the query: a task's wake-up after the
+/// reply arrived would lengthen the return leg alone, and half of that asymmetry would be
+/// taken for clock offset (on a loaded host, tens of microseconds, all of one sign).
 async fn exchange(
     session: &Session,
     query: &ClockQuery,
-    host_now: &impl Fn() -> u64,
+    stamp: impl Fn() -> u64 + Clone + Send + Sync + 'static,
     intake: &Intake,
 ) -> Option<Exchange> {
     let payload = crate::encode(query).ok()?;
-    let sent_ns = host_now();
-    let replies = session
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let on_reply = {
+        let stamp = stamp.clone();
+        move |reply: zenoh::query::Reply| {
+            let received_ns = stamp();
+            // The receiver is gone only once an answer was taken.
+            let _ = tx.send((received_ns, reply));
+        }
+    };
+    let sent_ns = stamp();
+    session
         .get(keys::FLEET_CLOCK)
         .payload(payload)
         .encoding(Encoding::from(POSTCARD_ENCODING))
         .timeout(TIMEOUT)
+        .callback(on_reply)
         .await
         .ok()?;
-    while let Ok(reply) = replies.recv_async().await {
-        let received_ns = host_now();
+    // The callback, and with it the sender, is dropped when the query ends (answered or timed
+    // out), which ends this loop.
+    while let Some((received_ns, reply)) = rx.recv().await {
         let Ok(sample) = reply.result() else {
             continue;
         };
