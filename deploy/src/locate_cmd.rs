@@ -211,6 +211,9 @@ pub fn to_json(poses: &[RobotPose]) -> Value {
                 "covariance": rows,
                 "cameras": p.cameras,
                 "method": p.solution.name(),
+                "dropped": p.dropped.iter()
+                    .map(|d| json!({"camera": d.camera, "reason": d.reason}))
+                    .collect::<Vec<_>>(),
             })
         })
         .collect();
@@ -219,9 +222,14 @@ pub fn to_json(poses: &[RobotPose]) -> Value {
 
 fn describe(p: &RobotPose) -> String {
     let c = &p.covariance;
+    let dropped: String = p
+        .dropped
+        .iter()
+        .map(|d| format!("\n  camera {}'s view left out: {}", d.camera, d.reason))
+        .collect();
     format!(
         "{}: x = {:.4} m, y = {:.4} m, z = {:.4} m, yaw = {:.3}° (σ {:.2} mm, {:.2} mm, {:.3}°) \
-         by {} from {}",
+         by {} from {}{dropped}",
         p.robot,
         p.position_m.x,
         p.position_m.y,

@@ -394,7 +394,17 @@ impl Estimator {
                 continue;
             }
             let pose = match localize::locate(&track.design, &views, self.config.method) {
-                Ok(p) => p,
+                Ok(p) => {
+                    // Each camera's view of the robot, and the ones the T did not fit with.
+                    track.count("vision views", |c| {
+                        c.received += views.len() as u64;
+                        c.dropped += p.dropped.len() as u64;
+                    });
+                    for d in &p.dropped {
+                        tracing::debug!(robot, camera = d.camera, "view left out: {}", d.reason);
+                    }
+                    p
+                }
                 Err(e) => {
                     track.count("vision", |c| {
                         c.received += 1;

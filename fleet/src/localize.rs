@@ -138,6 +138,16 @@ pub enum LocalizeError {
 }
 
 impl LocalizeError {
+    /// Whether leaving a view out could cure this error: a T that does not fit, or a view's
+    /// geometry or numbers; not an error in what was asked (no view, a camera twice, a method
+    /// given more views than it takes).
+    pub fn is_about_the_views(&self) -> bool {
+        !matches!(
+            self,
+            LocalizeError::WrongViewCount { .. } | LocalizeError::DuplicateCamera { .. }
+        )
+    }
+
     fn camera(camera: &Camera, source: CameraError) -> Self {
         LocalizeError::Camera {
             camera: camera.name.clone(),
@@ -258,6 +268,15 @@ pub struct RobotPose {
     /// The shape fit's χ² and its degrees of freedom.
     pub fit_chi2: f64,
     pub fit_dof: usize,
+    /// The views left out because the T did not fit with them, each with the reason.
+    pub dropped: Vec<DroppedView>,
+}
+
+/// A camera's view of a robot that [`locate`] left out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DroppedView {
+    pub camera: String,
+    pub reason: String,
 }
 
 impl RobotPose {
@@ -274,8 +293,82 @@ impl RobotPose {
     }
 }
 
-/// The robot's pose from every camera that sees its beacon.
+/// Views given to [`locate`] beyond which only one view at a time is left out, not every
+/// subset tried (2^8 fits is still microseconds' work per fit, but a room has 2–4 cameras on
+/// one robot).
+pub const MAX_SUBSET_VIEWS: usize = 8;
+
+/// The robot's pose from the cameras that see its beacon: every view when the T fits them all;
+/// otherwise the largest set of views that fits (the lowest χ² among sets of that size), the
+/// others named in [`RobotPose::dropped`] with the reason. One misdetecting camera, a disc
+/// taken for a look-alike in one view, then costs that view, not the fix, and the covariance is
+/// the one of the views kept. The error of all the views is returned when no subset fits, or
+/// when the views themselves are wrong (none, a camera twice, too many for the method).
 pub fn locate(
+    design: &BeaconDesign,
+    views: &[BeaconView],
+    method: Method,
+) -> Result<RobotPose, LocalizeError> {
+    let all = locate_all(design, views, method);
+    let err = match all {
+        Ok(p) => return Ok(p),
+        Err(e) if views.len() < 2 || !e.is_about_the_views() => return Err(e),
+        Err(e) => e,
+    };
+    let n = views.len();
+    let sizes: Vec<usize> = if n <= MAX_SUBSET_VIEWS {
+        (1..n).rev().collect()
+    } else {
+        vec![n - 1]
+    };
+    for k in sizes {
+        let mut best: Option<(RobotPose, Vec<usize>)> = None;
+        for kept in subsets(n, k) {
+            let chosen: Vec<BeaconView> = kept.iter().map(|&i| views[i]).collect();
+            if let Ok(p) = locate_all(design, &chosen, method)
+                && best.as_ref().is_none_or(|(b, _)| p.fit_chi2 < b.fit_chi2)
+            {
+                best = Some((p, kept));
+            }
+        }
+        if let Some((mut pose, kept)) = best {
+            pose.dropped = (0..n)
+                .filter(|i| !kept.contains(i))
+                .map(|i| DroppedView {
+                    camera: views[i].camera.name.clone(),
+                    reason: format!(
+                        "with it: {err}; without it the T fits (χ² = {:.1} over {} degrees of \
+                         freedom, cameras {})",
+                        pose.fit_chi2,
+                        pose.fit_dof,
+                        pose.cameras.join(", ")
+                    ),
+                })
+                .collect();
+            return Ok(pose);
+        }
+    }
+    Err(err)
+}
+
+/// Every `k`-element subset of `0..n`, as sorted indices, largest first (lexicographic order
+/// from the top: the first ones keep the views given first).
+fn subsets(n: usize, k: usize) -> Vec<Vec<usize>> {
+    if k == n - 1 {
+        return (0..n)
+            .rev()
+            .map(|left_out| (0..n).filter(|&i| i != left_out).collect())
+            .collect();
+    }
+    (0u32..1 << n)
+        .rev()
+        .filter(|m| m.count_ones() as usize == k)
+        .map(|m| (0..n).filter(|&i| m & (1 << i) != 0).collect())
+        .collect()
+}
+
+/// The robot's pose from every view given (no view left out).
+fn locate_all(
     design: &BeaconDesign,
     views: &[BeaconView],
     method: Method,
@@ -346,6 +439,7 @@ pub fn locate(
         },
         fit_chi2: fit.chi2,
         fit_dof: fit.dof,
+        dropped: Vec::new(),
     })
 }
 
@@ -505,17 +599,67 @@ mod tests {
     }
 
     #[test]
+    fn a_view_the_t_does_not_fit_is_left_out_and_named() {
+        let cams = paper_cameras();
+        let design = t_design("r1", 0.10, 0.06, 0.30);
+        let v = views(&cams, &design, 1.2, -0.7, 0.3);
+        let all = locate(&design, &v, Method::Default).unwrap();
+        assert!(all.dropped.is_empty());
+        for bad in 0..3 {
+            // One camera took a look-alike for disc A, 3 px off (60 σ).
+            let mut w = v.clone();
+            w[bad].elements[Element::A.index()].pixel.x += 3.0;
+            let p = locate(&design, &w, Method::Default).unwrap();
+            let bad_name = &cams[bad].name;
+            assert_eq!(p.dropped.len(), 1, "{:?}", p.dropped);
+            assert_eq!(&p.dropped[0].camera, bad_name);
+            assert!(
+                p.dropped[0].reason.contains("does not fit"),
+                "{}",
+                p.dropped[0].reason
+            );
+            assert!(!p.cameras.contains(bad_name) && p.cameras.len() == 2);
+            assert_eq!(p.solution, Solution::Triangulation);
+            assert!((p.position_m - Point3::new(1.2, -0.7, 0.30)).norm() < 1e-9);
+            // The covariance is the one of the two views kept, wider than the three's.
+            assert!(p.covariance.trace() > all.covariance.trace());
+        }
+    }
+
+    #[test]
+    fn of_two_views_the_one_the_t_fits_gives_the_plane_solution() {
+        let cams = paper_cameras();
+        let design = t_design("r1", 0.10, 0.06, 0.30);
+        let mut v = views(&cams, &design, 1.2, -0.7, 0.3);
+        v.truncate(2);
+        v[0].elements[Element::D.index()].pixel.y -= 2.5;
+        let p = locate(&design, &v, Method::Default).unwrap();
+        assert_eq!(p.solution, Solution::Plane);
+        assert_eq!(p.cameras, [cams[1].name.clone()]);
+        assert_eq!(p.dropped.len(), 1);
+        assert_eq!(p.dropped[0].camera, cams[0].name);
+        assert!((p.position_m - Point3::new(1.2, -0.7, 0.30)).norm() < 1e-9);
+        // The paper's method takes the same way out.
+        let q = locate(&design, &v, Method::Paper).unwrap();
+        assert_eq!(q.cameras, p.cameras);
+    }
+
+    #[test]
     fn names_the_element_whose_covariance_is_bad() {
         let cams = paper_cameras();
         let design = t_design("r1", 0.10, 0.06, 0.30);
         let mut v = views(&cams, &design, 1.2, -0.7, 0.3);
         v[1].elements[Element::B.index()].cov_px2 = Matrix2::new(1.0, 2.0, 2.0, 1.0);
-        let e = locate(&design, &v, Method::Default).unwrap_err();
+        // Alone, the view is refused; beside others, it is left out with the same reason.
+        let e = locate(&design, &v[1..2], Method::Default).unwrap_err();
         let text = e.to_string();
         assert!(
             text.contains("element B") && text.contains("camera c2"),
             "{text}"
         );
+        let p = locate(&design, &v, Method::Default).unwrap();
+        assert_eq!(p.dropped.len(), 1);
+        assert!(p.dropped[0].reason.contains(&text), "{:?}", p.dropped);
     }
 
     #[test]
