@@ -54,4 +54,11 @@ pub enum CalibError {
     NotConverged { what: String },
     #[error("camera model: {0}")]
     Camera(#[from] CameraError),
+    #[error(
+        "the camera comes out {below_m:.3} m below the floor (z = 0): behind the target as its \
+         pose file places it. The pose file's z axis must point away from the camera, into the \
+         target (OpenCV's convention); with z towards the camera the target is taken from \
+         behind and the camera mirrored through its plane"
+    )]
+    BehindTarget { below_m: f64 },
 }

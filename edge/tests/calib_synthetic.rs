@@ -191,6 +191,57 @@ fn places_a_camera_4_m_away_within_5_mm() {
 }
 
 #[test]
+fn a_pose_file_with_z_towards_the_camera_is_refused_not_placed_below_the_floor() {
+    use nalgebra::{Rotation3, Translation3};
+    let pattern = site_pattern();
+    // A target on the floor, face up: seen from its front, its z axis points down (away from
+    // the camera above).
+    let face_up = IsometryMatrix3::from_parts(
+        Translation3::new(1.0, -0.5, 0.0),
+        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    );
+    let middle = face_up * Point3::new(0.55, 0.3, 0.0);
+    let cam = truth().with_pose(
+        schemas::camera::look_at(
+            &(middle + Vector3::new(0.5, 0.8, 2.8)),
+            &middle,
+            &Vector3::y(),
+        )
+        .unwrap(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let pixels = project(
+        &cam,
+        &(cam.pose().unwrap() * face_up),
+        &pattern,
+        &mut rng,
+        NOISE_PX,
+    );
+    let p = place_camera(&cam.intrinsics, &pattern, &pixels, &face_up).unwrap();
+    let centre = p.camera_from_world.inverse() * Point3::origin();
+    assert!((centre - cam.centre_in_world().unwrap()).norm() < 0.005);
+    // The same survey written with z up (towards the camera): the target turned over about its
+    // x axis, which mirrors the camera through the floor.
+    let z_up =
+        IsometryMatrix3::from_parts(Translation3::new(1.0, -0.5, 0.0), Rotation3::identity());
+    let e = place_camera(&cam.intrinsics, &pattern, &pixels, &z_up).unwrap_err();
+    let below = match &e {
+        calib::CalibError::BehindTarget { below_m } => *below_m,
+        other => panic!("{other}"),
+    };
+    assert!(
+        (below - centre.z).abs() < 0.05,
+        "{below} m below, {} m above",
+        centre.z
+    );
+    assert!(
+        e.to_string()
+            .contains("z axis must point away from the camera"),
+        "{e}"
+    );
+}
+
+#[test]
 fn chains_a_camera_through_a_shared_target_placement() {
     let pattern = site_pattern();
     let middle = Point3::new(0.55, 0.3, 0.0);

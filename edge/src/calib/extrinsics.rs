@@ -14,7 +14,7 @@
 //! world (metres). It covers the image noise of the views used; the survey's error and (when
 //! chaining) the reference camera's own pose error are not in it.
 
-use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Point2, Vector3};
+use nalgebra::{IsometryMatrix3, Matrix3, Matrix6, Point2, Point3, Vector3};
 use schemas::camera::{Camera, Intrinsics};
 use schemas::target::Pattern;
 
@@ -185,7 +185,22 @@ pub fn place_camera(
         fixed: vec![*world_from_target],
         observations: observations(pattern, pixels, 0, vec![Link::Free(0), Link::Fixed(0)], 0),
     };
-    placement(bundle.solve(POSE_MAX_ITERATIONS)?, 1)
+    let placed = placement(bundle.solve(POSE_MAX_ITERATIONS)?, 1)?;
+    in_the_room(&placed)?;
+    Ok(placed)
+}
+
+/// A camera below the floor was placed from a target taken from behind: the target is always
+/// seen from its front (its z axis away from the camera), so a pose file whose z axis points
+/// towards the camera mirrors the camera through the target's plane. A target on the floor,
+/// face up, then puts the camera as far below the floor as it is above; a target on a wall puts
+/// it behind the wall, which only the building's map could tell.
+fn in_the_room(placed: &Placement) -> Result<(), CalibError> {
+    let z = (placed.camera_from_world.inverse() * Point3::origin()).z;
+    if z < 0.0 {
+        return Err(CalibError::BehindTarget { below_m: -z });
+    }
+    Ok(())
 }
 
 fn placement(solution: Solution, images: usize) -> Result<Placement, CalibError> {
