@@ -12,8 +12,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use edge::calib::{
-    self, IntrinsicsOptions, Placement, calibrate_intrinsics, chain_camera, detect_target,
-    geometry::INTRINSIC_NAMES, place_camera,
+    self, IntrinsicsOptions, Placement, PointFile, calibrate_intrinsics, chain_camera,
+    detect_target, geometry::INTRINSIC_NAMES, place_camera,
 };
 use edge::detect::GrayFrame;
 use nalgebra::{Point2, Point3};
@@ -47,12 +47,27 @@ pub struct IntrinsicsArgs {
     /// Estimate k3 too (the paper's model has k1, k2 and two tangential terms).
     #[arg(long)]
     k3: bool,
-    /// Also write the detected dot centres (JSON) for a cross-check with another tool.
+    /// Also write the detected dot centres (JSON) for a cross-check with another tool; `--points`
+    /// reads the same file back.
     #[arg(long)]
     centres_out: Option<PathBuf>,
+    /// The dot centres detected by another tool instead of images: OpenCV FileStorage JSON (one
+    /// `opencv-matrix` per frame) or LPS's own centres file (docs/DESIGN.md, "Point files").
+    #[arg(long, conflicts_with = "images", required_unless_present = "images")]
+    points: Option<PathBuf>,
+    /// WIDTHxHEIGHT in pixels, for a point file that does not say it (OpenCV's does not).
+    #[arg(long, value_parser = parse_size)]
+    image_size: Option<(u32, u32)>,
     /// Images of the target.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "points")]
     images: Vec<PathBuf>,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    s.split_once(['x', '×'])
+        .and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)))
+        .filter(|&(w, h): &(u32, u32)| w > 0 && h > 0)
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT in pixels (768x576), got {s:?}"))
 }
 
 #[derive(Debug, Args)]
@@ -86,8 +101,12 @@ pub struct ChainArgs {
     out: PathBuf,
     /// NEW_IMAGE=PLACED_IMAGE: the new camera's and the reference camera's image of one target
     /// placement. Repeat for more placements.
-    #[arg(long = "pair", required = true, value_parser = parse_pair)]
+    #[arg(long = "pair", value_parser = parse_pair, required_unless_present = "points")]
     pairs: Vec<(PathBuf, PathBuf)>,
+    /// NEW.json=PLACED.json: the two cameras' point files (`intrinsics --points`); frames of the
+    /// same name are the same target placement.
+    #[arg(long, value_parser = parse_point_files, conflicts_with = "pairs")]
+    points: Option<(PathBuf, PathBuf)>,
 }
 
 fn parse_pair(s: &str) -> Result<(PathBuf, PathBuf), String> {
@@ -95,6 +114,10 @@ fn parse_pair(s: &str) -> Result<(PathBuf, PathBuf), String> {
         Some((a, b)) if !a.is_empty() && !b.is_empty() => Ok((a.into(), b.into())),
         _ => Err(format!("expected NEW_IMAGE=PLACED_IMAGE, got {s:?}")),
     }
+}
+
+fn parse_point_files(s: &str) -> Result<(PathBuf, PathBuf), String> {
+    parse_pair(s).map_err(|_| format!("expected NEW.json=PLACED.json, got {s:?}"))
 }
 
 pub fn run(cmd: CalibrateCommand) -> Result<ExitCode> {
@@ -126,6 +149,30 @@ fn intrinsics(a: IntrinsicsArgs) -> Result<ExitCode> {
     let mut views = vec![];
     let mut used = vec![];
     let mut skipped = vec![];
+    if let Some(path) = &a.points {
+        let file = PointFile::load(path, &pattern)?;
+        let (w, h) = match (file.size, a.image_size) {
+            (Some(s), Some(given)) if s != given => bail!(
+                "{}: the file says the images are {}×{} px, --image-size says {}×{}",
+                path.display(),
+                s.0,
+                s.1,
+                given.0,
+                given.1
+            ),
+            (Some(s), _) | (None, Some(s)) => s,
+            (None, None) => bail!(
+                "{}: the point file does not give the image size: add --image-size WIDTHxHEIGHT",
+                path.display()
+            ),
+        };
+        size = Some((w, h, path));
+        eprintln!("{}: {} frames", path.display(), file.frames.len());
+        for (name, dots) in file.frames {
+            views.push(dots);
+            used.push(name);
+        }
+    }
     let n = a.images.len();
     for (k, path) in a.images.iter().enumerate() {
         match read_dots(path, &pattern) {
@@ -157,6 +204,7 @@ fn intrinsics(a: IntrinsicsArgs) -> Result<ExitCode> {
             }
         }
     }
+    let n = n.max(views.len());
     let Some((width, height, _)) = size else {
         bail!(
             "no image shows the {}×{} target: nothing to calibrate from",
@@ -345,6 +393,37 @@ fn chain(a: ChainArgs) -> Result<ExitCode> {
     let pattern = Pattern::load(&a.pattern)?;
     let mut pairs = vec![];
     let mut used = vec![];
+    if let Some((new_file, ref_file)) = &a.points {
+        let (new, placed) = (
+            PointFile::load(new_file, &pattern)?,
+            PointFile::load(ref_file, &pattern)?,
+        );
+        for (file, cam, path) in [(&new, &camera, new_file), (&placed, &reference, ref_file)] {
+            if let Some(size) = file.size {
+                check_size(cam, path, size)?;
+            }
+        }
+        for (name, dots) in &new.frames {
+            if let Some(ref_dots) = placed.frame(name) {
+                pairs.push((dots.clone(), ref_dots.to_vec()));
+                used.push(name.clone());
+            }
+        }
+        eprintln!(
+            "{} frames of {} also in {}: {}",
+            pairs.len(),
+            new_file.display(),
+            ref_file.display(),
+            used.join(", ")
+        );
+        if pairs.is_empty() {
+            bail!(
+                "{} and {} share no frame name: no target placement seen by both",
+                new_file.display(),
+                ref_file.display()
+            );
+        }
+    }
     let n = a.pairs.len();
     for (k, (new_img, ref_img)) in a.pairs.iter().enumerate() {
         let both = read_dots(new_img, &pattern)

@@ -23,6 +23,7 @@ pub(crate) mod fixtures;
 pub mod geometry;
 pub mod grid;
 pub mod intrinsics;
+pub mod points;
 pub mod target;
 
 pub use extrinsics::{
@@ -31,6 +32,7 @@ pub use extrinsics::{
 };
 pub use grid::{GridError, order_grid};
 pub use intrinsics::{IntrinsicsCalibration, IntrinsicsOptions, calibrate_intrinsics};
+pub use points::PointFile;
 pub use target::detect_target;
 
 use schemas::camera::CameraError;
