@@ -29,31 +29,31 @@ fn roles_by_hand_on_two_routers_localize_and_drive_the_robot_across_the_mesh() {
     let _fleet = Role::start(&["fleet", "--scenario", SCENARIO], "fleet", &first);
     let _field = field_roles(&second);
 
-    // The operator, on the first router, sees the robot localized by the cameras.
+    // The operator, on the first router, sees the robot localized by the cameras, and two or
+    // more of them online (the first to report can localize it alone, on the plane).
     let deadline = Instant::now() + Duration::from_secs(40);
-    let state = loop {
+    loop {
         let (ok, out, err) = operator(&["status", "--json"], &first);
         if ok
             && let Ok(v) = serde_json::from_str::<serde_json::Value>(&out)
             && let Some(r) = v["robots"].as_array().and_then(|rs| rs.first())
             && r["estimate"].is_object()
             && r["mode"] != "odometry_only"
+            && v["cameras"]
+                .as_array()
+                .is_some_and(|cs| cs.iter().filter(|c| c["online"] == true).count() >= 2)
         {
-            break v;
+            break;
         }
         assert!(
             Instant::now() < deadline,
-            "r1 not localized through the routers within 40 s: {out}{err}\n{}\n{}",
+            "r1 not localized through the routers, two cameras online, within 40 s: \
+             {out}{err}\n{}\n{}",
             first.log(),
             second.log()
         );
         std::thread::sleep(Duration::from_millis(500));
-    };
-    let cameras = state["cameras"].as_array().unwrap();
-    assert!(
-        cameras.iter().filter(|c| c["online"] == true).count() >= 2,
-        "{state}"
-    );
+    }
     // A mission from the operator: the fleet's setpoints cross the mesh to the robot.
     let (ok, out, err) = operator(&["goto", "r1", "0.5", "0.0", "--speed", "0.3"], &first);
     assert!(ok, "{out}{err}");
