@@ -1,11 +1,15 @@
 //! `lps camera check FILE`: validate a camera file and say what it describes.
+//! `lps camera noise IMAGE...`: the sensor's read noise and shot-noise gain from pairs of flat
+//! fields (photon transfer, `edge::photon`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use clap::Subcommand;
+use edge::photon::{PairStats, pair_stats, photon_transfer};
 use schemas::camera::Camera;
+use serde_json::json;
 
 #[derive(Debug, Subcommand)]
 pub enum CameraCommand {
@@ -14,6 +18,21 @@ pub enum CameraCommand {
     Check {
         /// The camera file.
         file: PathBuf,
+    },
+    /// The sensor's read noise and shot-noise gain (grey levels per electron, for
+    /// `--shot-noise-gain`) from flat fields: two frames at each of three or more exposures,
+    /// given pair by pair (A1 A2 B1 B2 ...), of an even, featureless surface or the lens behind
+    /// a diffuser, 8-bit grey.
+    Noise {
+        /// The sensor's black level, grey levels (what a frame reads with no light).
+        #[arg(long, default_value_t = 0.0)]
+        black_level: f64,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Flat-field frames, two per exposure, pair by pair.
+        #[arg(required = true)]
+        images: Vec<PathBuf>,
     },
 }
 
@@ -24,7 +43,87 @@ pub fn run(cmd: CameraCommand) -> Result<ExitCode> {
             print!("{}", describe(&camera)?);
             Ok(ExitCode::SUCCESS)
         }
+        CameraCommand::Noise {
+            black_level,
+            json,
+            images,
+        } => noise(&images, black_level, json),
     }
+}
+
+fn noise(images: &[PathBuf], black_level: f64, as_json: bool) -> Result<ExitCode> {
+    if !images.len().is_multiple_of(2) {
+        bail!(
+            "{} images: flats come in pairs, two frames per exposure (A1 A2 B1 B2 ...)",
+            images.len()
+        );
+    }
+    if !black_level.is_finite() {
+        bail!("--black-level must be a finite number of grey levels, not {black_level}");
+    }
+    let read = |path: &PathBuf| -> Result<image::GrayImage> {
+        Ok(image::open(path)
+            .with_context(|| format!("{}: cannot read the image", path.display()))?
+            .to_luma8())
+    };
+    let mut stats: Vec<PairStats> = Vec::new();
+    for (k, pair) in images.chunks_exact(2).enumerate() {
+        let (a, b) = (read(&pair[0])?, read(&pair[1])?);
+        if a.dimensions() != b.dimensions() {
+            bail!(
+                "{} is {}×{} px but {} is {}×{} px: the two frames of a pair come from one camera",
+                pair[0].display(),
+                a.width(),
+                a.height(),
+                pair[1].display(),
+                b.width(),
+                b.height()
+            );
+        }
+        let s = pair_stats(k, a.as_raw(), b.as_raw(), black_level)?;
+        eprintln!(
+            "pair {} ({}, {}): mean {:.2}, variance {:.3} grey levels², {:.2} % clipped",
+            k + 1,
+            pair[0].display(),
+            pair[1].display(),
+            s.mean,
+            s.variance,
+            s.clipped_fraction * 100.0
+        );
+        stats.push(s);
+    }
+    let p = photon_transfer(&stats)?;
+    for &i in &p.clipped {
+        eprintln!(
+            "pair {}: left out: {:.2} % of its pixels clipped at 0 or 255",
+            i + 1,
+            stats[i].clipped_fraction * 100.0
+        );
+    }
+    if as_json {
+        println!(
+            "{}",
+            json!({
+                "shot_noise_gain": p.gain, "shot_noise_gain_sd": p.gain_sd,
+                "read_noise": p.read_noise, "read_noise_sd": p.read_noise_sd,
+                "pairs_used": p.used.len(), "pairs_clipped": p.clipped.len(),
+                "black_level": black_level,
+            })
+        );
+    } else {
+        println!(
+            "shot-noise gain {:.4} ± {:.4} grey levels per electron (--shot-noise-gain {:.4})
+             read noise {:.3} ± {:.3} grey levels (quantisation taken out)
+             from {} pairs of flats",
+            p.gain,
+            p.gain_sd,
+            p.gain,
+            p.read_noise,
+            p.read_noise_sd,
+            p.used.len()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn describe(camera: &Camera) -> Result<String> {

@@ -76,3 +76,55 @@ fn help_lists_the_subcommands() {
         );
     }
 }
+
+/// Flats rendered by the simulator with a known sensor: `lps camera noise` measures it back.
+#[test]
+fn noise_measures_the_gain_and_read_noise_of_rendered_flats() {
+    use edge::sim::{RenderSettings, render_frame};
+    let dir = tempfile::tempdir().unwrap();
+    let camera =
+        common::camera_768x576("flat", [0.0; 5]).with_pose(nalgebra::IsometryMatrix3::identity());
+    let (gain, read) = (0.4, 2.0);
+    let mut images = vec![];
+    for (k, ambient) in [15.0, 40.0, 80.0, 130.0, 190.0].into_iter().enumerate() {
+        let settings = RenderSettings {
+            ambient,
+            read_noise_sigma: read,
+            shot_noise_gain: gain,
+            ..RenderSettings::default()
+        };
+        for frame in 0..2u64 {
+            let path = dir.path().join(format!("flat{k}_{frame}.png"));
+            render_frame(&camera, &[], &settings, 1000 + 2 * k as u64 + frame)
+                .unwrap()
+                .save(&path)
+                .unwrap();
+            images.push(path.to_str().unwrap().to_string());
+        }
+    }
+    let mut args = vec!["camera", "noise", "--json"];
+    args.extend(images.iter().map(String::as_str));
+    let (ok, out, err) = lps(&args);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (g, r) = (
+        v["shot_noise_gain"].as_f64().unwrap(),
+        v["read_noise"].as_f64().unwrap(),
+    );
+    println!("gain {g:.4} (true {gain}), read noise {r:.3} (true {read})\n{err}");
+    assert!(
+        (g / gain - 1.0).abs() < 0.03,
+        "gain {g} against {gain}\n{err}"
+    );
+    assert!(
+        (r / read - 1.0).abs() < 0.05,
+        "read noise {r} against {read}\n{err}"
+    );
+    assert_eq!(v["pairs_used"], 5);
+
+    // An odd count, and one exposure only, are refused with the reason.
+    let (ok, _, err) = lps(&["camera", "noise", &images[0], &images[1], &images[2]]);
+    assert!(!ok && err.contains("flats come in pairs"), "{err}");
+    let (ok, _, err) = lps(&["camera", "noise", &images[0], &images[1]]);
+    assert!(!ok && err.contains("3 or more exposures"), "{err}");
+}

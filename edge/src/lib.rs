@@ -5,6 +5,7 @@
 pub mod agent;
 pub mod calib;
 pub mod detect;
+pub mod photon;
 pub mod sim;
 pub mod source;
 pub mod transport;
