@@ -163,6 +163,8 @@ pub struct World {
     /// Roles that can be stopped and restarted one by one (cameras, for failure tests).
     edge_stops: BTreeMap<String, watch::Sender<bool>>,
     listen: String,
+    /// The simulated world every camera renders from, built once.
+    sim: Arc<SimWorld>,
 }
 
 fn stopper(rx: &watch::Receiver<bool>) -> impl std::future::Future<Output = ()> + Send + 'static {
@@ -280,15 +282,17 @@ impl World {
             roles,
             edge_stops: BTreeMap::new(),
             listen: listen.to_string(),
+            sim: Arc::new(SimWorld::new(scenario)?),
         };
         for cam in &scenario.cameras {
-            world.start_edge(scenario, &cam.name)?;
+            world.start_edge(&cam.name)?;
         }
         Ok(world)
     }
 
-    /// Start (or restart) the edge agent of one camera.
-    pub fn start_edge(&mut self, scenario: &Scenario, camera: &str) -> Result<()> {
+    /// Start (or restart) the edge agent of one of the scenario's cameras.
+    pub fn start_edge(&mut self, camera: &str) -> Result<()> {
+        let scenario = self.sim.scenario();
         let cam = scenario
             .camera(camera)
             .ok_or_else(|| anyhow!("no camera {camera} in scenario {}", scenario.name))?
@@ -297,7 +301,7 @@ impl World {
             registry: scenario.beacon_registry(),
             detect: detect_config(scenario),
             full_scan_every: edge::agent::DEFAULT_FULL_SCAN_EVERY,
-            source: sim_source(&Arc::new(SimWorld::new(scenario)?), &cam)?,
+            source: sim_source(&self.sim, &cam)?,
             net: NetOptions::peer_of(&self.listen),
             clock: self.clock.clone(),
             time: Arc::new(RoleTime::shared()),

@@ -189,7 +189,7 @@ async fn keeps_tracking_through_cameras_going_off_and_back() {
     .expect("odometry only with both cameras off");
     let before = blind.estimate.unwrap();
 
-    world.start_edge(&sc, "C1").unwrap();
+    world.start_edge("C1").unwrap();
     let back = wait_state(&session, "r1", Duration::from_secs(10), |s| {
         s.mode == LocalizationMode::Vision
     })
