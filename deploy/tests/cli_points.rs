@@ -30,6 +30,20 @@ fn pattern_file(dir: &Path, g: &Value) -> PathBuf {
     path
 }
 
+/// `lps calibrate intrinsics` of `points` with `pattern`, written to `out`.
+fn intrinsics_args<'a>(pattern: &'a Path, points: &'a Path, out: &'a Path) -> Vec<&'a str> {
+    vec![
+        "calibrate",
+        "intrinsics",
+        "--pattern",
+        s(pattern),
+        "--points",
+        s(points),
+        "--out",
+        s(out),
+    ]
+}
+
 fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
@@ -41,16 +55,7 @@ fn intrinsics_from_an_opencv_point_file_reach_opencv_s_rms() {
     let pattern = pattern_file(dir.path(), &g);
     let out = dir.path().join("lab.json");
     let points = data("lab_opencv.json");
-    let mut args = vec![
-        "calibrate",
-        "intrinsics",
-        "--pattern",
-        s(&pattern),
-        "--points",
-        s(&points),
-        "--out",
-        s(&out),
-    ];
+    let mut args = intrinsics_args(&pattern, &points, &out);
     // OpenCV's file has no image size: the command says what it needs.
     let (ok, _, err) = lps(&args);
     assert!(!ok && err.contains("--image-size"), "{err}");
@@ -197,16 +202,7 @@ fn point_files_that_do_not_fit_the_pattern_are_refused_with_the_reason() {
     std::fs::write(&pattern, swapped.to_string()).unwrap();
     let out = dir.path().join("x.json");
     let points = data("lab_opencv.json");
-    let base = [
-        "calibrate",
-        "intrinsics",
-        "--pattern",
-        s(&pattern),
-        "--points",
-        s(&points),
-        "--out",
-        s(&out),
-    ];
+    let base = intrinsics_args(&pattern, &points, &out);
     let (ok, _, err) = lps(&[&base[..], &["--image-size", "768x576"]].concat());
     assert!(!ok, "{err}");
     assert!(

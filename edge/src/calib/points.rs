@@ -58,7 +58,7 @@ impl PointFile {
                 "must be an object: OpenCV FileStorage JSON or LPS's point file".into(),
             ));
         };
-        let size = image_size(root).map_err(|(f, r)| invalid(f, r))?;
+        let size = image_size(root).map_err(|(f, r)| invalid(&f, r))?;
         let frames = if root.contains_key("views") {
             own_frames(root, pattern).map_err(|(f, r)| invalid(&f, r))?
         } else {
@@ -86,8 +86,8 @@ type FieldError = (String, String);
 /// A frame's name and its dots.
 type Frame = (String, Vec<Point2<f64>>);
 
-fn image_size(root: &Map<String, Value>) -> Result<Option<(u32, u32)>, (&'static str, String)> {
-    let dim = |key: &'static str| -> Result<Option<u32>, (&'static str, String)> {
+fn image_size(root: &Map<String, Value>) -> Result<Option<(u32, u32)>, FieldError> {
+    let dim = |key: &str| -> Result<Option<u32>, FieldError> {
         match root.get(key) {
             None => Ok(None),
             Some(v) => v
@@ -95,14 +95,20 @@ fn image_size(root: &Map<String, Value>) -> Result<Option<(u32, u32)>, (&'static
                 .and_then(|n| u32::try_from(n).ok())
                 .filter(|&n| n > 0)
                 .map(Some)
-                .ok_or((key, format!("must be a positive integer, not {v}"))),
+                .ok_or((key.into(), format!("must be a positive integer, not {v}"))),
         }
     };
     match (dim("image_width")?, dim("image_height")?) {
         (Some(w), Some(h)) => Ok(Some((w, h))),
         (None, None) => Ok(None),
-        (Some(_), None) => Err(("image_height", "is missing beside `image_width`".into())),
-        (None, Some(_)) => Err(("image_width", "is missing beside `image_height`".into())),
+        (Some(_), None) => Err((
+            "image_height".into(),
+            "is missing beside `image_width`".into(),
+        )),
+        (None, Some(_)) => Err((
+            "image_width".into(),
+            "is missing beside `image_height`".into(),
+        )),
     }
 }
 
