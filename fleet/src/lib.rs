@@ -13,6 +13,7 @@ pub mod missions;
 pub mod plan;
 pub mod record;
 pub mod ros2;
+pub mod selfcal;
 pub mod service;
 pub mod stats;
 pub mod transport;

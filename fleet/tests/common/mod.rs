@@ -2,4 +2,5 @@
 #![allow(dead_code)]
 
 pub mod maps;
+pub mod selfcal_scene;
 pub mod synthetic;
