@@ -1,4 +1,4 @@
-//! `lps calibrate intrinsics|extrinsics|chain`: camera calibration from images of the target
+//! `lps calibrate intrinsics|extrinsics|chain` (and `beacons`, in `crate::beacons_cmd`): camera calibration from images of the target
 //! (paper §2.2). Phase one in the lab (intrinsics from several views), phase two in place
 //! (extrinsics from one view of the target at a surveyed pose, eq. 5), and chaining for a
 //! camera that does not see the surveyed target (eq. 6).
@@ -31,6 +31,9 @@ pub enum CalibrateCommand {
     Extrinsics(ExtrinsicsArgs),
     /// Eq. 6: place a camera through target placements it shares with a placed camera.
     Chain(ChainArgs),
+    /// Every camera's pose from the robots' beacons, adjusted together (bundle adjustment),
+    /// one or more cameras fixed: no target, no survey.
+    Beacons(crate::beacons_cmd::BeaconsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -125,6 +128,7 @@ pub fn run(cmd: CalibrateCommand) -> Result<ExitCode> {
         CalibrateCommand::Intrinsics(a) => intrinsics(a),
         CalibrateCommand::Extrinsics(a) => extrinsics(a),
         CalibrateCommand::Chain(a) => chain(a),
+        CalibrateCommand::Beacons(a) => crate::beacons_cmd::run(a),
     }
 }
 

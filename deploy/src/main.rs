@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod beacons_cmd;
 mod calibrate_cmd;
 mod camera_cmd;
 mod demo_cmd;

@@ -301,7 +301,12 @@ pub fn adjust(
         .iter()
         .enumerate()
         .map(|(c, original)| {
-            let pose = camera_from_world(&solved.poses_of_cameras[c]);
+            // A fixed camera keeps its pose to the bit (the round trip through the bundle's
+            // parametrization would move it by a rounding).
+            let pose = match (&original.camera_from_world, is_fixed[c]) {
+                (Some(p), true) => *p,
+                _ => camera_from_world(&solved.poses_of_cameras[c]),
+            };
             let (centre_shift_m, rotation_shift_rad) = match &original.camera_from_world {
                 Some(start) => {
                     let c0 = start.inverse() * Point3::origin();

@@ -1,0 +1,355 @@
+//! `lps calibrate beacons`: every camera's pose from the robots' beacons, adjusted together
+//! (`fleet::selfcal`), one or more cameras holding the world frame.
+//!
+//! The frames file (docs/DESIGN.md, "Frames file"): one capture instant per line, `CAM=IMAGE`
+//! for each camera that took a frame then (any subset of the cameras), separated by spaces;
+//! `#` starts a comment; image paths are relative to the frames file. CAM is the camera's name
+//! (`camera_name` in its file). Each image's beacons are found as `lps detect` finds them (a
+//! camera with extrinsics names robots by their metric T), then every camera is adjusted and
+//! written to `--out DIR/NAME.json` with a `calibration.extrinsics` report.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use edge::detect::{DetectConfig, FrameView, detect_beacons};
+use fleet::localize::Centroid;
+use fleet::selfcal::{self, Adjustment, Capture, View};
+use nalgebra::Point3;
+use schemas::beacon::BeaconRegistry;
+use schemas::camera::Camera;
+use serde_json::{Map, Value, json};
+
+#[derive(Debug, Args)]
+pub struct BeaconsArgs {
+    /// The beacon registry (every robot's T design).
+    #[arg(long, value_name = "BEACONS.json")]
+    beacons: PathBuf,
+    /// A camera file: with extrinsics (a start, a few centimetres and a degree off is enough)
+    /// or with intrinsics only (placed from the robots other cameras see). Repeat for each.
+    #[arg(long = "camera", value_name = "CAM.json", required = true)]
+    cameras: Vec<PathBuf>,
+    /// The camera (by name) whose pose holds the world frame. Repeat to fix several.
+    #[arg(long = "fix", value_name = "NAME", required = true)]
+    fix: Vec<String>,
+    /// The frames file: one capture per line, CAM=IMAGE for each camera of that instant.
+    #[arg(long, value_name = "FRAMES.txt")]
+    frames: PathBuf,
+    /// The directory to write every camera's file to (NAME.json).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    #[command(flatten)]
+    sensor: crate::detect_cmd::SensorArgs,
+}
+
+/// One `CAM=IMAGE` of a frames file.
+struct Frame {
+    line: usize,
+    camera: usize,
+    image: PathBuf,
+}
+
+pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
+    let registry = BeaconRegistry::load(&args.beacons)?;
+    let mut cameras: Vec<Camera> = Vec::new();
+    for path in &args.cameras {
+        let camera = Camera::load(path)?;
+        if let Some(other) = cameras.iter().find(|c| c.name == camera.name) {
+            bail!(
+                "{}: camera {} is given twice (its name is also {}'s)",
+                path.display(),
+                camera.name,
+                other.name
+            );
+        }
+        cameras.push(camera);
+    }
+    let fixed = args
+        .fix
+        .iter()
+        .map(|name| {
+            cameras.iter().position(|c| &c.name == name).ok_or_else(|| {
+                anyhow!(
+                    "--fix {name}: no camera of that name among --camera ({})",
+                    names(&cameras)
+                )
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let lines = read_frames(&args.frames, &cameras)?;
+    let config = args.sensor.apply(DetectConfig::default())?;
+
+    let frames: Vec<&Frame> = lines.iter().flatten().collect();
+    eprintln!(
+        "{} captures, {} frames: finding the beacons",
+        lines.len(),
+        frames.len()
+    );
+    let found = detect_all(&frames, &cameras, &registry, &config)?;
+    let mut captures: Vec<Capture> = lines
+        .iter()
+        .map(|l| Capture {
+            label: format!(
+                "{} line {}",
+                args.frames.display(),
+                l.first().map_or(0, |f| f.line)
+            ),
+            views: Vec::new(),
+        })
+        .collect();
+    let mut k = 0;
+    for (line, capture) in lines.iter().zip(&mut captures) {
+        for _ in line {
+            capture.views.extend(found[k].iter().copied());
+            k += 1;
+        }
+    }
+    let views: usize = captures.iter().map(|c| c.views.len()).sum();
+    eprintln!("{views} beacon views: adjusting");
+    let adj = selfcal::adjust(&cameras, &registry.designs, &fixed, &captures)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create the directory", args.out.display()))?;
+    print_summary(&adj);
+    for result in &adj.cameras {
+        let mut camera = result.camera.clone();
+        let report = report(result, &adj, &cameras, &fixed, &args.frames);
+        let calibration = camera
+            .extra
+            .entry("calibration")
+            .or_insert_with(|| Value::Object(Map::new()));
+        if !calibration.is_object() {
+            *calibration = Value::Object(Map::new());
+        }
+        if let Value::Object(m) = calibration {
+            m.insert("extrinsics".into(), report);
+        }
+        let path = args.out.join(format!("{}.json", camera.name));
+        camera.save(&path)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn names(cameras: &[Camera]) -> String {
+    cameras
+        .iter()
+        .map(|c| c.name.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The frames file's captures, each its frames; blank and comment lines are skipped.
+fn read_frames(path: &Path, cameras: &[Camera]) -> Result<Vec<Vec<Frame>>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read the frames file", path.display()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut captures = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let content = raw.split('#').next().unwrap_or("").trim();
+        if content.is_empty() {
+            continue;
+        }
+        let mut frames: Vec<Frame> = Vec::new();
+        for token in content.split_whitespace() {
+            let (name, image) = token
+                .split_once('=')
+                .filter(|(c, i)| !c.is_empty() && !i.is_empty())
+                .ok_or_else(|| {
+                    anyhow!("{} line {line}: {token:?} is not CAM=IMAGE", path.display())
+                })?;
+            let camera = cameras.iter().position(|c| c.name == name).ok_or_else(|| {
+                anyhow!(
+                    "{} line {line}: no camera named {name} among --camera ({})",
+                    path.display(),
+                    names(cameras)
+                )
+            })?;
+            if frames.iter().any(|f| f.camera == camera) {
+                bail!(
+                    "{} line {line}: camera {name} twice: one frame per camera and capture",
+                    path.display()
+                );
+            }
+            frames.push(Frame {
+                line,
+                camera,
+                image: base.join(image),
+            });
+        }
+        captures.push(frames);
+    }
+    if captures.is_empty() {
+        bail!(
+            "{}: no capture (every line is blank or a comment)",
+            path.display()
+        );
+    }
+    Ok(captures)
+}
+
+/// Each frame's beacon views: for each robot, its best-scoring T in that frame.
+fn detect_all(
+    frames: &[&Frame],
+    cameras: &[Camera],
+    registry: &BeaconRegistry,
+    config: &DetectConfig,
+) -> Result<Vec<Vec<View>>> {
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(frames.len().max(1));
+    let chunk = frames.len().div_ceil(workers).max(1);
+    let results: Vec<Result<Vec<Vec<View>>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = frames
+            .chunks(chunk)
+            .map(|part| {
+                scope.spawn(move || {
+                    part.iter()
+                        .map(|f| detect_one(f, &cameras[f.camera], registry, config))
+                        .collect::<Result<Vec<_>>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow!("a detection thread panicked")))
+            })
+            .collect()
+    });
+    let mut all = Vec::with_capacity(frames.len());
+    for r in results {
+        all.extend(r?);
+    }
+    Ok(all)
+}
+
+fn detect_one(
+    frame: &Frame,
+    camera: &Camera,
+    registry: &BeaconRegistry,
+    config: &DetectConfig,
+) -> Result<Vec<View>> {
+    let at = || format!("{} (camera {})", frame.image.display(), camera.name);
+    let img = image::open(&frame.image)
+        .with_context(|| format!("{}: cannot read the image", at()))?
+        .to_luma8();
+    if img.width() != camera.width || img.height() != camera.height {
+        bail!(
+            "{}: the image is {}×{} px but the camera is {}×{} px",
+            at(),
+            img.width(),
+            img.height(),
+            camera.width,
+            camera.height
+        );
+    }
+    let found = detect_beacons(&FrameView::from(&img), registry, Some(camera), &[], config)
+        .with_context(at)?;
+    let mut best: Vec<(f64, View)> = Vec::new();
+    for b in &found.beacons {
+        let robot = b
+            .robot
+            .as_ref()
+            .and_then(|r| registry.designs.iter().position(|d| &d.robot == r));
+        let view = View {
+            camera: frame.camera,
+            robot,
+            elements: b.elements.map(|e| Centroid {
+                pixel: e.centroid,
+                cov_px2: e.cov,
+            }),
+        };
+        match robot.and_then(|r| best.iter().position(|(_, v)| v.robot == Some(r))) {
+            Some(i) if best[i].0 >= b.score => {}
+            Some(i) => best[i] = (b.score, view),
+            None => best.push((b.score, view)),
+        }
+    }
+    Ok(best.into_iter().map(|(_, v)| v).collect())
+}
+
+fn report(
+    r: &selfcal::CameraResult,
+    adj: &Adjustment,
+    cameras: &[Camera],
+    fixed: &[usize],
+    frames: &Path,
+) -> Value {
+    let pose = r.camera.camera_from_world.unwrap_or_default();
+    let c = pose.inverse() * Point3::origin();
+    let mut m = Map::new();
+    m.insert(
+        "method".into(),
+        json!("bundle adjustment over the robots' beacons"),
+    );
+    m.insert("frames".into(), json!(frames.display().to_string()));
+    m.insert(
+        "fixed".into(),
+        json!(fixed.iter().map(|&f| &cameras[f].name).collect::<Vec<_>>()),
+    );
+    m.insert("is_fixed".into(), json!(r.fixed));
+    m.insert("placed_from_robots".into(), json!(r.placed_from_robots));
+    m.insert("views".into(), json!(r.views));
+    m.insert("dropped_views".into(), json!(r.dropped_views));
+    m.insert("rms_px".into(), json!(r.rms_px));
+    m.insert("centre_world_m".into(), json!([c.x, c.y, c.z]));
+    if let (Some(sd), Some(rot)) = (r.centre_std_m(), r.rotation_std_rad()) {
+        m.insert("centre_std_m".into(), json!([sd.x, sd.y, sd.z]));
+        let deg = rot.map(f64::to_degrees);
+        m.insert("rotation_std_deg".into(), json!([deg.x, deg.y, deg.z]));
+    }
+    if let Some(cov) = &r.covariance {
+        let rows: Vec<Vec<f64>> = (0..6)
+            .map(|i| (0..6).map(|j| cov[(i, j)]).collect())
+            .collect();
+        m.insert("covariance_rot_rad_centre_m".into(), json!(rows));
+    }
+    m.insert("robot_poses".into(), json!(adj.robot_poses));
+    m.insert("variance_factor".into(), json!(adj.variance_factor));
+    Value::Object(m)
+}
+
+fn print_summary(adj: &Adjustment) {
+    println!(
+        "adjusted from {} robot poses, {} views ({} left out as misfits, {} without a robot): \
+         RMS {:.4} px, χ²/dof {:.2}, {} iterations",
+        adj.robot_poses,
+        adj.views,
+        adj.dropped_views,
+        adj.unnamed_views,
+        adj.rms_px,
+        adj.variance_factor,
+        adj.iterations
+    );
+    for r in &adj.cameras {
+        let Some(pose) = r.camera.camera_from_world else {
+            continue;
+        };
+        let c = pose.inverse() * Point3::origin();
+        let what = if r.fixed {
+            "fixed".to_string()
+        } else {
+            let sd = r.centre_std_m().unwrap_or_default() * 1e3;
+            let rot = r
+                .rotation_std_rad()
+                .unwrap_or_default()
+                .map(f64::to_degrees);
+            let moved = match (r.centre_shift_m, r.rotation_shift_rad) {
+                (Some(d), Some(a)) => format!(", moved {:.1} mm, {:.3}°", d * 1e3, a.to_degrees()),
+                _ => ", placed from the robots".to_string(),
+            };
+            format!(
+                "± ({:.2}, {:.2}, {:.2}) mm, ± ({:.4}, {:.4}, {:.4})°{moved}",
+                sd.x, sd.y, sd.z, rot.x, rot.y, rot.z
+            )
+        };
+        println!(
+            "camera {}: optical centre ({:.4}, {:.4}, {:.4}) m {what}; {} views ({} left out), \
+             RMS {:.4} px",
+            r.camera.name, c.x, c.y, c.z, r.views, r.dropped_views, r.rms_px
+        );
+    }
+}
