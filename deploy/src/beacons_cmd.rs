@@ -14,7 +14,6 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use fleet::localize::Centroid;
 use fleet::selfcal::{self, Adjustment, Capture, View};
 use nalgebra::Point3;
 use schemas::beacon::BeaconRegistry;
@@ -248,27 +247,11 @@ fn detect_one(
     }
     let found = detect_beacons(&FrameView::from(&img), registry, Some(camera), &[], config)
         .with_context(at)?;
-    let mut best: Vec<(f64, View)> = Vec::new();
-    for b in &found.beacons {
-        let robot = b
-            .robot
-            .as_ref()
-            .and_then(|r| registry.designs.iter().position(|d| &d.robot == r));
-        let view = View {
-            camera: frame.camera,
-            robot,
-            elements: b.elements.map(|e| Centroid {
-                pixel: e.centroid,
-                cov_px2: e.cov,
-            }),
-        };
-        match robot.and_then(|r| best.iter().position(|(_, v)| v.robot == Some(r))) {
-            Some(i) if best[i].0 >= b.score => {}
-            Some(i) => best[i] = (b.score, view),
-            None => best.push((b.score, view)),
-        }
-    }
-    Ok(best.into_iter().map(|(_, v)| v).collect())
+    Ok(deploy::selfcal_views::beacon_views(
+        &found,
+        frame.camera,
+        registry,
+    ))
 }
 
 fn report(

@@ -8,6 +8,7 @@ pub mod picture;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod selfcal_views;
 pub mod viewers;
 pub mod web;
 pub mod world;

@@ -127,6 +127,9 @@ fn scene() -> &'static Scene {
             };
             start.save(&root.join(format!("{}.json", c.name))).unwrap();
         }
+        let mut unplaced = truth[1].clone();
+        unplaced.camera_from_world = None;
+        unplaced.save(&root.join("C2-intrinsics.json")).unwrap();
         Scene {
             _dir: dir,
             root,
@@ -219,6 +222,23 @@ fn a_camera_started_2_cm_and_half_a_degree_off_comes_back_from_the_robots() {
     assert!(
         stdout.contains("camera C2") && stdout.contains("moved"),
         "{stdout}"
+    );
+}
+
+#[test]
+fn a_camera_with_intrinsics_only_is_placed_from_the_robots() {
+    let sc = scene();
+    let out = tempfile::tempdir().unwrap();
+    let (ok, stdout, err) = calibrate("room.txt", &["C1", "C2-intrinsics"], &["C1"], out.path());
+    assert!(ok, "{err}\n{stdout}");
+    assert!(stdout.contains("placed from the robots"), "{stdout}");
+    let adjusted = Camera::load(&out.path().join("C2.json")).unwrap();
+    let (d, a) = offset(&adjusted, &sc.truth[1]);
+    assert!(d < 0.3e-3, "C2's centre {:.3} mm from the truth", d * 1e3);
+    assert!(a < 0.005, "C2's rotation {a:.4}° from the truth");
+    assert_eq!(
+        adjusted.extra["calibration"]["extrinsics"]["placed_from_robots"],
+        serde_json::json!(true)
     );
 }
 

@@ -47,6 +47,18 @@ pub const MAX_ROUNDS: usize = 4;
 /// if nearer than this mean distance (px; a camera 2 cm and 0.5° off its start projects a disc
 /// about 7 px off at 3 m) and at most half as near as the next robot.
 pub const ASSOCIATE_PX: f64 = 25.0;
+/// Hypotheses tried to name the T's of a camera with no pose ([`name_by_consensus`]): with a
+/// third of the pairings right (three robots in view), one hypothesis in nine is right, so 400
+/// miss them all with probability (8/9)^400 ≈ 4e-21.
+pub const CONSENSUS_SAMPLES: usize = 400;
+/// A view supports a hypothesis when its nearest projected robot is this near (mean px): a
+/// camera placed from two T's is off by a few pixels across the image.
+pub const CONSENSUS_PX: f64 = 15.0;
+/// The two T's of a hypothesis are this far apart at least (metres): closer, they fix the
+/// camera's rotation badly.
+pub const CONSENSUS_MIN_SEPARATION_M: f64 = 0.5;
+/// The best hypothesis names the views only with this many supporting views.
+pub const CONSENSUS_MIN_VIEWS: usize = 6;
 /// Levenberg–Marquardt iterations per solve (it converges in 5–15 from a start a few
 /// centimetres off).
 pub const MAX_ITERATIONS: usize = 100;
@@ -201,7 +213,16 @@ pub fn adjust(
             if current[c].camera_from_world.is_some() {
                 continue;
             }
-            match place_camera(&current[c], c, designs, captures, &names, &starts) {
+            let placed =
+                place_camera(&current[c], c, designs, captures, &names, &starts).or_else(|first| {
+                    if name_by_consensus(&current[c], c, designs, captures, &mut names, &starts) > 0
+                    {
+                        place_camera(&current[c], c, designs, captures, &names, &starts)
+                    } else {
+                        Err(first)
+                    }
+                });
+            match placed {
                 Ok(pose) => {
                     current[c].camera_from_world = Some(pose);
                     place_errors[c] = None;
@@ -471,48 +492,199 @@ fn associate(
     names: &mut [Vec<Option<usize>>],
     starts: &BTreeMap<Slot, RobotPose>,
 ) {
+    for (index, camera) in cameras.iter().enumerate() {
+        if camera.camera_from_world.is_some() {
+            name_views(
+                camera,
+                index,
+                designs,
+                captures,
+                names,
+                starts,
+                ASSOCIATE_PX,
+            );
+        }
+    }
+}
+
+/// The robots of capture `k` not yet named in `view`'s camera, nearest first: the mean
+/// distance (px) from the view's discs to the robot's discs projected through `camera`.
+fn nearest_robots(
+    camera: &Camera,
+    k: usize,
+    view: &View,
+    designs: &[BeaconDesign],
+    captures: &[Capture],
+    names: &[Vec<Option<usize>>],
+    starts: &BTreeMap<Slot, RobotPose>,
+) -> Vec<(f64, usize)> {
+    let taken: Vec<usize> = captures[k]
+        .views
+        .iter()
+        .zip(&names[k])
+        .filter(|(v, _)| v.camera == view.camera)
+        .filter_map(|(_, n)| *n)
+        .collect();
+    let mut scored: Vec<(f64, usize)> = Vec::new();
+    for (robot, design) in designs.iter().enumerate() {
+        let Some(pose) = starts.get(&(k, robot)) else {
+            continue;
+        };
+        if taken.contains(&robot) {
+            continue;
+        }
+        let mut sum = 0.0;
+        let mut ok = true;
+        for (w, c) in world_discs(design, pose).iter().zip(&view.elements) {
+            match camera.project(w) {
+                Ok(px) => sum += (px - c.pixel).norm(),
+                Err(_) => ok = false,
+            }
+        }
+        if ok {
+            scored.push((sum / 4.0, robot));
+        }
+    }
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    scored
+}
+
+/// Name camera `index`'s unnamed views through `camera` (its pose, or a hypothesis of it): the
+/// nearest robot, if nearer than `limit_px` and at most half as near as the next. Returns how
+/// many were named.
+fn name_views(
+    camera: &Camera,
+    index: usize,
+    designs: &[BeaconDesign],
+    captures: &[Capture],
+    names: &mut [Vec<Option<usize>>],
+    starts: &BTreeMap<Slot, RobotPose>,
+    limit_px: f64,
+) -> usize {
+    let mut named = 0;
     for (k, capture) in captures.iter().enumerate() {
         for (i, view) in capture.views.iter().enumerate() {
-            let camera = &cameras[view.camera];
-            if names[k][i].is_some() || camera.camera_from_world.is_none() {
+            if view.camera != index || names[k][i].is_some() {
                 continue;
             }
-            let taken: Vec<usize> = capture
-                .views
-                .iter()
-                .zip(&names[k])
-                .filter(|(v, _)| v.camera == view.camera)
-                .filter_map(|(_, n)| *n)
-                .collect();
-            let mut scored: Vec<(f64, usize)> = Vec::new();
-            for (robot, design) in designs.iter().enumerate() {
-                let Some(pose) = starts.get(&(k, robot)) else {
-                    continue;
-                };
-                if taken.contains(&robot) {
-                    continue;
-                }
-                let discs = world_discs(design, pose);
-                let mut sum = 0.0;
-                let mut ok = true;
-                for (w, c) in discs.iter().zip(&view.elements) {
-                    match camera.project(w) {
-                        Ok(px) => sum += (px - c.pixel).norm(),
-                        Err(_) => ok = false,
-                    }
-                }
-                if ok {
-                    scored.push((sum / 4.0, robot));
-                }
-            }
-            scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let scored = nearest_robots(camera, k, view, designs, captures, names, starts);
             if let Some(&(best, robot)) = scored.first()
-                && best < ASSOCIATE_PX
+                && best < limit_px
                 && scored.get(1).is_none_or(|s| s.0 > 2.0 * best)
             {
                 names[k][i] = Some(robot);
+                named += 1;
             }
         }
+    }
+    named
+}
+
+/// A camera with no pose whose views name no robot (several designs, and no extrinsics to
+/// tell them apart by their metric T): which of its capture's robots is each T? A consensus
+/// (RANSAC, Fischler & Bolles 1981): a hypothesis pairs two views of two captures with one
+/// robot each, places the camera from their eight discs, and counts the views whose nearest
+/// projected robot falls within [`CONSENSUS_PX`]; the best hypothesis names the views.
+/// Returns how many were named.
+fn name_by_consensus(
+    camera: &Camera,
+    index: usize,
+    designs: &[BeaconDesign],
+    captures: &[Capture],
+    names: &mut [Vec<Option<usize>>],
+    starts: &BTreeMap<Slot, RobotPose>,
+) -> usize {
+    let mut candidates: Vec<(usize, usize, usize)> = Vec::new();
+    for (k, capture) in captures.iter().enumerate() {
+        for (i, view) in capture.views.iter().enumerate() {
+            if view.camera != index || names[k][i].is_some() {
+                continue;
+            }
+            for (_, robot) in nearest_robots(camera, k, view, designs, captures, names, starts)
+                .into_iter()
+                .chain(
+                    // Unplaced, nothing projects: every started robot of the capture.
+                    (0..designs.len())
+                        .filter(|r| starts.contains_key(&(k, *r)))
+                        .map(|r| (0.0, r)),
+                )
+            {
+                if !candidates.contains(&(k, i, robot)) {
+                    candidates.push((k, i, robot));
+                }
+            }
+        }
+    }
+    if candidates.len() < 2 {
+        return 0;
+    }
+    // SplitMix64: a fixed sequence, so the same captures give the same names.
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = |n: usize| {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) % n as u64) as usize
+    };
+    let mut best: Option<(usize, IsometryMatrix3<f64>)> = None;
+    for _ in 0..CONSENSUS_SAMPLES {
+        let (a, b) = (
+            candidates[next(candidates.len())],
+            candidates[next(candidates.len())],
+        );
+        if a.0 == b.0 {
+            continue;
+        }
+        let (pa, pb) = (starts[&(a.0, a.2)], starts[&(b.0, b.2)]);
+        if (pa.height_m - pb.height_m).abs() > 1e-3
+            || (pa.x_m - pb.x_m).hypot(pa.y_m - pb.y_m) < CONSENSUS_MIN_SEPARATION_M
+        {
+            continue;
+        }
+        let points: Vec<PlanePoint> = [(a, pa), (b, pb)]
+            .iter()
+            .flat_map(|((k, i, r), pose)| {
+                world_discs(&designs[*r], pose)
+                    .into_iter()
+                    .zip(captures[*k].views[*i].elements.map(|c| c.pixel))
+            })
+            .collect();
+        let Ok(pose) = place::pose_from_plane_points(camera, pa.height_m, &points) else {
+            continue;
+        };
+        let hypothesis = camera.clone().with_pose(pose);
+        let mut support = 0;
+        for (k, capture) in captures.iter().enumerate() {
+            for (i, view) in capture.views.iter().enumerate() {
+                if view.camera == index
+                    && names[k][i].is_none()
+                    && nearest_robots(&hypothesis, k, view, designs, captures, names, starts)
+                        .first()
+                        .is_some_and(|(d, _)| *d < CONSENSUS_PX)
+                {
+                    support += 1;
+                }
+            }
+        }
+        if best.as_ref().is_none_or(|(s, _)| support > *s) {
+            best = Some((support, pose));
+        }
+    }
+    match best {
+        Some((support, pose)) if support >= CONSENSUS_MIN_VIEWS => {
+            let hypothesis = camera.clone().with_pose(pose);
+            name_views(
+                &hypothesis,
+                index,
+                designs,
+                captures,
+                names,
+                starts,
+                CONSENSUS_PX,
+            )
+        }
+        _ => 0,
     }
 }
 

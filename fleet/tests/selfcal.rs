@@ -147,6 +147,24 @@ fn a_camera_without_extrinsics_is_placed_from_the_robots_it_sees() {
 }
 
 #[test]
+fn a_camera_without_extrinsics_or_robot_names_is_placed_by_consensus() {
+    let (truth, designs, mut captures) = scene(150, 13);
+    let mut start = start_from(&truth, 14);
+    start[3].camera_from_world = None;
+    for k in &mut captures {
+        for v in &mut k.views {
+            if v.camera == 3 {
+                v.robot = None;
+            }
+        }
+    }
+    let adj = adjust(&start, &designs, &[0], &captures).unwrap();
+    assert!(adj.cameras[3].placed_from_robots);
+    assert!(adj.cameras[3].views > 100, "{} views", adj.cameras[3].views);
+    assert_recovered(&adj, &truth, 3);
+}
+
+#[test]
 fn views_without_a_robot_name_are_named_by_where_the_robots_project() {
     let (truth, designs, mut captures) = scene(150, 5);
     // Views of robots no other camera saw then have no robot to be named after.

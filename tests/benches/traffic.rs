@@ -48,6 +48,7 @@ fn full_runs() {
             physics_rate_hz: None,
             follow_ups,
             single_robot_times: true,
+            truth_every_s: None,
         };
         let started = Instant::now();
         let report = run(&sc, &options).unwrap();
@@ -95,6 +96,7 @@ fn other_seeds() {
             physics_rate_hz: None,
             follow_ups: Some(FollowUps::seeded(seed)),
             single_robot_times: false,
+            truth_every_s: None,
         };
         let r = run(&sc, &options).unwrap();
         let c = r.counts();

@@ -1,12 +1,14 @@
 //! Support code shared by the cross-crate tests in `tests/tests/`: free loopback endpoints, a
 //! Zenoh client of the system under test, recorders of the truth and the fleet's state;
 //! [`traffic`], the multi-robot harness without transport; and [`browser`], a driver of a
-//! headless Chromium for the web console's tests, and [`http`], a small HTTP client for them.
+//! headless Chromium for the web console's tests, and [`http`], a small HTTP client for them;
+//! [`room`], the paper's room as a localization benchmark for camera calibrations.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod browser;
 pub mod foxglove;
 pub mod http;
+pub mod room;
 pub mod traffic;
 pub mod zenohd;
 

@@ -24,7 +24,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot_agent::intake::{SetpointIntake, WheelLimits};
 use robot_agent::sim::SimRobot;
-use schemas::messages::{Mission, MissionProgress, MissionStatus};
+use schemas::messages::{Mission, MissionProgress, MissionStatus, SimTruth};
 use schemas::scenario::{Map, Scenario};
 
 /// Radius of a robot, metres: what the fleet plans with
@@ -86,6 +86,9 @@ pub struct TrafficOptions {
     /// Also run each robot alone (the same scenario with only it and its missions) for its
     /// single-robot time.
     pub single_robot_times: bool,
+    /// Keep every robot's truth this often (sim seconds) in [`TrafficReport::truth`]: the
+    /// robots' trajectories, for cameras to render; `None`: none kept.
+    pub truth_every_s: Option<f64>,
 }
 
 impl TrafficOptions {
@@ -96,6 +99,7 @@ impl TrafficOptions {
             physics_rate_hz: None,
             follow_ups: None,
             single_robot_times: true,
+            truth_every_s: None,
         }
     }
 }
@@ -272,6 +276,8 @@ pub struct TrafficReport {
     /// breaks the setpoint contract.
     pub setpoints_refused: u64,
     pub tick_cpu: TickCpu,
+    /// Every robot's truth every [`TrafficOptions::truth_every_s`]: (sim seconds, truths).
+    pub truth: Vec<(f64, Vec<SimTruth>)>,
 }
 
 impl TrafficReport {
@@ -668,7 +674,16 @@ fn run_once(scenario: &Scenario, options: &TrafficOptions) -> Result<TrafficRepo
     let end_ns = ns_of(options.run_s);
     let started = Instant::now();
     let mut next_tick_ns = 0u64;
+    let truth_period_ns = options.truth_every_s.map(|s| ns_of(s).max(1));
+    let mut next_truth_ns = 0u64;
     loop {
+        if let Some(p) = truth_period_ns
+            && run.now_ns >= next_truth_ns
+        {
+            let truths = run.bots.iter().map(|b| b.sim.truth()).collect();
+            run.truth.push((s_of(run.now_ns), truths));
+            next_truth_ns += p;
+        }
         if run.now_ns >= next_tick_ns {
             run.send_due_missions();
             run.tick();
@@ -681,7 +696,13 @@ fn run_once(scenario: &Scenario, options: &TrafficOptions) -> Result<TrafficRepo
             break;
         }
         // Physics up to the next step or tick, whichever comes first.
-        run.advance_to((run.now_ns + run.step_ns).min(next_tick_ns).min(end_ns));
+        let next_truth = truth_period_ns.map_or(u64::MAX, |_| next_truth_ns);
+        run.advance_to(
+            (run.now_ns + run.step_ns)
+                .min(next_tick_ns)
+                .min(next_truth)
+                .min(end_ns),
+        );
     }
     Ok(run.report(started.elapsed().as_secs_f64()))
 }
@@ -709,6 +730,7 @@ struct Run<'a> {
     waiting_without_reason: u64,
     closest: Option<Approach>,
     contact_ns: u64,
+    truth: Vec<(f64, Vec<SimTruth>)>,
 }
 
 impl<'a> Run<'a> {
@@ -792,6 +814,7 @@ impl<'a> Run<'a> {
             waiting_without_reason: 0,
             closest: None,
             contact_ns: 0,
+            truth: Vec::new(),
         };
         run.note_approach();
         Ok(run)
@@ -1055,6 +1078,7 @@ impl<'a> Run<'a> {
             setpoints_refused: self.bots.iter().map(|b| b.intake.refused_total()).sum(),
             tick_cpu: TickCpu::of(self.tick_cpu),
             missions: self.missions,
+            truth: self.truth,
         }
     }
 }

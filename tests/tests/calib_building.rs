@@ -7,15 +7,15 @@
 
 use std::path::Path;
 
+use lps_tests::room::{self, POSES, settings};
+
 use edge::calib::{
     IntrinsicsOptions, calibrate_intrinsics, chain_camera, detect_target, place_camera,
 };
-use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use edge::sim::{RenderSettings, SimCamera, beacon_discs, render_settings, target_discs};
-use fleet::localize::{BeaconView, Centroid, Method, locate};
+use edge::detect::FrameView;
+use edge::sim::{RenderSettings, SimCamera, target_discs};
 use nalgebra::{IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Translation3, Vector3};
 use schemas::camera::Camera;
-use schemas::geometry::{Pose2, point_in_polygon};
 use schemas::scenario::{Scenario, camera_sees};
 use schemas::target::Pattern;
 
@@ -34,8 +34,6 @@ const TARGET_RANGE_M: f64 = 12.0;
 const MAX_VIEW_ANGLE_DEG: f64 = 70.0;
 /// Placements are at least this far from the cameras (a survey across the room, not at the lens).
 const MIN_DISTANCE_M: f64 = 3.0;
-/// Test poses over the room, as Fig. 5a's 30.
-const POSES: usize = 30;
 /// The mean position error with the estimated calibrations stays below this (Fig. 5b: the
 /// paper's active target gives errors of a few centimetres; ours must do at least as well as
 /// a centimetre on rendered frames).
@@ -68,14 +66,6 @@ fn middle(p: &Pattern) -> Vector3<f64> {
         (p.rows - 1) as f64 * p.spacing_m / 2.0,
         0.0,
     )
-}
-
-/// The scenario's sensor without its bright spots.
-fn settings(s: &Scenario) -> RenderSettings {
-    RenderSettings {
-        spots: vec![],
-        ..render_settings(s)
-    }
 }
 
 fn dots(frame: FrameView<'_, u8>, pattern: &Pattern) -> Option<Vec<Point2<f64>>> {
@@ -191,17 +181,6 @@ fn placement_for(
         }
     }
     best.map(|b| b.1)
-}
-
-/// The two cameras' views of the T, through the given camera models.
-fn views<'a>(cams: &'a [Camera], elements: &[[Centroid; 4]]) -> Vec<BeaconView<'a>> {
-    cams.iter()
-        .zip(elements)
-        .map(|(camera, e)| BeaconView {
-            camera,
-            elements: *e,
-        })
-        .collect()
 }
 
 fn centre_error_m(est: &Camera, truth: &Camera) -> f64 {
@@ -323,103 +302,26 @@ fn calibrated_building_cameras_localize_the_robot_close_to_the_true_calibration(
 
     // The room's localization (two cameras, default method) on the same detections, with the
     // true cameras and with the calibrated ones.
-    let design = scenario.robot("r1").expect("robot r1").beacon.clone();
-    let registry = scenario.beacon_registry();
-    let config = DetectConfig::default();
-    let room = scenario
-        .map
-        .free_space
-        .iter()
-        .find(|r| r.name == "room")
-        .expect("a room");
-    let mut candidates = Vec::new();
-    for j in 0..=32 {
-        for i in 0..=34 {
-            let xy = Point2::new(-1.9 + 0.2 * i as f64, -4.5 + 0.2 * j as f64);
-            if !point_in_polygon(&xy, &room.polygon) {
-                continue;
-            }
-            let pose = Pose2 {
-                x_m: xy.x,
-                y_m: xy.y,
-                yaw_rad: (candidates.len() as f64 * 0.7) % 6.0 - 3.0,
-            };
-            let discs = beacon_discs(&design, &pose, 0.0, 0.0, 1.0);
-            let both = (0..2).all(|k| {
-                discs.iter().all(|d| {
-                    camera_sees(
-                        &truth[k],
-                        &scenario.map,
-                        &d.centre_world,
-                        scenario.sim.max_range_m,
-                        10.0,
-                    )
-                })
-            });
-            if both {
-                candidates.push(pose);
-            }
-        }
-    }
-    assert!(
-        candidates.len() >= POSES,
-        "only {} poses seen by C1 and C2",
-        candidates.len()
-    );
-    let poses: Vec<Pose2> = (0..POSES)
-        .map(|i| candidates[i * candidates.len() / POSES])
-        .collect();
-    let sims: Vec<SimCamera> = truth[..2]
-        .iter()
-        .map(|c| SimCamera::new(c, &settings(&scenario)).unwrap())
-        .collect();
+    let poses = room::test_poses(&scenario, POSES);
+    let found = room::detect_at(&scenario, &poses);
+    let with_truth = room::positions(&scenario, &truth[..2], &found);
+    let with_estimate = room::positions(&scenario, &estimated[..2], &found);
     let (mut e_true, mut e_cal, mut added) = (Vec::new(), Vec::new(), Vec::new());
     for (n, pose) in poses.iter().enumerate() {
-        let discs = beacon_discs(&design, pose, 0.0, 0.0, scenario.sensor.beacon_radiance);
-        let mut elements = Vec::new();
-        for k in 0..2 {
-            let img = sims[k].render(&discs, 1000 * k as u64 + n as u64).unwrap();
-            let found = detect_beacons(
-                &FrameView::from(&img),
-                &registry,
-                Some(&truth[k]),
-                &[],
-                &config,
-            )
-            .unwrap();
-            if let Some(b) = found
-                .beacons
-                .iter()
-                .find(|b| b.robot.as_deref() == Some("r1"))
-            {
-                elements.push(b.elements.map(|e| Centroid {
-                    pixel: e.centroid,
-                    cov_px2: e.cov,
-                }));
-            }
-        }
-        if elements.len() != 2 {
+        if found[n].is_none() {
             eprintln!("pose {n}: the T is not found by both cameras");
             continue;
         }
-        let (Ok(a), Ok(b)) = (
-            locate(&design, &views(truth, &elements), Method::Default),
-            locate(&design, &views(&estimated, &elements), Method::Default),
-        ) else {
+        let (Some(a), Some(b)) = (with_truth[n], with_estimate[n]) else {
             eprintln!("pose {n}: localization refused the views");
             continue;
         };
-        let t = Point3::new(pose.x_m, pose.y_m, design.height_m());
-        e_true.push((a.position_m - t).norm());
-        e_cal.push((b.position_m - t).norm());
-        added.push((b.position_m - a.position_m).norm());
+        let t = room::truth_at(&scenario, pose);
+        e_true.push((a - t).norm());
+        e_cal.push((b - t).norm());
+        added.push((b - a).norm());
     }
-    let stats = |v: &[f64]| {
-        (
-            v.iter().sum::<f64>() / v.len() as f64,
-            v.iter().copied().fold(0.0, f64::max),
-        )
-    };
+    let stats = room::mean_max;
     let ((mt, xt), (mc, xc), (ma, xa)) = (stats(&e_true), stats(&e_cal), stats(&added));
     eprintln!(
         "room localization, {} poses, C1 + C2: e_p with the true calibration mean {:.2} mm (max {:.2}); \

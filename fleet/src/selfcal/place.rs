@@ -51,6 +51,17 @@ pub fn place_from_plane(
     if spread_m.is_nan() || spread_m < MIN_SPREAD_M {
         return Err(PlaceError::Collinear { spread_m });
     }
+    pose_from_plane_points(camera, height_m, points)
+}
+
+/// The camera's pose from discs on the plane z = `height_m`, without the checks on their
+/// number and spread (a hypothesis from two T's: eight discs, each T's bar a line).
+pub fn pose_from_plane_points(
+    camera: &Camera,
+    height_m: f64,
+    points: &[(Point3<f64>, Point2<f64>)],
+) -> Result<IsometryMatrix3<f64>, PlaceError> {
+    let plane: Vec<Point2<f64>> = points.iter().map(|(w, _)| Point2::new(w.x, w.y)).collect();
     let image: Vec<Point2<f64>> = points
         .iter()
         .map(|(_, px)| {
