@@ -167,6 +167,11 @@ pub fn table(state: &FleetState) -> String {
         state.cameras.len(),
         online.join(", ")
     );
+    for c in &state.cameras {
+        if let Some(line) = placement_line(c) {
+            s += &line;
+        }
+    }
     if let Some(l) = &state.latency {
         s += &format!(
             "latency capture→estimate: p50 {:.2} ms, p99 {:.2} ms ({} samples)\n",
@@ -184,9 +189,71 @@ pub fn table(state: &FleetState) -> String {
     s
 }
 
+/// A line for a camera the fleet places or has found moved (nothing for a camera placed by
+/// its file).
+fn placement_line(c: &schemas::messages::CameraStatus) -> Option<String> {
+    use schemas::messages::CameraPlacement;
+    let residual = c
+        .residual_px
+        .map(|r| format!(", residual {r:.2} px"))
+        .unwrap_or_default();
+    let place = match (c.centre_m, c.centre_std_m) {
+        (Some(p), Some(sd)) => format!(
+            " at ({:.4}, {:.4}, {:.4}) m ± ({:.2}, {:.2}, {:.2}) mm",
+            p[0],
+            p[1],
+            p[2],
+            sd[0] * 1e3,
+            sd[1] * 1e3,
+            sd[2] * 1e3
+        ),
+        _ => String::new(),
+    };
+    match c.placement {
+        CameraPlacement::Given => None,
+        CameraPlacement::Placing => Some(format!(
+            "camera {}: placing from the robots, not fused yet{place}{residual}\n",
+            c.camera
+        )),
+        CameraPlacement::Placed => Some(format!(
+            "camera {}: placed from the robots{place}{residual}\n",
+            c.camera
+        )),
+        CameraPlacement::Moved => Some(format!(
+            "camera {}: MOVED (its views no longer fit the other cameras'), not fused, placing it again{residual}\n",
+            c.camera
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_moved_camera_is_said_and_a_given_one_is_not() {
+        let mut c = schemas::messages::CameraStatus {
+            camera: "C2".into(),
+            online: true,
+            last_stamp_ns: None,
+            rate_hz: 25.0,
+            robots: vec![],
+            placement: schemas::messages::CameraPlacement::Given,
+            centre_m: Some([1.1, -4.4, 2.6]),
+            centre_std_m: None,
+            rotation_std_deg: None,
+            residual_px: Some(0.07),
+        };
+        assert_eq!(placement_line(&c), None);
+        c.placement = schemas::messages::CameraPlacement::Moved;
+        c.residual_px = Some(3.6);
+        assert_eq!(
+            placement_line(&c).as_deref(),
+            Some(
+                "camera C2: MOVED (its views no longer fit the other cameras'), not fused, placing it again, residual 3.60 px\n"
+            )
+        );
+    }
 
     #[test]
     fn a_waiting_mission_says_for_whom_how_far_and_how_long() {

@@ -21,7 +21,8 @@ use schemas::messages::{
 
 use crate::ekf::{EkfConfig, EkfError, OdometryReading, RobotEkf, VisionPose, VisionStatus};
 use crate::grouping::{Group, Grouper};
-use crate::localize::{self, BeaconView, Method};
+use crate::localize::{self, BeaconView, Centroid, Method, RobotPose};
+use crate::placement::{CameraWatch, KeptView};
 use crate::stats::LatencyWindow;
 
 /// A camera is online while its last observation arrived at most this long ago (host time; 10
@@ -61,8 +62,6 @@ impl Default for EstimatorConfig {
 /// Errors the estimator reports to its caller.
 #[derive(Debug, thiserror::Error)]
 pub enum EstimatorError {
-    #[error("camera {camera} has no extrinsics: it cannot localize")]
-    CameraNotPlaced { camera: String },
     #[error("robot {robot}: {source}")]
     Robot {
         robot: String,
@@ -76,6 +75,7 @@ pub enum EstimatorError {
 #[derive(Debug)]
 struct CameraEntry {
     camera: Camera,
+    watch: CameraWatch,
     last_stamp_ns: Option<u64>,
     last_arrival_ns: Option<u64>,
     frames: u64,
@@ -148,18 +148,24 @@ impl Estimator {
         &self.config
     }
 
-    /// Add or replace a camera. Only placed cameras (with extrinsics) can localize.
+    /// Add or replace a camera. A camera without extrinsics is placed from the robots it sees
+    /// with the fused cameras ([`crate::placement`]) before its views are fused.
     pub fn add_camera(&mut self, camera: Camera) -> Result<(), EstimatorError> {
-        if camera.camera_from_world.is_none() {
-            return Err(EstimatorError::CameraNotPlaced {
-                camera: camera.name.clone(),
-            });
-        }
         let name = camera.name.clone();
+        let watch = if camera.camera_from_world.is_some() {
+            CameraWatch::given()
+        } else {
+            tracing::info!(
+                camera = name,
+                "camera without extrinsics: placing it from the robots"
+            );
+            CameraWatch::placing()
+        };
         self.cameras.insert(
             name,
             CameraEntry {
                 camera,
+                watch,
                 last_stamp_ns: None,
                 last_arrival_ns: None,
                 frames: 0,
@@ -168,6 +174,11 @@ impl Estimator {
             },
         );
         Ok(())
+    }
+
+    /// A camera as the estimator uses it (its pose placed by the fleet, if it was).
+    pub fn camera(&self, name: &str) -> Option<&Camera> {
+        self.cameras.get(name).map(|c| &c.camera)
     }
 
     pub fn has_camera(&self, name: &str) -> bool {
@@ -367,19 +378,72 @@ impl Estimator {
         }
     }
 
-    fn process(&mut self, group: Group, now_ns: u64) -> GroupOutcome {
+    /// Name the T's the edges could not name in the fused cameras' views (a camera the fleet
+    /// placed has no extrinsics at its edge): the robot whose predicted discs project nearest.
+    fn name_unnamed(&self, group: &mut Group) {
+        for o in &mut group.observations {
+            let Some(entry) = self.cameras.get(&o.camera).filter(|c| c.watch.is_fused()) else {
+                continue;
+            };
+            if o.beacons.iter().all(|b| b.robot.is_some()) {
+                continue;
+            }
+            let predicted: Vec<(String, [nalgebra::Point3<f64>; 4])> =
+                self.robots
+                    .iter()
+                    .filter(|(id, _)| !o.beacons.iter().any(|b| b.robot.as_deref() == Some(id)))
+                    .filter_map(|(id, t)| {
+                        let e = t.ekf.predict(o.stamp_ns).or_else(|_| {
+                            t.ekf.estimate().ok_or(crate::ekf::EkfError::Uninitialized)
+                        });
+                        let p = e.ok()?.pose;
+                        Some((id.clone(), t.design.discs_in_world(p.x, p.y, p.z)))
+                    })
+                    .collect();
+            for b in o.beacons.iter_mut().filter(|b| b.robot.is_none()) {
+                let pixels: Vec<_> = b
+                    .elements
+                    .iter()
+                    .map(|e| nalgebra::Point2::new(e.u_px, e.v_px))
+                    .collect();
+                let mut scored: Vec<(f64, &String)> = predicted
+                    .iter()
+                    .filter_map(|(id, discs)| {
+                        crate::placement::mean_distance_px(&entry.camera, discs, &pixels)
+                            .map(|d| (d, id))
+                    })
+                    .collect();
+                scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if let Some(&(best, id)) = scored.first()
+                    && best < crate::placement::NAME_PX
+                    && scored.get(1).is_none_or(|s| s.0 > 2.0 * best)
+                {
+                    b.robot = Some(id.clone());
+                }
+            }
+        }
+    }
+
+    fn process(&mut self, mut group: Group, now_ns: u64) -> GroupOutcome {
+        self.name_unnamed(&mut group);
         let mut out = GroupOutcome {
             stamp_ns: group.stamp_ns,
             late: group.late,
             ..Default::default()
         };
         let ids: Vec<String> = self.robots.keys().cloned().collect();
+        let mut located_now: Vec<(String, RobotPose)> = Vec::new();
+        let mut residual_updates: Vec<(String, f64)> = Vec::new();
         for robot in ids {
             let views: Vec<BeaconView> = group
                 .observations
                 .iter()
                 .filter_map(|o| {
-                    let cam = &self.cameras.get(&o.camera)?.camera;
+                    let cam = &self
+                        .cameras
+                        .get(&o.camera)
+                        .filter(|c| c.watch.is_fused())?
+                        .camera;
                     let b = o
                         .beacons
                         .iter()
@@ -393,8 +457,18 @@ impl Estimator {
             if views.is_empty() {
                 continue;
             }
-            let pose = match localize::locate(&track.design, &views, self.config.method) {
+            let located = localize::locate(&track.design, &views, self.config.method);
+            if views.len() >= 2 {
+                residual_updates.extend(residuals(
+                    &track.design,
+                    &views,
+                    group.stamp_ns,
+                    &self.cameras,
+                ));
+            }
+            let pose = match located {
                 Ok(p) => {
+                    located_now.push((robot.clone(), p.clone()));
                     // Each camera's view of the robot, and the ones the T did not fit with.
                     track.count("vision views", |c| {
                         c.received += views.len() as u64;
@@ -449,9 +523,113 @@ impl Estimator {
                 }
             }
         }
+        for (camera, px) in residual_updates {
+            if let Some(c) = self.cameras.get_mut(&camera)
+                && c.watch.record_residual(px, group.stamp_ns)
+            {
+                tracing::warn!(
+                    camera,
+                    residual_px = px,
+                    "camera moved: its views no longer fit the other cameras'; placing it again"
+                );
+            }
+        }
+        self.keep_for_placement(&group, &located_now);
         let next = group.stamp_ns.saturating_add(self.config.frame_period_ns);
         out.predictions = self.predictions(next);
         out
+    }
+
+    /// Keep the group's views for each camera being placed that saw T's while the fused
+    /// cameras located robots, and adjust the cameras that are due.
+    fn keep_for_placement(&mut self, group: &Group, located: &[(String, RobotPose)]) {
+        if located.is_empty() || self.cameras.values().all(|c| c.watch.is_fused()) {
+            return;
+        }
+        let robot_index: BTreeMap<&str, usize> = self
+            .robots
+            .keys()
+            .enumerate()
+            .map(|(i, r)| (r.as_str(), i))
+            .collect();
+        let view_of =
+            |camera: &str, robot: Option<usize>, b: &schemas::messages::BeaconObservation| {
+                KeptView {
+                    camera: camera.to_string(),
+                    robot,
+                    elements: b.elements.map(|e| Centroid {
+                        pixel: nalgebra::Point2::new(e.u_px, e.v_px),
+                        cov_px2: e.cov.to_matrix(),
+                    }),
+                }
+            };
+        // The fused cameras' views of the robots located.
+        let mut fused_views = Vec::new();
+        for o in &group.observations {
+            if !self
+                .cameras
+                .get(&o.camera)
+                .is_some_and(|c| c.watch.is_fused())
+            {
+                continue;
+            }
+            for (robot, pose) in located {
+                if !pose.cameras.contains(&o.camera) {
+                    continue;
+                }
+                if let Some(b) = o.beacons.iter().find(|b| b.robot.as_deref() == Some(robot)) {
+                    fused_views.push(view_of(
+                        &o.camera,
+                        robot_index.get(robot.as_str()).copied(),
+                        b,
+                    ));
+                }
+            }
+        }
+        let mut due = Vec::new();
+        for o in &group.observations {
+            let Some(entry) = self.cameras.get_mut(&o.camera) else {
+                continue;
+            };
+            if entry.watch.is_fused() || o.beacons.is_empty() {
+                continue;
+            }
+            let mut views = fused_views.clone();
+            for b in &o.beacons {
+                let robot = b.robot.as_deref().and_then(|r| robot_index.get(r).copied());
+                views.push(view_of(&o.camera, robot, b));
+            }
+            entry.watch.keep_capture(views);
+            if entry.watch.due() {
+                due.push(o.camera.clone());
+            }
+        }
+        if due.is_empty() {
+            return;
+        }
+        let fixed: BTreeMap<String, Camera> = self
+            .cameras
+            .iter()
+            .filter(|(_, c)| c.watch.is_fused())
+            .map(|(n, c)| (n.clone(), c.camera.clone()))
+            .collect();
+        let designs: Vec<BeaconDesign> = self.robots.values().map(|t| t.design.clone()).collect();
+        for name in due {
+            let Some(entry) = self.cameras.get_mut(&name) else {
+                continue;
+            };
+            match entry.watch.try_place(&entry.camera, &fixed, &designs) {
+                Ok(Some(pose)) => {
+                    tracing::info!(
+                        camera = name,
+                        "camera placed from the robots: fused from now on"
+                    );
+                    entry.camera.camera_from_world = Some(pose);
+                }
+                Ok(None) => tracing::debug!(camera = name, "camera not yet placed well enough"),
+                Err(e) => tracing::debug!(camera = name, "camera not placed yet: {e}"),
+            }
+        }
     }
 
     /// Every localized robot's predicted pose at `at_ns` (for the windows of interest), for the
@@ -536,12 +714,18 @@ impl Estimator {
                     }
                     _ => 0.0,
                 };
+                let (centre_m, centre_std_m, rotation_std_deg) = c.watch.figures(&c.camera);
                 CameraStatus {
                     camera: name.clone(),
                     online,
                     last_stamp_ns: c.last_stamp_ns,
                     rate_hz,
                     robots: if online { c.robots.clone() } else { vec![] },
+                    placement: c.watch.placement,
+                    centre_m,
+                    centre_std_m,
+                    rotation_std_deg,
+                    residual_px: c.watch.residual_px(),
                 }
             })
             .collect();
@@ -557,6 +741,41 @@ impl Estimator {
             clocks: Vec::new(),
         }
     }
+}
+
+/// For each fused camera of `views` whose residual is due: the robot's pose from the other
+/// views (on the beacon plane, each alone fused), its discs projected through the camera, and
+/// the mean distance to the camera's own centroids (px).
+fn residuals(
+    design: &BeaconDesign,
+    views: &[BeaconView],
+    stamp_ns: u64,
+    cameras: &BTreeMap<String, CameraEntry>,
+) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    for (i, v) in views.iter().enumerate() {
+        if !cameras
+            .get(&v.camera.name)
+            .is_some_and(|c| c.watch.wants_residual(stamp_ns))
+        {
+            continue;
+        }
+        let others: Vec<BeaconView> = views
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != i)
+            .map(|(_, o)| *o)
+            .collect();
+        let Ok(pose) = localize::locate(design, &others, Method::Plane) else {
+            continue;
+        };
+        let discs = design.discs_in_world(pose.position_m.x, pose.position_m.y, pose.yaw_rad);
+        let pixels: Vec<_> = v.elements.iter().map(|e| e.pixel).collect();
+        if let Some(px) = crate::placement::mean_distance_px(v.camera, &discs, &pixels) {
+            out.push((v.camera.name.clone(), px));
+        }
+    }
+    out
 }
 
 /// Add the counts of `more` to `into`, stream by stream.

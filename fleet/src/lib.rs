@@ -10,6 +10,7 @@ pub mod grouping;
 pub mod keep;
 pub mod localize;
 pub mod missions;
+pub mod placement;
 pub mod plan;
 pub mod record;
 pub mod ros2;

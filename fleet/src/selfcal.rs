@@ -474,14 +474,7 @@ fn arms(design: &BeaconDesign) -> [Vector3<f64>; 4] {
 }
 
 fn world_discs(design: &BeaconDesign, pose: &RobotPose) -> [Point3<f64>; 4] {
-    let (s, c) = pose.yaw_rad.sin_cos();
-    arms(design).map(|a| {
-        Point3::new(
-            pose.x_m + c * a.x - s * a.y,
-            pose.y_m + s * a.x + c * a.y,
-            pose.height_m + a.z,
-        )
-    })
+    design.discs_in_world(pose.x_m, pose.y_m, pose.yaw_rad)
 }
 
 /// Name the unnamed views of placed cameras by the nearest projected robot of their capture.

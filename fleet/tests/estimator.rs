@@ -7,12 +7,12 @@ mod common;
 use std::collections::BTreeMap;
 
 use common::synthetic::{camera, observation};
-use fleet::estimator::{Estimator, EstimatorConfig, EstimatorError, GroupOutcome, Now};
+use fleet::estimator::{Estimator, EstimatorConfig, GroupOutcome, Now};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use schemas::beacon::{BeaconDesign, t_design};
 use schemas::camera::Camera;
-use schemas::messages::{LocalizationMode, Odometry};
+use schemas::messages::{CameraPlacement, LocalizationMode, Odometry};
 
 const PERIOD_NS: u64 = 33_333_333;
 
@@ -176,14 +176,15 @@ fn keeps_tracking_with_one_camera_when_the_other_goes_quiet() {
 }
 
 #[test]
-fn refuses_a_camera_without_extrinsics() {
+fn a_camera_without_extrinsics_is_taken_but_not_fused_while_it_is_placed() {
     let mut t = Estimator::new(EstimatorConfig::default());
     let mut c = camera("c9", [0.0, 0.0, 2.5], [1.0, 0.0, 0.0]);
     c.camera_from_world = None;
-    assert!(matches!(
-        t.add_camera(c),
-        Err(EstimatorError::CameraNotPlaced { .. })
-    ));
+    t.add_camera(c).unwrap();
+    let fs = t.fleet_state(Now::default(), &BTreeMap::new());
+    let c9 = fs.cameras.iter().find(|c| c.camera == "c9").unwrap();
+    assert_eq!(c9.placement, CameraPlacement::Placing);
+    assert_eq!(c9.centre_m, None);
 }
 
 #[test]

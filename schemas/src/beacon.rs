@@ -67,6 +67,21 @@ impl BeaconDesign {
         self.elements[e.index()]
     }
 
+    /// The four discs in the world (A, B, C, D; metres) with disc C at (`x_m`, `y_m`) on the
+    /// beacon plane and the robot heading `yaw_rad`: C + R_z(yaw)·(e − C) for each disc e.
+    pub fn discs_in_world(&self, x_m: f64, y_m: f64, yaw_rad: f64) -> [Point3<f64>; 4] {
+        let c = self.element(Element::C);
+        let (s, cos) = yaw_rad.sin_cos();
+        self.elements.map(|e| {
+            let a = e - c;
+            Point3::new(
+                x_m + cos * a.x - s * a.y,
+                y_m + s * a.x + cos * a.y,
+                c.z + a.z,
+            )
+        })
+    }
+
     /// The beacon plane's height above the floor (C's z).
     pub fn height_m(&self) -> f64 {
         self.element(Element::C).z

@@ -330,14 +330,29 @@ fn camera_status() -> impl Strategy<Value = CameraStatus> {
         option::of(any::<u64>()),
         variance(),
         vec(id(), 0..4),
+        prop_oneof![
+            Just(CameraPlacement::Given),
+            Just(CameraPlacement::Placing),
+            Just(CameraPlacement::Placed),
+            Just(CameraPlacement::Moved),
+        ],
+        option::of([-50.0..50.0f64, -50.0..50.0f64, 0.0..10.0f64]),
+        option::of(variance()),
     )
         .prop_map(
-            |(camera, online, last_stamp_ns, rate_hz, robots)| CameraStatus {
-                camera,
-                online,
-                last_stamp_ns,
-                rate_hz,
-                robots,
+            |(camera, online, last_stamp_ns, rate_hz, robots, placement, centre_m, residual_px)| {
+                CameraStatus {
+                    camera,
+                    online,
+                    last_stamp_ns,
+                    rate_hz,
+                    robots,
+                    placement,
+                    centre_m,
+                    centre_std_m: centre_m.map(|c| c.map(|x| x.abs() * 1e-4)),
+                    rotation_std_deg: centre_m.map(|c| c.map(|x| x.abs() * 1e-3)),
+                    residual_px,
+                }
             },
         )
 }

@@ -42,8 +42,9 @@ pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};
 pub use state::{
-    AgentCounters, CameraStatus, FleetState, LatencyStats, LocalizationMode, MessageCounters,
-    MissionAnswer, MissionProgress, MissionStatus, PoseEstimate, RobotState, SHOWN_PATH_SPACING_M,
+    AgentCounters, CameraPlacement, CameraStatus, FleetState, LatencyStats, LocalizationMode,
+    MessageCounters, MissionAnswer, MissionProgress, MissionStatus, PoseEstimate, RobotState,
+    SHOWN_PATH_SPACING_M,
 };
 pub use validate::{Invalid, InvalidReason};
 pub use values::{PixelCov, PoseCov};

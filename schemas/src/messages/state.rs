@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::validate::{Check, Invalid, InvalidReason, at_least, id, ids, point2};
+use super::validate::{Check, Invalid, InvalidReason, at_least, finite, id, ids, point2};
 use super::values::PoseCov;
 use crate::geometry::Pose2;
 
@@ -282,13 +282,77 @@ pub struct CameraStatus {
     /// Robots it saw in its latest observation.
     #[serde(default)]
     pub robots: Vec<String>,
+    /// How its pose is known, and whether its views are fused.
+    #[serde(default)]
+    pub placement: CameraPlacement,
+    /// Its optical centre in the world (metres) as the fleet uses it or, while it is being
+    /// placed, as the latest adjustment puts it.
+    #[serde(default)]
+    pub centre_m: Option<[f64; 3]>,
+    /// The standard deviations of that centre along world x, y, z (metres) and of its rotation
+    /// about them (degrees), when the fleet placed it from the robots.
+    #[serde(default)]
+    pub centre_std_m: Option<[f64; 3]>,
+    #[serde(default)]
+    pub rotation_std_deg: Option<[f64; 3]>,
+    /// The median of its recent reprojection residuals against robot poses the other cameras
+    /// measured (raw pixels): what tells a camera that has moved.
+    #[serde(default)]
+    pub residual_px: Option<f64>,
+}
+
+/// How the fleet knows a camera's pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPlacement {
+    /// From its camera file (a survey, `lps calibrate`): fused.
+    #[default]
+    Given,
+    /// Not yet known well enough: being placed from the robots it sees with other cameras;
+    /// not fused.
+    Placing,
+    /// Placed by the fleet from the robots: fused.
+    Placed,
+    /// Its views no longer fit the other cameras' (knocked, turned): not fused, being placed
+    /// again.
+    Moved,
+}
+
+impl CameraPlacement {
+    /// Whether the fleet fuses the camera's views.
+    pub fn is_fused(self) -> bool {
+        matches!(self, CameraPlacement::Given | CameraPlacement::Placed)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraPlacement::Given => "given",
+            CameraPlacement::Placing => "placing",
+            CameraPlacement::Placed => "placed",
+            CameraPlacement::Moved => "moved",
+        }
+    }
 }
 
 impl CameraStatus {
-    /// Valid ids, non-negative rate.
+    /// Valid ids, non-negative rate, finite placement figures.
     pub fn validate(&self) -> Check {
         id("camera", &self.camera)?;
         at_least("rate_hz", self.rate_hz, 0.0)?;
+        for (field, v) in [
+            ("centre_m", &self.centre_m),
+            ("centre_std_m", &self.centre_std_m),
+            ("rotation_std_deg", &self.rotation_std_deg),
+        ] {
+            if let Some(v) = v {
+                for (i, x) in v.iter().enumerate() {
+                    finite(&format!("{field}[{i}]"), *x)?;
+                }
+            }
+        }
+        if let Some(r) = self.residual_px {
+            at_least("residual_px", r, 0.0)?;
+        }
         ids("robots", &self.robots)
     }
 }
