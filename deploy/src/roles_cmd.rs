@@ -367,7 +367,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         let sc = load_scenario(path)?;
         missions = fleet::missions::MissionOptions::from_scenario(&sc)
             .with_context(|| format!("{}: the map", path.display()))?;
-        cameras.extend(sc.cameras.iter().cloned());
+        cameras.extend(sc.system_cameras());
         robots.extend(sc.robots.iter().map(|r| (r.beacon.clone(), r.wheel_base_m)));
         frame_period_ns = sc.frame_period_ns();
         scene = deploy::web::SceneSource::of_scenario(&sc);
@@ -459,8 +459,12 @@ fn edge_camera(
             "--camera {name}: no such camera file (a scenario's camera is named with --scenario FILE)"
         );
     };
-    match sc.camera(&name) {
-        Some(cam) => Ok(cam.clone()),
+    match sc
+        .system_cameras()
+        .into_iter()
+        .find(|c| c.name.eq_ignore_ascii_case(&name))
+    {
+        Some(cam) => Ok(cam),
         None => {
             let names: Vec<&str> = sc.cameras.iter().map(|c| c.name.as_str()).collect();
             bail!(

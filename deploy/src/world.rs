@@ -134,7 +134,7 @@ impl FleetSetup {
             },
             missions: fleet::missions::MissionOptions::from_scenario(scenario)
                 .with_context(|| format!("scenario {}: the map", scenario.name))?,
-            cameras: scenario.cameras.clone(),
+            cameras: scenario.system_cameras(),
             robots: scenario
                 .robots
                 .iter()
@@ -293,10 +293,13 @@ impl World {
     /// Start (or restart) the edge agent of one of the scenario's cameras.
     pub fn start_edge(&mut self, camera: &str) -> Result<()> {
         let scenario = self.sim.scenario();
+        // The camera file the edge is given: without its pose when the scenario says it was
+        // not surveyed (the simulation still renders it where it is).
         let cam = scenario
-            .camera(camera)
-            .ok_or_else(|| anyhow!("no camera {camera} in scenario {}", scenario.name))?
-            .clone();
+            .system_cameras()
+            .into_iter()
+            .find(|c| c.name.eq_ignore_ascii_case(camera))
+            .ok_or_else(|| anyhow!("no camera {camera} in scenario {}", scenario.name))?;
         let opts = edge::transport::EdgeOptions {
             registry: scenario.beacon_registry(),
             detect: detect_config(scenario),

@@ -90,7 +90,11 @@ impl EdgeCore {
 
     /// The windows for a frame captured at `stamp_ns`; `None` means scan the whole frame.
     pub fn windows_for(&self, stamp_ns: u64) -> Option<Vec<PixelWindow>> {
-        if self.frames.is_multiple_of(self.full_scan_every) {
+        // A camera without extrinsics cannot project a prediction (the fleet is placing it
+        // from the robots it sees): every frame is scanned whole.
+        if self.frames.is_multiple_of(self.full_scan_every)
+            || self.camera.camera_from_world.is_none()
+        {
             return None;
         }
         let mut windows = Vec::new();

@@ -258,6 +258,34 @@ fn camera_without_mounting_is_refused() {
 }
 
 #[test]
+fn an_unsurveyed_and_knocked_camera_is_hidden_from_the_system_and_turned_in_the_simulation() {
+    let camera = "[[cameras]]\nname = \"c1\"\nwidth = 768\nheight = 576\nfx = 740.0\nfy = 740.0\n\
+                  position = [0, 0, 2.5]\nlook_at = [2, 2, 0]\nsurveyed = false\n";
+    let text = format!("{GOOD}\n{camera}knock = {{ at_s = 20.0, deg = 0.3 }}\n");
+    let s = parse(&text).unwrap();
+    assert_eq!(s.unsurveyed, ["c1"]);
+    assert!(
+        s.cameras[0].camera_from_world.is_some(),
+        "the simulation mounts it"
+    );
+    assert_eq!(s.system_cameras()[0].camera_from_world, None);
+    let k = &s.knocks[0];
+    assert_eq!((k.camera.as_str(), k.at_s), ("c1", 20.0));
+    let turned = k.knocked(&s.cameras[0]);
+    let (a, b) = (turned.pose().unwrap(), s.cameras[0].pose().unwrap());
+    let angle = (a.rotation * b.rotation.inverse()).angle().to_degrees();
+    assert!((angle - 0.3).abs() < 1e-9, "turned by {angle}°");
+    let moved =
+        (turned.centre_in_world().unwrap() - s.cameras[0].centre_in_world().unwrap()).norm();
+    assert!(moved < 1e-12, "about its optical centre: moved {moved} m");
+    let e = parse(&format!(
+        "{GOOD}\n{camera}knock = {{ at_s = 1.0, deg = 0.3, axis = [0, 0, 0] }}\n"
+    ))
+    .unwrap_err();
+    assert_eq!(e.field(), Some("cameras[0].knock.axis"), "{e}");
+}
+
+#[test]
 fn camera_file_is_read_relative_to_the_scenario() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(

@@ -45,6 +45,7 @@ pub const MARGIN_PX: f64 = 3.0;
 #[derive(Debug)]
 pub struct ProjectedCamera {
     world: Arc<SimWorld>,
+    index: usize,
     camera: Camera,
     rng: ChaCha8Rng,
 }
@@ -61,6 +62,7 @@ impl ProjectedCamera {
             .ok_or_else(|| WorldError::UnknownCamera(name.to_string()))?;
         Ok(ProjectedCamera {
             world,
+            index,
             camera,
             rng: ChaCha8Rng::seed_from_u64(seed),
         })
@@ -69,6 +71,15 @@ impl ProjectedCamera {
     /// What the camera's detector would report of frame `seq` taken when the robots were at
     /// `truth`, stamped `stamp_ns`.
     pub fn observe(&mut self, seq: u64, stamp_ns: u64, truth: &[SimTruth]) -> Observation {
+        // A knocked camera projects through its turned model from the knock on.
+        if let Some(now) = self
+            .world
+            .camera_at(self.index, self.world.trigger_time_ns(seq))
+            .map(|c| c.camera())
+            && now.camera_from_world != self.camera.camera_from_world
+        {
+            self.camera = now.clone();
+        }
         let mut beacons = Vec::new();
         for t in truth {
             if let Some(b) = self.beacon(t) {

@@ -13,6 +13,7 @@
 use std::collections::BTreeMap;
 
 use image::GrayImage;
+use schemas::camera::Camera;
 use schemas::geometry::Pose2;
 use schemas::messages::SimTruth;
 use schemas::scenario::Scenario;
@@ -81,6 +82,9 @@ const SPOT_OFFSET_M: f64 = 0.05;
 pub struct SimWorld {
     scenario: Scenario,
     cameras: Vec<SimCamera>,
+    /// Per camera, its knock: from which capture time (ns) it renders through the turned
+    /// model, and that model.
+    knocked: Vec<Option<(u64, SimCamera)>>,
 }
 
 impl SimWorld {
@@ -88,8 +92,8 @@ impl SimWorld {
     /// line of sight to (walls hide a window in another room).
     pub fn new(scenario: &Scenario) -> Result<SimWorld, WorldError> {
         let settings = render_settings(scenario);
-        let mut cameras = Vec::with_capacity(scenario.cameras.len());
-        for camera in &scenario.cameras {
+        // The camera rendering from `camera`'s pose, with the spots in its sight.
+        let sim_camera = |camera: &Camera| -> Result<SimCamera, WorldError> {
             let centre = camera
                 .centre_in_world()
                 .map_err(|source| SimError::Camera {
@@ -99,12 +103,37 @@ impl SimWorld {
             let mut own = settings.clone();
             own.spots
                 .retain(|spot| spot_in_sight(scenario, &centre, spot));
-            cameras.push(SimCamera::new(camera, &own)?);
+            Ok(SimCamera::new(camera, &own)?)
+        };
+        let mut cameras = Vec::with_capacity(scenario.cameras.len());
+        let mut knocked = Vec::with_capacity(scenario.cameras.len());
+        for camera in &scenario.cameras {
+            cameras.push(sim_camera(camera)?);
+            let knock = scenario
+                .knocks
+                .iter()
+                .find(|k| k.camera.eq_ignore_ascii_case(&camera.name));
+            knocked.push(match knock {
+                Some(k) => Some((
+                    (k.at_s * 1e9).round() as u64,
+                    sim_camera(&k.knocked(camera))?,
+                )),
+                None => None,
+            });
         }
         Ok(SimWorld {
             scenario: scenario.clone(),
             cameras,
+            knocked,
         })
+    }
+
+    /// Camera `index` as it is at capture time `t_ns` (turned once its knock has happened).
+    pub fn camera_at(&self, index: usize, t_ns: u64) -> Option<&SimCamera> {
+        match self.knocked.get(index) {
+            Some(Some((at_ns, k))) if t_ns >= *at_ns => Some(k),
+            _ => self.cameras.get(index),
+        }
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -222,8 +251,7 @@ impl SimWorld {
     ) -> Result<GrayImage, WorldError> {
         let discs = self.visible_discs(index, robots)?;
         let camera = self
-            .cameras
-            .get(index)
+            .camera_at(index, self.trigger_time_ns(seq))
             .ok_or_else(|| WorldError::UnknownCamera(format!("#{index}")))?;
         Ok(camera.render(&discs, self.frame_seed(index, seq))?)
     }

@@ -32,6 +32,7 @@ pub(super) fn scenario(src: &ScenarioText, raw: RawScenario) -> Result<Scenario,
     let lighting = lighting(src, &raw.lighting)?;
     let map = map(src, &raw.map)?;
     let cameras = cameras(src, &raw.cameras)?;
+    let (unsurveyed, knocks) = camera_events(src, &raw.cameras)?;
     let robots = robots(src, &raw.robots, &map)?;
     let missions = missions(src, &raw.missions, &robots, &map)?;
     Ok(Scenario {
@@ -42,9 +43,40 @@ pub(super) fn scenario(src: &ScenarioText, raw: RawScenario) -> Result<Scenario,
         lighting,
         map,
         cameras,
+        unsurveyed,
+        knocks,
         robots,
         missions,
     })
+}
+
+/// The cameras the system is not told the pose of, and the knocks.
+fn camera_events(
+    src: &ScenarioText,
+    raw: &[RawCamera],
+) -> Result<(Vec<String>, Vec<super::CameraKnock>), ScenarioError> {
+    let mut unsurveyed = Vec::new();
+    let mut knocks = Vec::new();
+    for (i, c) in raw.iter().enumerate() {
+        if c.surveyed == Some(false) {
+            unsurveyed.push(c.name.clone());
+        }
+        let Some(k) = &c.knock else { continue };
+        let f = |name: &str| format!("cameras[{i}].knock.{name}");
+        finite_nonneg(src, &f("at_s"), k.at_s)?;
+        finite(src, &f("deg"), &[k.deg])?;
+        let axis = k.axis.unwrap_or([0.0, 0.0, 1.0]);
+        finite(src, &f("axis"), &axis)?;
+        let axis = nalgebra::Vector3::from(axis)
+            .try_normalize(1e-9)
+            .ok_or_else(|| src.invalid(&f("axis"), "must not be zero"))?;
+        knocks.push(super::CameraKnock {
+            camera: c.name.clone(),
+            at_s: k.at_s,
+            world_turn: nalgebra::Rotation3::new(axis * k.deg.to_radians()),
+        });
+    }
+    Ok((unsurveyed, knocks))
 }
 
 /// `[sim]`: rates, exposure, seed, time scale, range.

@@ -68,6 +68,54 @@ impl ScenarioError {
     }
 }
 
+/// A camera turned about its optical centre at a sim time: what a knock does to a wall camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraKnock {
+    pub camera: String,
+    /// Sim seconds from the run's start.
+    pub at_s: f64,
+    /// The turn, a rotation about a world axis through the optical centre.
+    pub world_turn: nalgebra::Rotation3<f64>,
+}
+
+impl CameraKnock {
+    /// The camera after the knock (`camera` before it).
+    pub fn knocked(&self, camera: &Camera) -> Camera {
+        let Some(pose) = camera.camera_from_world else {
+            return camera.clone();
+        };
+        let centre = pose.inverse() * nalgebra::Point3::origin();
+        let rotation = (self.world_turn * pose.rotation.inverse()).inverse();
+        camera
+            .clone()
+            .with_pose(nalgebra::IsometryMatrix3::from_parts(
+                (-(rotation * centre.coords)).into(),
+                rotation,
+            ))
+    }
+}
+
+impl Scenario {
+    /// The camera files the system is given: the scenario's cameras, without extrinsics for
+    /// the unsurveyed ones.
+    pub fn system_cameras(&self) -> Vec<Camera> {
+        self.cameras
+            .iter()
+            .map(|c| {
+                let mut c = c.clone();
+                if self
+                    .unsurveyed
+                    .iter()
+                    .any(|u| u.eq_ignore_ascii_case(&c.name))
+                {
+                    c.camera_from_world = None;
+                }
+                c
+            })
+            .collect()
+    }
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -77,8 +125,13 @@ pub struct Scenario {
     pub sensor: SensorSettings,
     pub lighting: Lighting,
     pub map: Map,
-    /// Placed cameras (each has extrinsics).
+    /// Placed cameras (each has extrinsics): where the simulation mounts them.
     pub cameras: Vec<Camera>,
+    /// Cameras whose pose the system is not told (`surveyed = false`): their edges and the
+    /// fleet get their intrinsics only, and the fleet places them from the robots.
+    pub unsurveyed: Vec<String>,
+    /// Cameras the simulation turns during the run (`knock`), which the system is not told.
+    pub knocks: Vec<CameraKnock>,
     pub robots: Vec<RobotSpec>,
     pub missions: Vec<MissionSpec>,
 }

@@ -165,6 +165,18 @@ pub(super) struct RawCamera {
     pub(super) pitch_deg: Option<f64>,
     #[serde(default)]
     pub(super) roll_deg: f64,
+    /// false: the system is given the camera's intrinsics only (the fleet places it).
+    pub(super) surveyed: Option<bool>,
+    /// The camera turns about its optical centre during the run.
+    pub(super) knock: Option<RawKnock>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawKnock {
+    pub(super) at_s: f64,
+    pub(super) deg: f64,
+    pub(super) axis: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Deserialize)]
