@@ -6,7 +6,8 @@
 //! `#` starts a comment; image paths are relative to the frames file. CAM is the camera's name
 //! (`camera_name` in its file). Each image's beacons are found as `lps detect` finds them (a
 //! camera with extrinsics names robots by their metric T), then every camera is adjusted and
-//! written to `--out DIR/NAME.json` with a `calibration.extrinsics` report.
+//! written to `--out DIR/NAME.json` with a `calibration.extrinsics` report. `--recording RUN.mcap`
+//! takes, instead of frames, the beacons the edges of a recorded live run found.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -33,8 +34,12 @@ pub struct BeaconsArgs {
     #[arg(long = "fix", value_name = "NAME", required = true)]
     fix: Vec<String>,
     /// The frames file: one capture per line, CAM=IMAGE for each camera of that instant.
-    #[arg(long, value_name = "FRAMES.txt")]
-    frames: PathBuf,
+    #[arg(long, value_name = "FRAMES.txt", required_unless_present = "recording")]
+    frames: Option<PathBuf>,
+    /// A recording of a live run (`--record`) instead of frames: the beacons the edges found,
+    /// each trigger instant a capture.
+    #[arg(long, value_name = "RUN.mcap", conflicts_with = "frames")]
+    recording: Option<PathBuf>,
     /// The directory to write every camera's file to (NAME.json).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -76,34 +81,11 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    let lines = read_frames(&args.frames, &cameras)?;
-    let config = args.sensor.apply(DetectConfig::default())?;
-
-    let frames: Vec<&Frame> = lines.iter().flatten().collect();
-    eprintln!(
-        "{} captures, {} frames: finding the beacons",
-        lines.len(),
-        frames.len()
-    );
-    let found = detect_all(&frames, &cameras, &registry, &config)?;
-    let mut captures: Vec<Capture> = lines
-        .iter()
-        .map(|l| Capture {
-            label: format!(
-                "{} line {}",
-                args.frames.display(),
-                l.first().map_or(0, |f| f.line)
-            ),
-            views: Vec::new(),
-        })
-        .collect();
-    let mut k = 0;
-    for (line, capture) in lines.iter().zip(&mut captures) {
-        for _ in line {
-            capture.views.extend(found[k].iter().copied());
-            k += 1;
-        }
-    }
+    let (captures, source) = match (&args.frames, &args.recording) {
+        (_, Some(rec)) => (recorded_captures(rec, &cameras, &registry)?, rec),
+        (Some(frames), None) => (frame_captures(frames, &cameras, &registry, &args)?, frames),
+        (None, None) => bail!("give --frames FRAMES.txt or --recording RUN.mcap"),
+    };
     let views: usize = captures.iter().map(|c| c.views.len()).sum();
     eprintln!("{views} beacon views: adjusting");
     let adj = selfcal::adjust(&cameras, &registry.designs, &fixed, &captures)?;
@@ -112,7 +94,7 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
     print_summary(&adj);
     for result in &adj.cameras {
         let mut camera = result.camera.clone();
-        let report = report(result, &adj, &cameras, &fixed, &args.frames);
+        let report = report(result, &adj, &cameras, &fixed, source);
         let calibration = camera
             .extra
             .entry("calibration")
@@ -128,6 +110,121 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
         println!("wrote {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The captures of a frames file: every frame's beacons found.
+fn frame_captures(
+    frames_file: &Path,
+    cameras: &[Camera],
+    registry: &BeaconRegistry,
+    args: &BeaconsArgs,
+) -> Result<Vec<Capture>> {
+    let lines = read_frames(frames_file, cameras)?;
+    let config = args.sensor.apply(DetectConfig::default())?;
+    let frames: Vec<&Frame> = lines.iter().flatten().collect();
+    eprintln!(
+        "{} captures, {} frames: finding the beacons",
+        lines.len(),
+        frames.len()
+    );
+    let found = detect_all(&frames, cameras, registry, &config)?;
+    let mut captures: Vec<Capture> = lines
+        .iter()
+        .map(|l| Capture {
+            label: format!(
+                "{} line {}",
+                frames_file.display(),
+                l.first().map_or(0, |f| f.line)
+            ),
+            views: Vec::new(),
+        })
+        .collect();
+    let mut k = 0;
+    for (line, capture) in lines.iter().zip(&mut captures) {
+        for _ in line {
+            capture.views.extend(found[k].iter().copied());
+            k += 1;
+        }
+    }
+    Ok(captures)
+}
+
+/// The captures of a recording: the observations the fleet took, grouped by capture stamp
+/// (within the fleet's grouping tolerance), of the cameras given.
+fn recorded_captures(
+    path: &Path,
+    cameras: &[Camera],
+    registry: &BeaconRegistry,
+) -> Result<Vec<Capture>> {
+    let rec = deploy::replay::read(path)?;
+    let mut observations: Vec<(u64, usize, &schemas::messages::Observation)> = Vec::new();
+    let mut other_cameras = std::collections::BTreeSet::new();
+    for step in &rec.steps {
+        if let fleet::record::RecordedInput::Observation(o) = &step.input {
+            match cameras.iter().position(|c| c.name == o.camera) {
+                Some(c) => observations.push((o.stamp_ns, c, o)),
+                None => {
+                    other_cameras.insert(o.camera.clone());
+                }
+            }
+        }
+    }
+    if !other_cameras.is_empty() {
+        eprintln!(
+            "observations of cameras not given with --camera left out: {}",
+            other_cameras.into_iter().collect::<Vec<_>>().join(", ")
+        );
+    }
+    if observations.is_empty() {
+        bail!(
+            "{}: no observation of the cameras given ({})",
+            path.display(),
+            names(cameras)
+        );
+    }
+    observations.sort_by_key(|(t, c, _)| (*t, *c));
+    let mut captures: Vec<Capture> = Vec::new();
+    let mut group_start = None;
+    let mut seen: Vec<usize> = Vec::new();
+    for (stamp, c, o) in observations {
+        let new_group = group_start
+            .is_none_or(|s: u64| stamp.saturating_sub(s) > fleet::grouping::DEFAULT_TOLERANCE_NS);
+        if new_group {
+            group_start = Some(stamp);
+            seen.clear();
+            captures.push(Capture {
+                label: format!("{} capture at {stamp} ns", path.display()),
+                views: Vec::new(),
+            });
+        }
+        if seen.contains(&c) {
+            continue;
+        }
+        seen.push(c);
+        let Some(capture) = captures.last_mut() else {
+            continue;
+        };
+        for b in &o.beacons {
+            capture.views.push(View {
+                camera: c,
+                robot: b
+                    .robot
+                    .as_ref()
+                    .and_then(|r| registry.designs.iter().position(|d| &d.robot == r)),
+                elements: b.elements.map(|e| fleet::localize::Centroid {
+                    pixel: nalgebra::Point2::new(e.u_px, e.v_px),
+                    cov_px2: e.cov.to_matrix(),
+                }),
+            });
+        }
+    }
+    eprintln!(
+        "{}: {} captures of {} cameras",
+        path.display(),
+        captures.len(),
+        cameras.len()
+    );
+    Ok(captures)
 }
 
 fn names(cameras: &[Camera]) -> String {

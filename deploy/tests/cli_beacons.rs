@@ -259,6 +259,76 @@ fn a_camera_no_capture_links_to_the_fixed_one_is_named_and_nothing_is_written() 
 }
 
 #[test]
+fn a_recorded_live_run_brings_the_camera_back_as_frames_do() {
+    let sc = scene();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run.mcap");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let (ok, _, err) = lps(&[
+        "up",
+        "--scenario",
+        SCENARIO,
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+        "--duration",
+        "6",
+        "--record",
+        s(&run),
+    ]);
+    assert!(ok, "{err}");
+    let out = dir.path().join("out");
+    let (ok, stdout, err) = lps(&[
+        "calibrate",
+        "beacons",
+        "--beacons",
+        s(&sc.root.join("beacons.json")),
+        "--camera",
+        s(&sc.root.join("C1.json")),
+        "--camera",
+        s(&sc.root.join("C2.json")),
+        "--fix",
+        "C1",
+        "--recording",
+        s(&run),
+        "--out",
+        s(&out),
+    ]);
+    assert!(ok, "{err}\n{stdout}");
+    assert!(err.contains("left out: C3, C4"), "{err}");
+    let adjusted = Camera::load(&out.join("C2.json")).unwrap();
+    let (d, a) = offset(&adjusted, &sc.truth[1]);
+    eprintln!(
+        "from the recording: C2 {:.3} mm, {a:.4}° off\n{stdout}",
+        d * 1e3
+    );
+    assert!(d < 0.5e-3, "C2's centre {:.3} mm from the truth", d * 1e3);
+    assert!(a < 0.01, "C2's rotation {a:.4}° from the truth");
+    let (ok, _, err) = lps(&[
+        "calibrate",
+        "beacons",
+        "--beacons",
+        s(&sc.root.join("beacons.json")),
+        "--camera",
+        s(&sc.root.join("C1.json")),
+        "--fix",
+        "C1",
+        "--recording",
+        s(&sc.root.join("room.txt")),
+        "--out",
+        s(&out),
+    ]);
+    assert!(!ok);
+    assert!(err.contains("room.txt") && err.contains("MCAP"), "{err}");
+}
+
+#[test]
 fn a_frames_file_naming_a_camera_not_given_is_refused_with_its_line() {
     let out = tempfile::tempdir().unwrap();
     let (ok, _, err) = calibrate("all.txt", &["C1", "C2"], &["C1"], out.path());
