@@ -62,6 +62,38 @@ fn bench(c: &mut Criterion) {
             },
         );
     }
+    // What the running fleet does once a second while it places a camera: one free camera
+    // among fixed ones, the latest `MAX_PLACEMENT_CAPTURES` captures of two robots.
+    let truth = selfcal_scene::camera_ring(4, 4.5, 2.6);
+    let designs = vec![design.clone(), t_design("r2", 0.13, 0.085, 0.3)];
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let robot_poses: Vec<Vec<[f64; 3]>> = (0..fleet::placement::MAX_PLACEMENT_CAPTURES)
+        .map(|_| {
+            (0..2)
+                .map(|r| {
+                    [
+                        rng.random_range(-1.5..1.5) + r as f64 * 0.1,
+                        rng.random_range(-1.5..1.5),
+                        rng.random_range(-3.1..3.1),
+                    ]
+                })
+                .collect()
+        })
+        .collect();
+    let captures = selfcal_scene::selfcal_captures(&truth, &designs, &robot_poses, 0.05, &mut rng);
+    let mut start = truth.clone();
+    start[3] = selfcal_scene::perturbed(&truth[3], 0.02, 0.3f64.to_radians(), &mut rng);
+    group.bench_function(
+        BenchmarkId::from_parameter(format!(
+            "live_placement_1_free_of_4cams_{}captures",
+            captures.len()
+        )),
+        |b| {
+            b.iter(|| {
+                fleet::selfcal::adjust(black_box(&start), &designs, &[0, 1, 2], &captures).unwrap()
+            })
+        },
+    );
     group.finish();
 }
 

@@ -37,9 +37,11 @@ pub const MIN_PLACEMENT_VIEWS: usize = 50;
 /// A camera being placed is adjusted again after this many new captures (one second at 25
 /// frames/s).
 pub const PLACE_EVERY_CAPTURES: usize = 25;
-/// The captures kept for a placement, the latest (the adjustment's cost grows with them: 500
-/// captures of a few robots solve in about 20 ms).
-pub const MAX_PLACEMENT_CAPTURES: usize = 500;
+/// The captures kept for a placement, the latest: 10 s of frames, four times what placed the
+/// demo's unsurveyed camera. The adjustment runs in the fleet's loop once a second while a
+/// camera is placed, and its cost grows with them (BENCHMARKS.md: 250 captures of two robots
+/// by four cameras, one free, take a few milliseconds).
+pub const MAX_PLACEMENT_CAPTURES: usize = 250;
 /// A fused camera whose median residual exceeds this (px) has moved: a 0.3° knock moves the
 /// image of the paper's 748 px cameras by 3.9 px; a camera in place shows 0.05–0.3 px (the
 /// other cameras' pose error seen through it).
