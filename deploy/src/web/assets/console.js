@@ -249,6 +249,18 @@ function draw() {
 
 // ---- the panel ----
 
+// How the fleet knows a camera's pose, when it is not the camera file's (docs/DESIGN.md,
+// "Cameras placed and watched live").
+function placementText(c) {
+  const sd = c.centre_std_m ? " ± " + fmt(Math.max(...c.centre_std_m) * 1e3, 2) + " mm" : "";
+  switch (c.placement) {
+    case "placing": return "; placing from the robots, not fused yet" + sd;
+    case "placed": return "; placed from the robots" + sd;
+    case "moved": return "; MOVED: its views no longer fit, not fused, placing it again";
+    default: return "";
+  }
+}
+
 function fmt(v, digits) { return v === null || v === undefined ? "–" : v.toFixed(digits); }
 
 function renderPanel() {
@@ -286,8 +298,10 @@ function renderPanel() {
     const li = document.createElement("li");
     li.dataset.camera = c.camera;
     li.className = c.online ? "online" : "offline";
+    li.dataset.placement = c.placement || "given";
     li.textContent = (c.online ? "● " : "○ ") + c.camera + (c.online ? " online" : " offline") +
-      ", " + fmt(c.rate_hz, 1) + " Hz" + (c.robots.length ? ", sees " + c.robots.join(", ") : "");
+      ", " + fmt(c.rate_hz, 1) + " Hz" + (c.robots.length ? ", sees " + c.robots.join(", ") : "") +
+      placementText(c);
     ul.appendChild(li);
   }
   const lat = s.latency;
