@@ -10,7 +10,8 @@ use std::sync::OnceLock;
 
 use common::{lps, s};
 use edge::sim::{RobotView, SimWorld};
-use nalgebra::{IsometryMatrix3, Point3, Rotation3, Vector3};
+use fleet::selfcal::bundle::rotation_angle_rad;
+use nalgebra::{Point3, Rotation3, Vector3};
 use schemas::camera::Camera;
 use schemas::geometry::Pose2;
 use schemas::scenario::Scenario;
@@ -140,40 +141,43 @@ fn scene() -> &'static Scene {
 
 /// C2 moved by 2 cm and turned by 0.5° about a tilted axis.
 fn perturbed(c: &Camera) -> Camera {
-    let pose = c.camera_from_world.unwrap();
-    let centre =
-        pose.inverse() * Point3::origin() + Vector3::new(0.6, -0.5, 0.62).normalize() * SHIFT_M;
-    let world_from_camera =
-        Rotation3::new(Vector3::new(0.3, -0.5, 0.8).normalize() * TURN_DEG.to_radians())
-            * pose.rotation.inverse();
-    let rotation = world_from_camera.inverse();
-    c.clone().with_pose(IsometryMatrix3::from_parts(
-        (-(rotation * centre.coords)).into(),
-        rotation,
-    ))
+    c.moved(
+        &(Vector3::new(0.6, -0.5, 0.62).normalize() * SHIFT_M),
+        &Rotation3::new(Vector3::new(0.3, -0.5, 0.8).normalize() * TURN_DEG.to_radians()),
+    )
 }
 
 /// Centre (m) and rotation (degrees) of `a` from `b`.
 fn offset(a: &Camera, b: &Camera) -> (f64, f64) {
     let (pa, pb) = (a.camera_from_world.unwrap(), b.camera_from_world.unwrap());
     let centre = (pa.inverse() * Point3::origin() - pb.inverse() * Point3::origin()).norm();
-    let r = (pa.rotation * pb.rotation.inverse()).matrix().clone_owned();
-    let angle = ((r.trace() - 1.0) / 2.0)
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees();
+    let angle = rotation_angle_rad(&(pa.rotation * pb.rotation.inverse())).to_degrees();
     (centre, angle)
 }
 
+/// `lps calibrate beacons` on the scene's frames file `frames` (a name in the scene's
+/// directory).
 fn calibrate(frames: &str, cameras: &[&str], fix: &[&str], out: &Path) -> (bool, String, String) {
+    calibrate_from("--frames", &scene().root.join(frames), cameras, fix, out)
+}
+
+/// `lps calibrate beacons` with `input` (`--frames` or `--recording`) at `path`, the scene's
+/// cameras `cameras` (file names without `.json`) and beacons.
+fn calibrate_from(
+    input: &str,
+    path: &Path,
+    cameras: &[&str],
+    fix: &[&str],
+    out: &Path,
+) -> (bool, String, String) {
     let sc = scene();
     let mut args: Vec<String> = vec![
         "calibrate".into(),
         "beacons".into(),
         "--beacons".into(),
         s(&sc.root.join("beacons.json")).into(),
-        "--frames".into(),
-        s(&sc.root.join(frames)).into(),
+        input.into(),
+        s(path).into(),
         "--out".into(),
         s(out).into(),
     ];
@@ -263,43 +267,9 @@ fn a_recorded_live_run_brings_the_camera_back_as_frames_do() {
     let sc = scene();
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run.mcap");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let listen = format!("tcp/127.0.0.1:{port}");
-    let (ok, _, err) = lps(&[
-        "up",
-        "--scenario",
-        SCENARIO,
-        "--web",
-        "off",
-        "--listen",
-        &listen,
-        "--duration",
-        "6",
-        "--record",
-        s(&run),
-    ]);
-    assert!(ok, "{err}");
+    common::record_up(SCENARIO, &run, "6", false);
     let out = dir.path().join("out");
-    let (ok, stdout, err) = lps(&[
-        "calibrate",
-        "beacons",
-        "--beacons",
-        s(&sc.root.join("beacons.json")),
-        "--camera",
-        s(&sc.root.join("C1.json")),
-        "--camera",
-        s(&sc.root.join("C2.json")),
-        "--fix",
-        "C1",
-        "--recording",
-        s(&run),
-        "--out",
-        s(&out),
-    ]);
+    let (ok, stdout, err) = calibrate_from("--recording", &run, &["C1", "C2"], &["C1"], &out);
     assert!(ok, "{err}\n{stdout}");
     assert!(err.contains("left out: C3, C4"), "{err}");
     let adjusted = Camera::load(&out.join("C2.json")).unwrap();
@@ -310,20 +280,13 @@ fn a_recorded_live_run_brings_the_camera_back_as_frames_do() {
     );
     assert!(d < 0.5e-3, "C2's centre {:.3} mm from the truth", d * 1e3);
     assert!(a < 0.01, "C2's rotation {a:.4}° from the truth");
-    let (ok, _, err) = lps(&[
-        "calibrate",
-        "beacons",
-        "--beacons",
-        s(&sc.root.join("beacons.json")),
-        "--camera",
-        s(&sc.root.join("C1.json")),
-        "--fix",
-        "C1",
+    let (ok, _, err) = calibrate_from(
         "--recording",
-        s(&sc.root.join("room.txt")),
-        "--out",
-        s(&out),
-    ]);
+        &sc.root.join("room.txt"),
+        &["C1"],
+        &["C1"],
+        &out,
+    );
     assert!(!ok);
     assert!(err.contains("room.txt") && err.contains("MCAP"), "{err}");
 }
@@ -352,22 +315,7 @@ fn a_frame_of_the_wrong_size_is_named() {
     let frames = dir.path().join("frames.txt");
     let c1 = sc.root.join("000_C1.png");
     std::fs::write(&frames, format!("C1={} C2=small.png\n", s(&c1))).unwrap();
-    let (ok, _, err) = lps(&[
-        "calibrate",
-        "beacons",
-        "--beacons",
-        s(&sc.root.join("beacons.json")),
-        "--camera",
-        s(&sc.root.join("C1.json")),
-        "--camera",
-        s(&sc.root.join("C2.json")),
-        "--fix",
-        "C1",
-        "--frames",
-        s(&frames),
-        "--out",
-        s(dir.path()),
-    ]);
+    let (ok, _, err) = calibrate_from("--frames", &frames, &["C1", "C2"], &["C1"], dir.path());
     assert!(!ok);
     assert!(
         err.contains("small.png") && err.contains("320×240") && err.contains("camera C2"),

@@ -10,17 +10,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{lps, s};
+use common::{free_port, lps, s};
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 #[test]
 fn a_recording_cut_by_kill_9_is_read_and_replays_to_what_it_holds() {
@@ -142,22 +134,7 @@ fn the_fleet_records_only_what_a_replay_can_rebuild() {
 /// `lps up` of test 2 for `duration` sim seconds, recorded to `file` (with the frames when
 /// `frames`), read back.
 fn record_up(file: &Path, duration: &str, frames: bool) -> deploy::replay::Recorded {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = vec![
-        "up",
-        "--scenario",
-        SCENARIO,
-        "--web",
-        "off",
-        "--listen",
-        &listen,
-    ];
-    args.extend(["--duration", duration, "--record", s(file)]);
-    if frames {
-        args.push("--record-frames");
-    }
-    let (ok, _, err) = lps(&args);
-    assert!(ok, "{err}");
+    common::record_up(SCENARIO, file, duration, frames);
     deploy::replay::read(file).unwrap()
 }
 

@@ -5,11 +5,11 @@
 mod common;
 
 use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::net::{SocketAddr, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::lps;
+use common::{free_port, lps};
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
 
@@ -31,14 +31,6 @@ fn a_web_address_that_is_not_one_is_named() {
     let (ok, _, err) = lps(&["fleet", "--web-private"]);
     assert!(!ok);
     assert!(err.contains("need --web"), "{err}");
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 /// `GET path`: the status and body (`None` while nothing listens).

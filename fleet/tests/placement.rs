@@ -12,7 +12,7 @@ use common::selfcal_scene::camera_ring;
 use common::synthetic::observation;
 use fleet::estimator::{Estimator, EstimatorConfig, Now};
 use fleet::selfcal::bundle::rotation_angle_rad;
-use nalgebra::{IsometryMatrix3, Point3, Rotation3, Vector3};
+use nalgebra::{Point3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use schemas::beacon::{BeaconDesign, t_design};
@@ -216,16 +216,10 @@ fn a_camera_knocked_by_a_third_of_a_degree_is_flagged_moved_and_placed_again() {
     let quiet = before.residual_px.unwrap();
     assert!(quiet < 0.3, "a camera in place shows {quiet} px");
     // Knocked: turned by 0.3° about a tilted axis; the fleet still has the old pose.
-    let pose = run.truth[1].camera_from_world.unwrap();
-    let world_from_camera =
-        Rotation3::new(Vector3::new(0.4, 0.2, 1.0).normalize() * 0.3f64.to_radians())
-            * pose.rotation.inverse();
-    let centre = pose.inverse() * Point3::origin();
-    let rotation = world_from_camera.inverse();
-    run.truth[1] = run.truth[1].clone().with_pose(IsometryMatrix3::from_parts(
-        (-(rotation * centre.coords)).into(),
-        rotation,
-    ));
+    run.truth[1] = run.truth[1].moved(
+        &Vector3::zeros(),
+        &Rotation3::new(Vector3::new(0.4, 0.2, 1.0).normalize() * 0.3f64.to_radians()),
+    );
     let flagged = run.until("c2", CameraPlacement::Moved, 10.0, &[]);
     let moved = run.status("c2");
     eprintln!(

@@ -18,7 +18,7 @@ use edge::sim::SimWorld;
 use fleet::selfcal::{Capture, SelfcalError, View, adjust, bundle::rotation_angle_rad};
 use lps_tests::room::{self, POSES};
 use lps_tests::traffic::{FollowUps, TrafficOptions, run};
-use nalgebra::{IsometryMatrix3, Point3, Rotation3, Vector3};
+use nalgebra::{Point3, Rotation3, Vector3};
 use schemas::beacon::BeaconRegistry;
 use schemas::camera::Camera;
 use schemas::scenario::Scenario;
@@ -44,15 +44,10 @@ fn drive_s() -> f64 {
 
 /// `camera` moved by 2 cm along `dir` and turned by 0.5° about `axis`.
 fn perturbed(camera: &Camera, dir: Vector3<f64>, axis: Vector3<f64>) -> Camera {
-    let pose = camera.camera_from_world.unwrap();
-    let centre = pose.inverse() * Point3::origin() + dir.normalize() * SHIFT_M;
-    let world_from_camera =
-        Rotation3::new(axis.normalize() * TURN_DEG.to_radians()) * pose.rotation.inverse();
-    let rotation = world_from_camera.inverse();
-    camera.clone().with_pose(IsometryMatrix3::from_parts(
-        (-(rotation * centre.coords)).into(),
-        rotation,
-    ))
+    camera.moved(
+        &(dir.normalize() * SHIFT_M),
+        &Rotation3::new(axis.normalize() * TURN_DEG.to_radians()),
+    )
 }
 
 /// Centre (m) and rotation (degrees) of `a` from `b`.

@@ -21,6 +21,39 @@ pub fn lps(args: &[&str]) -> (bool, String, String) {
     )
 }
 
+/// A loopback TCP port nothing listens on (at the time of asking).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `lps up` of `scenario` for `duration` sim seconds on a free loopback port, recorded to
+/// `file` (with the frames when `frames`); panics with its stderr when it fails.
+pub fn record_up(scenario: &str, file: &Path, duration: &str, frames: bool) {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let mut args = vec![
+        "up",
+        "--scenario",
+        scenario,
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+        "--duration",
+        duration,
+        "--record",
+        s(file),
+    ];
+    if frames {
+        args.push("--record-frames");
+    }
+    let (ok, _, err) = lps(&args);
+    assert!(ok, "{err}");
+}
+
 /// A path as a command-line argument.
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()

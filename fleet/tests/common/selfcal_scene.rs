@@ -1,7 +1,7 @@
 //! Scenes for the self-calibration's tests and benchmarks: a ring of cameras, cameras
 //! perturbed from the truth, and the views of robots at given poses.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::Vector3;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use schemas::beacon::BeaconDesign;
@@ -38,16 +38,8 @@ pub fn perturbed<R: Rng>(camera: &Camera, shift_m: f64, turn_rad: f64, rng: &mut
             break u;
         }
     };
-    let Some(pose) = camera.camera_from_world else {
-        return camera.clone();
-    };
-    let centre = pose.inverse() * Point3::origin() + unit(rng) * shift_m;
-    let world_from_camera =
-        nalgebra::Rotation3::new(unit(rng) * turn_rad) * pose.rotation.inverse();
-    let rotation = world_from_camera.inverse();
-    let moved =
-        nalgebra::IsometryMatrix3::from_parts((-(rotation * centre.coords)).into(), rotation);
-    camera.clone().with_pose(moved)
+    let shift = unit(rng) * shift_m;
+    camera.moved(&shift, &nalgebra::Rotation3::new(unit(rng) * turn_rad))
 }
 
 /// The self-calibration's captures of robots at the given poses (one capture per entry: each

@@ -226,6 +226,21 @@ impl Camera {
         self
     }
 
+    /// The camera with its optical centre moved by `shift_m` (world, metres) and turned about
+    /// it by `world_turn` (a rotation about world axes): a camera knocked or re-mounted. A
+    /// camera without extrinsics is returned as it is.
+    pub fn moved(&self, shift_m: &Vector3<f64>, world_turn: &Rotation3<f64>) -> Camera {
+        let Some(pose) = self.camera_from_world else {
+            return self.clone();
+        };
+        let centre = pose.inverse() * Point3::origin() + shift_m;
+        let rotation = (world_turn * pose.rotation.inverse()).inverse();
+        self.clone().with_pose(IsometryMatrix3::from_parts(
+            Translation3::from(-(rotation * centre.coords)),
+            rotation,
+        ))
+    }
+
     /// The world-to-camera transform, or an error naming the camera when it has none.
     pub fn pose(&self) -> Result<&IsometryMatrix3<f64>, CameraError> {
         self.camera_from_world
@@ -384,6 +399,23 @@ mod tests {
         )
         .unwrap();
         Camera::new("c1", 768, 576, strong()).with_pose(pose)
+    }
+
+    #[test]
+    fn a_moved_camera_has_its_centre_shifted_and_its_axes_turned_about_the_world_axis() {
+        let c = camera();
+        let shift = Vector3::new(0.012, -0.011, 0.011);
+        let turn = Rotation3::new(Vector3::new(0.3, -0.5, 0.8).normalize() * 0.5f64.to_radians());
+        let m = c.moved(&shift, &turn);
+        let moved_by = m.centre_in_world().unwrap() - c.centre_in_world().unwrap();
+        assert!((moved_by - shift).norm() < 1e-12, "{moved_by}");
+        // world_from_camera turned on the left: each camera axis in the world is turned.
+        let (before, after) = (c.pose().unwrap().rotation, m.pose().unwrap().rotation);
+        let axis_before = before.inverse() * Vector3::z();
+        let axis_after = after.inverse() * Vector3::z();
+        assert!((turn * axis_before - axis_after).norm() < 1e-12);
+        let unplaced = Camera::new("c0", 768, 576, strong());
+        assert_eq!(unplaced.moved(&shift, &turn), unplaced);
     }
 
     #[test]

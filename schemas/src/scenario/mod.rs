@@ -81,17 +81,7 @@ pub struct CameraKnock {
 impl CameraKnock {
     /// The camera after the knock (`camera` before it).
     pub fn knocked(&self, camera: &Camera) -> Camera {
-        let Some(pose) = camera.camera_from_world else {
-            return camera.clone();
-        };
-        let centre = pose.inverse() * nalgebra::Point3::origin();
-        let rotation = (self.world_turn * pose.rotation.inverse()).inverse();
-        camera
-            .clone()
-            .with_pose(nalgebra::IsometryMatrix3::from_parts(
-                (-(rotation * centre.coords)).into(),
-                rotation,
-            ))
+        camera.moved(&nalgebra::Vector3::zeros(), &self.world_turn)
     }
 }
 
