@@ -23,6 +23,7 @@ use crate::ekf::{EkfConfig, EkfError, OdometryReading, RobotEkf, VisionPose, Vis
 use crate::grouping::{Group, Grouper};
 use crate::localize::{self, BeaconView, Centroid, Method, RobotPose};
 use crate::placement::{CameraWatch, KeptView};
+use crate::selfcal;
 use crate::stats::LatencyWindow;
 
 /// A camera is online while its last observation arrived at most this long ago (host time; 10
@@ -406,18 +407,13 @@ impl Estimator {
                     .iter()
                     .map(|e| nalgebra::Point2::new(e.u_px, e.v_px))
                     .collect();
-                let mut scored: Vec<(f64, &String)> = predicted
+                let scored: Vec<(f64, &String)> = predicted
                     .iter()
                     .filter_map(|(id, discs)| {
-                        crate::placement::mean_distance_px(&entry.camera, discs, &pixels)
-                            .map(|d| (d, id))
+                        selfcal::mean_distance_px(&entry.camera, discs, &pixels).map(|d| (d, id))
                     })
                     .collect();
-                scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if let Some(&(best, id)) = scored.first()
-                    && best < crate::placement::NAME_PX
-                    && scored.get(1).is_none_or(|s| s.0 > 2.0 * best)
-                {
+                if let Some(id) = selfcal::unique_nearest(scored, crate::placement::NAME_PX) {
                     b.robot = Some(id.clone());
                 }
             }
@@ -468,7 +464,6 @@ impl Estimator {
             }
             let pose = match located {
                 Ok(p) => {
-                    located_now.push((robot.clone(), p.clone()));
                     // Each camera's view of the robot, and the ones the T did not fit with.
                     track.count("vision views", |c| {
                         c.received += views.len() as u64;
@@ -522,6 +517,9 @@ impl Estimator {
                     out.rejected.push((robot.clone(), e.to_string()));
                 }
             }
+            // The fused cameras located it, whatever the filter made of it: evidence for the
+            // cameras being placed.
+            located_now.push((robot, pose));
         }
         for (camera, px) in residual_updates {
             if let Some(c) = self.cameras.get_mut(&camera)
@@ -771,7 +769,7 @@ fn residuals(
         };
         let discs = design.discs_in_world(pose.position_m.x, pose.position_m.y, pose.yaw_rad);
         let pixels: Vec<_> = v.elements.iter().map(|e| e.pixel).collect();
-        if let Some(px) = crate::placement::mean_distance_px(v.camera, &discs, &pixels) {
+        if let Some(px) = selfcal::mean_distance_px(v.camera, &discs, &pixels) {
             out.push((v.camera.name.clone(), px));
         }
     }

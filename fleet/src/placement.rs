@@ -57,20 +57,6 @@ pub const RESIDUAL_EVERY_NS: u64 = 100_000_000;
 /// millimetres, a pixel at most.
 pub const NAME_PX: f64 = 10.0;
 
-/// The mean distance (px) between `discs` (world points) projected through `camera` and
-/// `pixels`; `None` when one falls behind it.
-pub fn mean_distance_px(
-    camera: &Camera,
-    discs: &[Point3<f64>],
-    pixels: &[nalgebra::Point2<f64>],
-) -> Option<f64> {
-    let mut sum = 0.0;
-    for (w, seen) in discs.iter().zip(pixels) {
-        sum += (camera.project(w).ok()? - seen).norm();
-    }
-    Some(sum / discs.len().max(1) as f64)
-}
-
 /// One camera's view of one robot kept for a placement.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KeptView {

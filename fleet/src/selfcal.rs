@@ -500,6 +500,34 @@ fn associate(
     }
 }
 
+/// The mean distance (px) between `discs` (world points) projected through `camera` and
+/// `pixels`; `None` when one falls behind it.
+pub fn mean_distance_px(
+    camera: &Camera,
+    discs: &[Point3<f64>],
+    pixels: &[Point2<f64>],
+) -> Option<f64> {
+    let mut sum = 0.0;
+    for (w, seen) in discs.iter().zip(pixels) {
+        sum += (camera.project(w).ok()? - seen).norm();
+    }
+    Some(sum / discs.len().max(1) as f64)
+}
+
+/// Of candidates scored by distance (px), the nearest when it is nearer than `limit_px` and at
+/// most half as near as the next: the rule every T without a robot's name is named by.
+pub fn unique_nearest<T: Copy>(mut scored: Vec<(f64, T)>, limit_px: f64) -> Option<T> {
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    match scored.as_slice() {
+        [(best, t), rest @ ..]
+            if *best < limit_px && rest.first().is_none_or(|s| s.0 > 2.0 * best) =>
+        {
+            Some(*t)
+        }
+        _ => None,
+    }
+}
+
 /// The robots of capture `k` not yet named in `view`'s camera, nearest first: the mean
 /// distance (px) from the view's discs to the robot's discs projected through `camera`.
 fn nearest_robots(
@@ -526,16 +554,9 @@ fn nearest_robots(
         if taken.contains(&robot) {
             continue;
         }
-        let mut sum = 0.0;
-        let mut ok = true;
-        for (w, c) in world_discs(design, pose).iter().zip(&view.elements) {
-            match camera.project(w) {
-                Ok(px) => sum += (px - c.pixel).norm(),
-                Err(_) => ok = false,
-            }
-        }
-        if ok {
-            scored.push((sum / 4.0, robot));
+        let pixels = view.elements.map(|c| c.pixel);
+        if let Some(d) = mean_distance_px(camera, &world_discs(design, pose), &pixels) {
+            scored.push((d, robot));
         }
     }
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -561,10 +582,7 @@ fn name_views(
                 continue;
             }
             let scored = nearest_robots(camera, k, view, designs, captures, names, starts);
-            if let Some(&(best, robot)) = scored.first()
-                && best < limit_px
-                && scored.get(1).is_none_or(|s| s.0 > 2.0 * best)
-            {
+            if let Some(robot) = unique_nearest(scored, limit_px) {
                 names[k][i] = Some(robot);
                 named += 1;
             }
