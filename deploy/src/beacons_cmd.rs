@@ -95,16 +95,7 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
     for result in &adj.cameras {
         let mut camera = result.camera.clone();
         let report = report(result, &adj, &cameras, &fixed, source);
-        let calibration = camera
-            .extra
-            .entry("calibration")
-            .or_insert_with(|| Value::Object(Map::new()));
-        if !calibration.is_object() {
-            *calibration = Value::Object(Map::new());
-        }
-        if let Value::Object(m) = calibration {
-            m.insert("extrinsics".into(), report);
-        }
+        crate::calibrate_cmd::set_extrinsics_report(&mut camera, report);
         let path = args.out.join(format!("{}.json", camera.name));
         camera.save(&path)?;
         println!("wrote {}", path.display());

@@ -337,8 +337,9 @@ fn placement_report(p: &Placement, method: Value) -> Value {
     Value::Object(m)
 }
 
-fn save_placed(mut camera: Camera, p: &Placement, report: Value, out: &Path) -> Result<()> {
-    camera.camera_from_world = Some(p.camera_from_world);
+/// Put `report` as the camera file's `calibration.extrinsics` (other calibration keys kept; a
+/// `calibration` that is not an object replaced).
+pub fn set_extrinsics_report(camera: &mut Camera, report: Value) {
     let calibration = camera
         .extra
         .entry("calibration")
@@ -349,6 +350,11 @@ fn save_placed(mut camera: Camera, p: &Placement, report: Value, out: &Path) -> 
     if let Value::Object(m) = calibration {
         m.insert("extrinsics".into(), report);
     }
+}
+
+fn save_placed(mut camera: Camera, p: &Placement, report: Value, out: &Path) -> Result<()> {
+    camera.camera_from_world = Some(p.camera_from_world);
+    set_extrinsics_report(&mut camera, report);
     camera.save(out)?;
     let c = p.camera_from_world.inverse() * Point3::origin();
     let sd = p.centre_std_m() * 1e3;

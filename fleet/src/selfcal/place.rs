@@ -181,7 +181,7 @@ fn homography(from: &[Point2<f64>], to: &[Point2<f64>]) -> Option<Matrix3<f64>> 
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
-    use schemas::camera::{Distortion, Intrinsics, look_at};
+    use schemas::camera::look_at;
 
     #[test]
     fn places_a_camera_from_discs_on_a_plane_it_sees() {
@@ -211,18 +211,8 @@ mod tests {
 
     #[test]
     fn refuses_discs_along_a_line() {
-        let camera = Camera::new(
-            "c",
-            768,
-            576,
-            Intrinsics {
-                fx: 748.0,
-                fy: 759.0,
-                cx: 383.5,
-                cy: 287.5,
-                distortion: Distortion::from_array([0.0; 5]),
-            },
-        );
+        // The world points are checked before any pixel is undistorted.
+        let camera = super::super::bundle::tests::camera();
         let points: Vec<(Point3<f64>, Point2<f64>)> = (0..12)
             .map(|i| {
                 (
