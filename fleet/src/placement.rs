@@ -230,17 +230,12 @@ impl CameraWatch {
             _ => camera.camera_from_world,
         };
         let centre = pose.map(|p| (p.inverse() * Point3::origin()).coords.into());
-        let sd = self.estimate.as_ref().map(|(_, c)| {
-            (
-                [c[(3, 3)].sqrt(), c[(4, 4)].sqrt(), c[(5, 5)].sqrt()],
-                [
-                    c[(0, 0)].sqrt().to_degrees(),
-                    c[(1, 1)].sqrt().to_degrees(),
-                    c[(2, 2)].sqrt().to_degrees(),
-                ],
-            )
-        });
-        (centre, sd.map(|s| s.0), sd.map(|s| s.1))
+        let sd = self.estimate.as_ref().map(|(_, c)| selfcal::camera_std(c));
+        (
+            centre,
+            sd.map(|(_, centre)| centre.into()),
+            sd.map(|(rotation, _)| rotation.map(f64::to_degrees).into()),
+        )
     }
 }
 
@@ -250,7 +245,6 @@ pub type Figures = (Option<[f64; 3]>, Option<[f64; 3]>, Option<[f64; 3]>);
 /// Whether a placement's covariance (δω, δc) is as good as a survey's: see
 /// [`PLACED_UNCERTAINTY_M`].
 pub fn placed_well(cov: &Matrix6<f64>) -> bool {
-    let centre = (3..6).map(|i| cov[(i, i)]).fold(0.0, f64::max).sqrt();
-    let rotation = (0..3).map(|i| cov[(i, i)]).fold(0.0, f64::max).sqrt();
-    centre + WORKING_RANGE_M * rotation <= PLACED_UNCERTAINTY_M
+    let (rotation, centre) = selfcal::camera_std(cov);
+    centre.max() + WORKING_RANGE_M * rotation.max() <= PLACED_UNCERTAINTY_M
 }

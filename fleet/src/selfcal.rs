@@ -107,15 +107,23 @@ pub struct CameraResult {
 impl CameraResult {
     /// Standard deviations of the optical centre along world x, y, z (metres).
     pub fn centre_std_m(&self) -> Option<Vector3<f64>> {
-        self.covariance
-            .map(|c| Vector3::new(c[(3, 3)], c[(4, 4)], c[(5, 5)]).map(f64::sqrt))
+        self.covariance.as_ref().map(|c| camera_std(c).1)
     }
 
     /// Standard deviations of the rotation about world x, y, z (radians).
     pub fn rotation_std_rad(&self) -> Option<Vector3<f64>> {
-        self.covariance
-            .map(|c| Vector3::new(c[(0, 0)], c[(1, 1)], c[(2, 2)]).map(f64::sqrt))
+        self.covariance.as_ref().map(|c| camera_std(c).0)
     }
+}
+
+/// The standard deviations in a camera's covariance of (δω, δc): of its rotation about world
+/// x, y, z (radians) and of its optical centre along them (metres).
+pub fn camera_std(cov: &Matrix6<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let d = cov.diagonal().map(f64::sqrt);
+    (
+        d.fixed_rows::<3>(0).into_owned(),
+        d.fixed_rows::<3>(3).into_owned(),
+    )
 }
 
 /// The adjustment's result.
