@@ -2,9 +2,8 @@
 //! once with every host's clock true and once with the edges' clocks 40 ms ahead and 25 ms
 //! behind and the robot's 60 ms ahead and 100 ppm fast (`--clock-offset-ms`,
 //! `--clock-drift-ppm`). Each role sets its clock against the fleet's over Zenoh and stamps in
-//! fleet time, so the fleet's localization error stays close to the true-clocks run (within
-//! 25 %; the goal of 10 % is met in some runs, not all), and each role's reported offset is
-//! within 0.5 ms of the error it was given.
+//! fleet time, so the fleet's localization error at the captures stays within 10 % of the
+//! true-clocks run, and each role's reported offset is within 0.5 ms of the error it was given.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -35,8 +34,11 @@ impl Skew {
 
 /// What one run of the square measured.
 struct Run {
-    /// Mean distance of the fleet's estimates from the truth at their stamps while the robot
-    /// drove, mm.
+    /// Mean distance of the fleet's fixes (its estimates at the captures' instants) from the
+    /// truth there while the robot drove, mm, and how many.
+    fix_error_mm: f64,
+    fixes: usize,
+    /// The same over every estimate, those carried on by odometry between captures too.
     mean_error_mm: f64,
     estimates: usize,
     /// Each role's last clock report: role, id, report.
@@ -149,8 +151,9 @@ fn square(edges: [Skew; 2], robot: Skew) -> Run {
     let (ok, out, err) = operator(&goto, &router);
     assert!(ok, "{out}{err}");
 
-    let mut errors_m = Vec::new();
-    let mut last_stamp = 0;
+    // Every estimate heard while the robot drove: stamp, position, and whether it is the fix of
+    // a capture (the vision update itself) rather than odometry carried on from one.
+    let mut heard: Vec<(u64, f64, f64, bool)> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(90);
     loop {
         let r = asker.robot();
@@ -164,18 +167,29 @@ fn square(edges: [Skew; 2], robot: Skew) -> Run {
             break;
         }
         if let Some(e) = &r.estimate
-            && e.stamp_ns != last_stamp
+            && heard.last().is_none_or(|h| h.0 != e.stamp_ns)
             && status == schemas::messages::MissionStatus::Active
         {
-            last_stamp = e.stamp_ns;
-            // The truth may not be heard up to the stamp yet: ask again for it later.
-            std::thread::sleep(Duration::from_millis(30));
-            if let Some((x, y)) = truth_at(&truth, e.stamp_ns) {
-                errors_m.push((e.pose.x_m - x).hypot(e.pose.y_m - y));
-            }
+            let fix = r.last_vision_stamp_ns == Some(e.stamp_ns);
+            heard.push((e.stamp_ns, e.pose.x_m, e.pose.y_m, fix));
         }
-        std::thread::sleep(Duration::from_millis(40));
+        std::thread::sleep(Duration::from_millis(10));
     }
+    // The truth around the last stamps may still be on its way.
+    std::thread::sleep(Duration::from_millis(300));
+    let mean_mm = |fixes_only: bool| -> (f64, usize) {
+        let errors: Vec<f64> = heard
+            .iter()
+            .filter(|h| h.3 || !fixes_only)
+            .filter_map(|&(stamp, x, y, _)| {
+                truth_at(&truth, stamp).map(|(tx, ty)| (x - tx).hypot(y - ty))
+            })
+            .collect();
+        let n = errors.len();
+        (errors.iter().sum::<f64>() / n.max(1) as f64 * 1e3, n)
+    };
+    let (fix_error_mm, fixes) = mean_mm(true);
+    let (mean_error_mm, estimates) = mean_mm(false);
 
     let (ok, out, err) = operator(&["status", "--json"], &router);
     assert!(ok, "{out}{err}");
@@ -185,10 +199,12 @@ fn square(edges: [Skew; 2], robot: Skew) -> Run {
         .into_iter()
         .filter_map(|c| Some((c.role, c.id, c.report?)))
         .collect();
-    assert!(errors_m.len() > 100, "{} estimates", errors_m.len());
+    assert!(fixes > 200, "{fixes} fixes of {estimates} estimates");
     Run {
-        mean_error_mm: errors_m.iter().sum::<f64>() / errors_m.len() as f64 * 1e3,
-        estimates: errors_m.len(),
+        fix_error_mm,
+        fixes,
+        mean_error_mm,
+        estimates,
         clocks,
         robot_since_ns,
     }
@@ -199,19 +215,22 @@ fn roles_with_clocks_off_stamp_in_fleet_time_and_localize_as_well_as_with_true_c
     let true_clocks = square([Skew(0.0, 0.0); 2], Skew(0.0, 0.0));
     let (c1, c2, r1) = (Skew(40.0, 0.0), Skew(-25.0, 0.0), Skew(60.0, 100.0));
     let off = square([c1, c2], r1);
-    println!(
-        "mean error: true clocks {:.3} mm over {} estimates; clocks off {:.3} mm over {}",
-        true_clocks.mean_error_mm, true_clocks.estimates, off.mean_error_mm, off.estimates
-    );
-    // The goal is 10 %; what the clock exchange leaves (0.03–0.09 ms per role on loopback, so
-    // 10–30 µm at 0.3 m/s against a 0.16 mm error) put two clean runs at +0.6 % and +10.5 %.
-    // Asserted: within 25 %, which an uncorrected clock (no two-camera fix at all) or a sync
-    // off by a millisecond (0.3 mm) fails.
+    for (name, run) in [("true clocks", &true_clocks), ("clocks off", &off)] {
+        println!(
+            "{name}: fixes {:.3} mm over {}, every estimate {:.3} mm over {}",
+            run.fix_error_mm, run.fixes, run.mean_error_mm, run.estimates
+        );
+    }
+    // Where the clocks act: the fixes, each fusing C1's and C2's views of one capture on the
+    // odometry carried to its instant. (Between captures an estimate is carried on by the
+    // odometry, whose error grows with the wheels' slip and the time since the capture, which
+    // fall differently in every run: over every estimate, pairs of runs have differed by −13 %
+    // to +40 %, the fixes by −7 % to −1 %.) A sync off by a millisecond moves a fix 0.3 mm.
     assert!(
-        off.mean_error_mm <= true_clocks.mean_error_mm * 1.25,
-        "clocks off: {:.3} mm, true clocks: {:.3} mm",
-        off.mean_error_mm,
-        true_clocks.mean_error_mm
+        off.fix_error_mm <= true_clocks.fix_error_mm * 1.1,
+        "fixes with clocks off: {:.3} mm, with true clocks: {:.3} mm",
+        off.fix_error_mm,
+        true_clocks.fix_error_mm
     );
 
     // Each role's offset where its last exchange was (the fleet's clock is the true one).

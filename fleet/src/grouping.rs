@@ -2,7 +2,8 @@
 //! "Pipeline" step 2).
 //!
 //! All cameras capture on one trigger (the paper syncs them with a master camera), so the
-//! observations of one instant carry the same capture stamp (within [`Grouper::tolerance_ns`]).
+//! observations of one instant carry the same capture stamp (within [`Grouper::tolerance_ns`]);
+//! the group's stamp is the mean of theirs.
 //! A group is released as soon as every camera expected has reported, or when it has waited
 //! [`Grouper::max_wait_ns`] since its first observation arrived: a dead or slow camera never
 //! blocks the others. An observation that arrives after its group was released forms a late
@@ -21,6 +22,14 @@ pub const DEFAULT_TOLERANCE_NS: u64 = 1_000_000;
 /// the capture-to-estimate latency target (p99 ≤ 5 ms) for healthy cameras, and bounds the
 /// cost of a dead one.
 pub const DEFAULT_MAX_WAIT_NS: u64 = 4_000_000;
+
+/// The mean of the observations' stamps (no overflow): each camera's clock is set against the
+/// fleet's on its own, so their mean is nearer the trigger than any one of them.
+fn mean_stamp(observations: &[Observation]) -> u64 {
+    let n = observations.len().max(1) as u128;
+    let sum: u128 = observations.iter().map(|o| u128::from(o.stamp_ns)).sum();
+    u64::try_from(sum / n).unwrap_or(u64::MAX)
+}
 
 /// The observations of one trigger instant.
 #[derive(Debug, Clone, PartialEq)]
@@ -84,6 +93,7 @@ impl Grouper {
                 let g = &mut self.pending[i];
                 g.observations.retain(|o| o.camera != obs.camera);
                 g.observations.push(obs);
+                g.stamp_ns = mean_stamp(&g.observations);
                 i
             }
             None => {
@@ -192,6 +202,8 @@ mod tests {
         assert_eq!(out.len(), 1);
         assert_eq!(cams(&out[0]), ["c1", "c2"]);
         assert!(!out[0].late);
+        // Each camera's clock is set on its own: the group's instant is their mean.
+        assert_eq!(out[0].stamp_ns, 1_000_000_100);
     }
 
     #[test]

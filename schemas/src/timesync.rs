@@ -7,8 +7,9 @@
 //! the fleet read its clock at the middle, so `offset = (sent + received) / 2 − fleet`, wrong by
 //! at most half the round trip. A queue on either leg (a busy router, a busy core) makes the
 //! round trip long and the sample wrong, so [`OffsetFilter`] keeps the recent exchanges and
-//! trusts the quicker half of them; with several seconds of those it fits a line, offset against
-//! host time, whose slope is the drift (a host clock runs fast or slow by tens of ppm).
+//! fits a line through them, offset against host time, each weighted by how little its round
+//! trip exceeds the quickest; the line's slope is the drift (a host clock runs fast or slow by
+//! tens of ppm).
 //!
 //! [`ClockError`] is the simulated world's host clock: it reads the true time plus an offset and
 //! a drift (`--clock-offset-ms`, `--clock-drift-ppm`), while the physics keeps the true time.
@@ -22,8 +23,10 @@ use crate::messages::ClockReport;
 
 /// Exchanges kept: at one a second, the last 16 s.
 pub const WINDOW: usize = 16;
-/// A drift is fitted once the quicker samples span this much host time, ns.
-pub const DRIFT_SPAN_NS: u64 = 4_000_000_000;
+/// A drift is fitted once the samples span this much host time, ns.
+pub const DRIFT_SPAN_NS: u64 = 1_000_000_000;
+/// The least scatter taken for a clean exchange's offset, ns (a loopback round trip's jitter).
+pub const MIN_SCATTER_NS: f64 = 10_000.0;
 /// An exchange whose round trip took longer than this is dropped, ns.
 pub const MAX_ROUND_TRIP_NS: u64 = 1_000_000_000;
 /// The largest offset `--clock-offset-ms` takes: a day.
@@ -235,60 +238,68 @@ impl OffsetFilter {
     }
 }
 
-/// The line through the quicker half of `samples` (a constant while they span less than
-/// [`DRIFT_SPAN_NS`]), with its uncertainty: half the quickest round trip plus the rms residual.
+/// The line through `samples` by weighted least squares, with its uncertainty: half the
+/// quickest round trip plus the weighted rms residual.
+///
+/// An exchange whose round trip is `q` longer than the quickest one's may have waited up to `q`
+/// in a queue on one leg, which moves its offset by up to `q / 2`: it weighs `1 / (s² + (q/2)²)`,
+/// `s` being a clean exchange's scatter ([`clean_scatter_ns`]). Every exchange counts, each as
+/// much as it can be trusted, so the start's burst anchors the offset and each later exchange
+/// shows the drift at once. The slope (the drift) is kept only once the samples span
+/// [`DRIFT_SPAN_NS`] and it is more than three standard errors from none: a loaded network's
+/// scatter over a few seconds would otherwise fit a drift of hundreds of ppm.
 fn fit(samples: &VecDeque<Sample>) -> Option<Fit> {
-    let mut quick: Vec<Sample> = samples.iter().copied().collect();
-    quick.sort_by_key(|s| s.round_trip_ns);
-    quick.truncate(quick.len().div_ceil(2));
-    let best = *quick.first()?;
-    let at_ns = quick.iter().map(|s| s.mid_ns).max()?;
-    let first = quick.iter().map(|s| s.mid_ns).min()?;
-    let n = quick.len() as f64;
-    // Host times relative to the newest, in ns (exact in f64 over a window of seconds).
-    let x: Vec<f64> = quick
+    let best = samples.iter().map(|s| s.round_trip_ns).min()?;
+    let at_ns = samples.iter().map(|s| s.mid_ns).max()?;
+    let first = samples.iter().map(|s| s.mid_ns).min()?;
+    let scatter = clean_scatter_ns(best);
+    // (host time relative to the newest, offset, weight); times in ns are exact in f64 over a
+    // window of seconds.
+    let points: Vec<(f64, f64, f64)> = samples
         .iter()
-        .map(|s| s.mid_ns as f64 - at_ns as f64)
+        .map(|s| {
+            let queued = (s.round_trip_ns - best) as f64 / 2.0;
+            let weight = 1.0 / (scatter * scatter + queued * queued);
+            (s.mid_ns as f64 - at_ns as f64, s.offset_ns, weight)
+        })
         .collect();
-    let mean_x = x.iter().sum::<f64>() / n;
-    let mean_y = quick.iter().map(|s| s.offset_ns).sum::<f64>() / n;
-    let sxx: f64 = x.iter().map(|xi| (xi - mean_x).powi(2)).sum();
-    let slope = if quick.len() >= 4 && at_ns - first >= DRIFT_SPAN_NS && sxx > 0.0 {
-        let sxy: f64 = x
+    let n = points.len() as f64;
+    let sw: f64 = points.iter().map(|p| p.2).sum();
+    let mean_x = points.iter().map(|p| p.2 * p.0).sum::<f64>() / sw;
+    let mean_y = points.iter().map(|p| p.2 * p.1).sum::<f64>() / sw;
+    let sxx: f64 = points.iter().map(|p| p.2 * (p.0 - mean_x).powi(2)).sum();
+    let weighted_rss = |b: f64| -> f64 {
+        points
             .iter()
-            .zip(&quick)
-            .map(|(xi, s)| (xi - mean_x) * (s.offset_ns - mean_y))
+            .map(|p| p.2 * (p.1 - mean_y - b * (p.0 - mean_x)).powi(2))
+            .sum()
+    };
+    let slope = if points.len() >= 4 && at_ns - first >= DRIFT_SPAN_NS && sxx > 0.0 {
+        let sxy: f64 = points
+            .iter()
+            .map(|p| p.2 * (p.0 - mean_x) * (p.1 - mean_y))
             .sum();
         let b = sxy / sxx;
-        // Kept only when the samples show it: more than three standard errors from none (a
-        // loaded network's scatter over a few seconds would otherwise fit a drift of hundreds
-        // of ppm).
-        let rss: f64 = x
-            .iter()
-            .zip(&quick)
-            .map(|(xi, s)| (s.offset_ns - mean_y - b * (xi - mean_x)).powi(2))
-            .sum();
-        let se = (rss / (n - 2.0) / sxx).sqrt();
+        // The weights are relative: the scale of the scatter comes from the residuals.
+        let se = (weighted_rss(b) / (n - 2.0) / sxx).sqrt();
         (b.abs() > 3.0 * se).then_some(b)
     } else {
         None
     };
     let drift = slope.unwrap_or(0.0);
-    let offset_ns = mean_y - drift * mean_x;
-    let line = |xi: f64| offset_ns + drift * xi;
-    let rms = (x
-        .iter()
-        .zip(&quick)
-        .map(|(xi, s)| (s.offset_ns - line(*xi)).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
+    let rms = (weighted_rss(drift) / sw).sqrt();
     Some(Fit {
         at_ns,
-        offset_ns,
+        offset_ns: mean_y - drift * mean_x,
         drift,
-        uncertainty_ns: best.round_trip_ns as f64 / 2.0 + rms,
+        uncertainty_ns: best as f64 / 2.0 + rms,
     })
+}
+
+/// The scatter of a clean exchange's offset, ns: a quarter of the quickest round trip, at least
+/// [`MIN_SCATTER_NS`].
+fn clean_scatter_ns(best_round_trip_ns: u64) -> f64 {
+    (best_round_trip_ns as f64 / 4.0).max(MIN_SCATTER_NS)
 }
 
 /// One role's times: the true time its clock gives (the physics' time in the simulated world),
@@ -446,6 +457,45 @@ mod tests {
         let now = 70 * S;
         let back = f.fleet_ns(error.read(now));
         assert!(back.abs_diff(now) < 2_000, "{back} vs {now}");
+    }
+
+    #[test]
+    fn a_drift_is_followed_from_the_first_exchange_after_the_start_s_burst() {
+        // The role's start: a burst of exchanges 50 ms apart, then one a second, each leg
+        // taking 80–150 µs; the clock runs 100 ppm fast.
+        let error = ClockError::new(60.0, 100.0, 10 * S).unwrap();
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut jitter = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            80_000 + state % 70_000
+        };
+        let mut f = OffsetFilter::new();
+        let mut t = 10 * S;
+        for i in 0..30u64 {
+            let (up, down) = (jitter(), jitter());
+            f.add(Exchange {
+                sent_ns: error.read(t),
+                fleet_ns: t + up,
+                received_ns: error.read(t + up + down),
+            })
+            .unwrap();
+            let gap = if i < 8 { 50_000_000 } else { S };
+            // What is stamped just before the next exchange, where the estimate is stalest.
+            let before_next = t + gap - 1_000;
+            let stamp_error_ns = f.fleet_ns(error.read(before_next)) as f64 - before_next as f64;
+            // Within the burst and the first second after it the drift is not yet seen (at
+            // most 0.1 ms a second); from the first exchange a second on, it is followed.
+            let bound = if i < 9 { 130_000.0 } else { 30_000.0 };
+            assert!(
+                stamp_error_ns.abs() < bound,
+                "exchange {i}: a stamp {stamp_error_ns} ns off, drift {} ppm",
+                f.report().unwrap().drift_ppm
+            );
+            t += gap;
+        }
+        assert!((f.report().unwrap().drift_ppm - 100.0).abs() < 3.0);
     }
 
     #[test]
