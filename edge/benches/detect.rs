@@ -1,6 +1,6 @@
 //! Detection speed (BENCHMARKS.md, "Detection"): the default and the paper's pipeline on a full
-//! 768×576 frame with three beacons and five bright spots, and the default on a 64×64 window of
-//! interest around one beacon. `cargo bench -p edge --bench detect`.
+//! 768×576 frame with three beacons and five bright spots, the default on a cluttered one (a
+//! ramp, vignetting, eight spots) and on a 64×64 window of interest around one beacon. `cargo bench -p edge --bench detect`.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -50,6 +50,24 @@ fn bench(c: &mut Criterion) {
     c.bench_function("detect window 64x64 (default)", |b| {
         b.iter(|| detect_beacons(black_box(&frame), &reg, Some(&cam), &[window], &default).unwrap())
     });
+    // The cluttered frame: the same camera, a 40-level ramp across it, 30 % vignetting, noise
+    // σ 2.5, blur σ 1.0, the three robots and eight lamps, reflections and cut sun spots.
+    let cluttered = detect_common::cluttered_frame(&cam);
+    let cluttered_frame = FrameView::new(cam.width, cam.height, &cluttered).unwrap();
+    let found = detect_beacons(&cluttered_frame, &reg, Some(&cam), &[], &default).unwrap();
+    assert!(
+        found.beacons.len() >= 2,
+        "the cluttered frame must hold two beacons or more"
+    );
+    c.bench_function(
+        "detect full frame 768x576, ramp + vignetting + 8 spots (default)",
+        |b| {
+            b.iter(|| {
+                detect_beacons(black_box(&cluttered_frame), &reg, Some(&cam), &[], &default)
+                    .unwrap()
+            })
+        },
+    );
     c.bench_function("detect full frame 768x576 (paper: Prewitt + Otsu)", |b| {
         b.iter(|| detect_beacons(black_box(&frame), &reg, Some(&cam), &[], &paper).unwrap())
     });

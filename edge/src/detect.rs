@@ -313,8 +313,13 @@ pub fn segment<T: Sample>(
                     let disc = config.is_disc(&b);
                     if !edge && (!disc || b.moment_eccentricity > SPLIT_TRY_ECCENTRICITY) {
                         let min_parts = if disc { 2 } else { 1 };
+                        // On the blob's own background (a ramp moves it across the frame).
+                        let local = Background {
+                            level: b.background,
+                            ..background
+                        };
                         let parts =
-                            blobs::split_blob(frame, &b, w, background, &config.blobs, min_parts);
+                            blobs::split_blob(frame, &b, w, local, &config.blobs, min_parts);
                         if parts.len() >= min_parts {
                             all.extend(parts);
                             continue;

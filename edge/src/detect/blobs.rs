@@ -21,10 +21,11 @@ mod components;
 mod measure;
 mod split;
 
-pub use background::{Background, NOISE_FLOOR, estimate_background};
+use background::tile_levels;
+pub use background::{Background, NOISE_FLOOR, TILE_PX, estimate_background};
 use background::{histogram_median, median};
 pub use components::threshold_level;
-pub(crate) use components::{Run, components, threshold_runs};
+pub(crate) use components::{Levels, Run, components, threshold_runs, threshold_runs_by};
 use components::{area_of, extent};
 pub(crate) use measure::MeasureContext;
 use measure::measure;
@@ -198,6 +199,17 @@ pub(crate) fn measure_components<T: Sample>(
     ctx: &MeasureContext<'_>,
     config: &BlobConfig,
 ) -> Vec<BlobStats> {
+    measure_components_on(frame, comps, |_| *ctx, config)
+}
+
+/// [`measure_components`], each component on the context `ctx_of` gives it (its tile's
+/// threshold and background).
+fn measure_components_on<'w, T: Sample>(
+    frame: &FrameView<'_, T>,
+    comps: &[Vec<Run>],
+    ctx_of: impl Fn(&[Run]) -> MeasureContext<'w>,
+    config: &BlobConfig,
+) -> Vec<BlobStats> {
     let boxes: Vec<(u32, [u32; 4], Point2<f64>)> = comps
         .iter()
         .filter_map(|c| {
@@ -234,11 +246,32 @@ pub(crate) fn measure_components<T: Sample>(
             })
             .map(|(_, (_, _, centre))| *centre)
             .collect();
-        if let Some(stats) = measure(frame, c, ctx, config, &others) {
+        if let Some(stats) = measure(frame, c, &ctx_of(c), config, &others) {
             out.push(stats);
         }
     }
     out
+}
+
+/// The threshold over `window`: one level on `background` for a window of fewer than three
+/// [`TILE_PX`] tiles either way (a window of interest), else each tile's own on its median, so
+/// that a ramp or a vignetted sensor does not lift the background of one side above the
+/// threshold of the other. The noise is the window's (measured on neighbours' differences, a
+/// smooth background does not count in it).
+fn local_levels<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    threshold: &Threshold,
+    background: &Background,
+) -> Levels {
+    let big = window.u_max_px - window.u_min_px >= 3 * TILE_PX
+        && window.v_max_px - window.v_min_px >= 3 * TILE_PX;
+    if !big || matches!(threshold, Threshold::Fixed(_)) {
+        let level = threshold_level::<T>(threshold, background);
+        return Levels::uniform(window, level, background.level);
+    }
+    let (backgrounds, cols) = tile_levels(frame, window);
+    Levels::tiled::<T>(window, TILE_PX, backgrounds, cols, threshold, background)
 }
 
 /// Every bright blob of `window` (clipped to the frame; `None` = the whole frame), with its
@@ -269,15 +302,26 @@ pub fn extract_blobs_with<T: Sample>(
     let Some(w) = frame.clip(window) else {
         return Vec::new();
     };
-    let level = threshold_level::<T>(&config.threshold, &background);
-    let runs = threshold_runs(frame, &w, level);
-    let ctx = MeasureContext {
-        window: &w,
-        background,
-        level,
-    };
+    let levels = local_levels::<T>(frame, &w, &config.threshold, &background);
+    let runs = threshold_runs_by(frame, &w, &levels);
     let comps = components(&runs);
-    let mut out = measure_components(frame, &comps, &ctx, config);
+    // Each component measured on the level of the tile its first run starts in.
+    let local = |c: &[Run]| -> MeasureContext<'_> {
+        let (u, v) = c.first().map_or((w.u_min_px, w.v_min_px), |r| (r.u0, r.v));
+        MeasureContext {
+            window: &w,
+            background: Background {
+                level: if levels.is_uniform() {
+                    background.level
+                } else {
+                    levels.background_at(u, v)
+                },
+                noise_sigma: background.noise_sigma,
+            },
+            level: levels.at(u, v),
+        }
+    };
+    let mut out = measure_components_on(frame, &comps, local, config);
     // A component too large to be a disc (a lit window, a lamp's glare) may hold discs in
     // front of it: they stand out above it at half the component's height.
     for c in &comps {
@@ -291,14 +335,14 @@ pub fn extract_blobs_with<T: Sample>(
             .iter()
             .flat_map(|r| &frame.row(r.v)[r.u0 as usize..r.u1 as usize])
             .fold(0, |m, s| m.max(s.value()));
-        let half = half_height_level::<T>(background.level, peak as f64);
-        if half <= level {
+        let outer = local(c);
+        let half = half_height_level::<T>(outer.background.level, peak as f64);
+        if half <= outer.level {
             continue;
         }
         let inner = MeasureContext {
-            window: &w,
-            background,
             level: half,
+            ..outer
         };
         let parts = components(&threshold_runs(frame, &bbox, half));
         out.extend(measure_components(frame, &parts, &inner, config));
@@ -317,6 +361,47 @@ mod tests {
             d[(v * w + u) as usize] = s;
         }
         d
+    }
+
+    #[test]
+    fn a_ramp_across_the_frame_leaves_only_the_disc() {
+        // 40 grey levels from left to right over noise σ 2 (a fixed xorshift sequence, the sum
+        // of four uniforms), and one disc 60 levels above the ramp's bright end.
+        let (w, h) = (768u32, 576u32);
+        let mut state: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut d = vec![0u8; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let noise = 2.0 * 3f64.sqrt() * ((0..4).map(|_| uniform()).sum::<f64>() - 2.0);
+                let ramp = 20.0 + 40.0 * u as f64 / w as f64;
+                let disc = if (u as f64 - 700.0).hypot(v as f64 - 300.0) < 3.0 {
+                    120.0
+                } else {
+                    0.0
+                };
+                d[(v * w + u) as usize] = (ramp + disc + noise).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        let f = FrameView::new(w, h, &d).unwrap();
+        let blobs = extract_blobs(&f, None, &BlobConfig::default());
+        assert_eq!(
+            blobs.len(),
+            1,
+            "{:?}",
+            blobs.iter().map(|b| b.centroid).collect::<Vec<_>>()
+        );
+        assert!((blobs[0].centroid - Point2::new(700.0, 300.0)).norm() < 0.2);
+        // With one threshold for the frame the bright side's noise crosses it.
+        let (backgrounds, _) = tile_levels(&f, &f.full_window());
+        let spread = backgrounds.iter().cloned().fold(f64::NAN, f64::max)
+            - backgrounds.iter().cloned().fold(f64::NAN, f64::min);
+        assert!(spread > 30.0, "the tiles follow the ramp: {spread}");
     }
 
     #[test]

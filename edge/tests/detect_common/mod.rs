@@ -199,6 +199,19 @@ impl NoiseTable {
         let mut rng = Rng::new(seed);
         NoiseTable((0..1 << 18).map(|_| rng.normal() as f32).collect())
     }
+
+    /// An endless stream of the deviates for frame `seed`: from a random offset at a random odd
+    /// stride.
+    pub fn stream(&self, seed: u64) -> impl Iterator<Item = f64> + '_ {
+        let mut rng = Rng::new(seed);
+        let mask = self.0.len() - 1; // a power of two
+        let mut at = (rng.next_u64() as usize) & mask;
+        let stride = 1 + (rng.next_u64() as usize % 7) * 2;
+        std::iter::repeat_with(move || {
+            at = (at + stride) & mask;
+            self.0[at] as f64
+        })
+    }
 }
 
 /// Ambient + gradient + signal + noise, rounded and clipped to 8 bits.
@@ -209,20 +222,13 @@ pub fn quantise(
     noise: &NoiseTable,
     seed: u64,
 ) -> Vec<u8> {
-    let mut rng = Rng::new(seed);
-    let mask = noise.0.len() - 1; // a power of two
-    let mut start = (rng.next_u64() as usize) & mask;
-    let stride = 1 + (rng.next_u64() as usize % 7) * 2;
     signal
         .iter()
+        .zip(noise.stream(seed))
         .enumerate()
-        .map(|(i, &s)| {
-            start = (start + stride) & mask;
+        .map(|(i, (&s, z))| {
             let u = (i % width as usize) as f64;
-            let v = scene.ambient
-                + scene.gradient_per_px * u
-                + s as f64
-                + scene.noise_sigma * noise.0[start] as f64;
+            let v = scene.ambient + scene.gradient_per_px * u + s as f64 + scene.noise_sigma * z;
             v.round().clamp(0.0, 255.0) as u8
         })
         .collect()
@@ -434,4 +440,92 @@ pub fn three_designs() -> BeaconRegistry {
             t_design("r3", 0.10, 0.09, 0.30),
         ],
     }
+}
+
+/// How one frame of the real-light test set is lit (`detect_real_light`).
+#[derive(Debug, Clone, Copy)]
+pub struct Light {
+    pub ambient: f64,
+    /// Grey levels from one side of the frame to the other, along `ramp_angle`.
+    pub ramp: f64,
+    pub ramp_angle: f64,
+    /// Fraction of the light lost in the corners (cos⁴-like, quadratic in the radius).
+    pub vignetting: f64,
+    pub noise_sigma: f64,
+    pub blur_sigma: f64,
+}
+
+impl Light {
+    pub fn random(rng: &mut Rng) -> Light {
+        Light {
+            ambient: rng.range(5.0, 60.0),
+            ramp: rng.range(0.0, 40.0),
+            ramp_angle: rng.range(0.0, std::f64::consts::TAU),
+            vignetting: rng.range(0.0, 0.35),
+            noise_sigma: rng.range(1.0, 3.0),
+            blur_sigma: rng.range(0.6, 1.2),
+        }
+    }
+}
+
+/// (ambient + ramp + signal) × vignetting + noise, rounded and clipped to 8 bits.
+pub fn expose(
+    w: u32,
+    h: u32,
+    signal: &[f32],
+    light: &Light,
+    noise: &NoiseTable,
+    seed: u64,
+) -> Vec<u8> {
+    let mut z = noise.stream(seed);
+    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    let (s, c) = light.ramp_angle.sin_cos();
+    // The ramp spans `ramp` between the frame's extreme points along its direction.
+    let span = (w as f64 * c.abs() + h as f64 * s.abs()).max(1.0);
+    let r2_max = cx * cx + cy * cy;
+    let mut out = Vec::with_capacity(signal.len());
+    for v in 0..h as usize {
+        let dy = v as f64 - cy;
+        for u in 0..w as usize {
+            let dx = u as f64 - cx;
+            let background = light.ambient + light.ramp * ((dx * c + dy * s) / span + 0.5);
+            let gain = 1.0 - light.vignetting * (dx * dx + dy * dy) / r2_max;
+            let value = (background + signal[v * w as usize + u] as f64) * gain
+                + light.noise_sigma * z.next().unwrap_or(0.0);
+            out.push(value.round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    out
+}
+
+/// The benchmark's cluttered frame (BENCHMARKS.md, "Detection"): `camera` (the benchmark's),
+/// a 40-level ramp across the frame, 30 % vignetting, noise σ 2.5, blur σ 1.0, the benchmark's
+/// three robots and eight lamps, reflections and cut sun spots, seed 7.
+pub fn cluttered_frame(camera: &Camera) -> Vec<u8> {
+    let light = Light {
+        ambient: 30.0,
+        ramp: 40.0,
+        ramp_angle: 0.3,
+        vignetting: 0.3,
+        noise_sigma: 2.5,
+        blur_sigma: 1.0,
+    };
+    let mut rng = Rng::new(7);
+    let (w, h) = (camera.width, camera.height);
+    let mut signal = signal_ss(w, h, &random_spots(&mut rng, w, h, 8), light.blur_sigma, 1);
+    let reg = three_designs();
+    for (id, x, y, yaw) in [
+        ("r1", 2.5, 0.0, 0.3),
+        ("r2", 3.2, 0.9, 2.0),
+        ("r3", 2.0, -0.6, -1.2),
+    ] {
+        let discs = beacon_px_discs(camera, reg.get(id).unwrap(), x, y, yaw, 200.0);
+        for (a, b) in signal
+            .iter_mut()
+            .zip(signal_ss(w, h, &discs, light.blur_sigma, 4))
+        {
+            *a += b;
+        }
+    }
+    expose(w, h, &signal, &light, &NoiseTable::new(7), 7)
 }

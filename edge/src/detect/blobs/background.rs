@@ -84,6 +84,53 @@ pub fn estimate_background<T: Sample>(
     }
 }
 
+/// Side of the square tiles a large window's background is followed over, px: a ramp of 40
+/// grey levels across a 768-px frame moves 3–4 levels a tile, a vignetted corner up to ~9.
+pub const TILE_PX: u32 = 64;
+/// Every this many pixels along and across a tile is sampled for its median: 16 a tile, a
+/// median good to a third of the noise σ (1.25 σ/√16).
+const TILE_STEP_PX: u32 = 16;
+
+/// The background level of each [`TILE_PX`] tile of `window` from its corner, row by row (the
+/// last row and column may be cut short), and the grid's columns: the median of a sparse grid of
+/// its samples. A tile a lit patch fills more than half of takes the patch's level.
+pub(crate) fn tile_levels<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+) -> (Vec<f64>, usize) {
+    let Some(w) = frame.clip(window) else {
+        return (Vec::new(), 0);
+    };
+    let cols = (w.u_max_px - w.u_min_px).div_ceil(TILE_PX) as usize;
+    let rows = (w.v_max_px - w.v_min_px).div_ceil(TILE_PX) as usize;
+    let mut out = Vec::with_capacity(cols * rows);
+    let mut samples: Vec<u32> = Vec::with_capacity(((TILE_PX / TILE_STEP_PX) as usize).pow(2));
+    for r in 0..rows as u32 {
+        let v0 = w.v_min_px + r * TILE_PX;
+        let v1 = (v0 + TILE_PX).min(w.v_max_px);
+        for c in 0..cols as u32 {
+            let u0 = w.u_min_px + c * TILE_PX;
+            let u1 = (u0 + TILE_PX).min(w.u_max_px);
+            samples.clear();
+            // Sample points in the middle of each step's square, or the tile's first pixel.
+            let mut v = (v0 + TILE_STEP_PX / 2).min(v1 - 1);
+            while v < v1 {
+                let row = frame.row(v);
+                let mut u = (u0 + TILE_STEP_PX / 2).min(u1 - 1);
+                while u < u1 {
+                    samples.push(row[u as usize].value());
+                    u += TILE_STEP_PX;
+                }
+                v += TILE_STEP_PX;
+            }
+            let mid = samples.len() / 2;
+            let (_, m, _) = samples.select_nth_unstable(mid);
+            out.push(f64::from(*m));
+        }
+    }
+    (out, cols)
+}
+
 /// Counts of 8-bit values (anything above 255 counts as 255).
 fn histogram(values: &[i64]) -> [u32; 256] {
     let mut h = [0u32; 256];

@@ -29,6 +29,103 @@ pub fn threshold_level<T: Sample>(threshold: &Threshold, background: &Background
     }
 }
 
+/// The threshold over a window: one grey level per square tile from the window's corner (a
+/// ramp, a vignetted sensor), or one for the whole window.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Levels {
+    u0: u32,
+    v0: u32,
+    /// A multiple of [`PRESCAN_CHUNK`], so that a chunk lies in one tile.
+    tile_px: u32,
+    cols: usize,
+    /// The threshold level of each tile, row by row.
+    levels: Vec<u32>,
+    /// The background level each tile's threshold stands on.
+    backgrounds: Vec<f64>,
+}
+
+impl Levels {
+    /// One level for all of `window`, standing on `background`.
+    pub fn uniform(window: &PixelWindow, level: u32, background: f64) -> Levels {
+        Levels {
+            u0: window.u_min_px,
+            v0: window.v_min_px,
+            tile_px: u32::MAX - (u32::MAX % PRESCAN_CHUNK as u32),
+            cols: 1,
+            levels: vec![level],
+            backgrounds: vec![background],
+        }
+    }
+
+    /// Each tile's threshold on its own background level (`backgrounds` row by row, `cols` to
+    /// a row, tiles `tile_px` square from `window`'s corner), the noise `background`'s.
+    pub fn tiled<T: Sample>(
+        window: &PixelWindow,
+        tile_px: u32,
+        backgrounds: Vec<f64>,
+        cols: usize,
+        threshold: &Threshold,
+        background: &Background,
+    ) -> Levels {
+        debug_assert!(tile_px.is_multiple_of(PRESCAN_CHUNK as u32));
+        let levels = backgrounds
+            .iter()
+            .map(|&level| {
+                let local = Background {
+                    level,
+                    noise_sigma: background.noise_sigma,
+                };
+                threshold_level::<T>(threshold, &local)
+            })
+            .collect();
+        Levels {
+            u0: window.u_min_px,
+            v0: window.v_min_px,
+            tile_px,
+            cols: cols.max(1),
+            levels,
+            backgrounds,
+        }
+    }
+
+    fn index(&self, u: u32, v: u32) -> usize {
+        self.row_start(v) + self.column(u)
+    }
+
+    /// The index of the first tile of the tile row holding row `v`.
+    fn row_start(&self, v: u32) -> usize {
+        let rows = self.levels.len().div_ceil(self.cols);
+        let r = ((v.saturating_sub(self.v0) / self.tile_px) as usize).min(rows.max(1) - 1);
+        r * self.cols
+    }
+
+    /// The tile column holding column `u`.
+    fn column(&self, u: u32) -> usize {
+        ((u.saturating_sub(self.u0) / self.tile_px) as usize).min(self.cols - 1)
+    }
+
+    /// The thresholds of the tile row holding row `v`, a tile column each.
+    fn row_levels(&self, v: u32) -> &[u32] {
+        let start = self.row_start(v);
+        &self.levels[start..start + self.cols]
+    }
+
+    /// The threshold at pixel (u, v).
+    pub fn at(&self, u: u32, v: u32) -> u32 {
+        self.levels[self.index(u, v)]
+    }
+
+    /// The background level under pixel (u, v).
+    pub fn background_at(&self, u: u32, v: u32) -> f64 {
+        self.backgrounds[self.index(u, v)]
+    }
+
+    /// Whether one level holds everywhere.
+    pub fn is_uniform(&self) -> bool {
+        self.levels.len() == 1
+    }
+}
+
 /// Chunk of samples checked at once by the dark pre-scan: most chunks of a frame are dark, and
 /// one max over 32 samples is far cheaper than 32 branches.
 const PRESCAN_CHUNK: usize = 32;
@@ -39,13 +136,29 @@ pub(crate) fn threshold_runs<T: Sample>(
     window: &PixelWindow,
     level: u32,
 ) -> Vec<Run> {
+    threshold_runs_by(frame, window, &Levels::uniform(window, level, 0.0))
+}
+
+/// Runs of samples above the local level of `levels` in `window`, row by row, columns
+/// increasing. A run ends where its tile's level does not hold the next sample.
+pub(crate) fn threshold_runs_by<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    levels: &Levels,
+) -> Vec<Run> {
     let mut runs = Vec::new();
     let (u_min, u_max) = (window.u_min_px as usize, window.u_max_px as usize);
+    // Chunks of one tile column, counted from the levels' first column.
+    let chunks_per_tile = (levels.tile_px / PRESCAN_CHUNK as u32).max(1) as usize;
+    let first_chunk = levels.column(window.u_min_px) * chunks_per_tile;
     for v in window.v_min_px..window.v_max_px {
         let row = &frame.row(v)[u_min..u_max];
+        let row_levels = levels.row_levels(v);
         let mut base = 0;
         let mut open: Option<usize> = None;
-        for chunk in row.chunks(PRESCAN_CHUNK) {
+        for (k, chunk) in row.chunks(PRESCAN_CHUNK).enumerate() {
+            let column = ((first_chunk + k) / chunks_per_tile).min(row_levels.len() - 1);
+            let level = row_levels[column];
             let max = chunk.iter().fold(0u32, |m, s| m.max(s.value()));
             if max <= level && open.is_none() {
                 base += chunk.len();

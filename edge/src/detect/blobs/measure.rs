@@ -14,6 +14,7 @@ use crate::detect::ellipse::{self, Ellipse};
 use crate::detect::frame::{FrameView, Sample};
 
 /// What every blob of one thresholding shares.
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct MeasureContext<'w> {
     pub window: &'w PixelWindow,
     pub background: Background,
