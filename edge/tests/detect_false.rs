@@ -8,8 +8,8 @@
 mod detect_common;
 
 use detect_common::{
-    NoiseTable, Rng, Scene, beacon_px_discs, quantise, random_spots, signal_ss, small_camera,
-    three_designs,
+    NoiseTable, Rng, Scene, beacon_px_discs, blobs_near, quantise, random_spots, signal_ss,
+    small_camera, three_designs,
 };
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
 use nalgebra::Point3;
@@ -106,25 +106,7 @@ fn run(with_camera: bool, frames: u64) -> Tally {
             && let Some((id, discs, _)) = &truth
             && result.beacons.is_empty()
         {
-            let (blobs, _) = edge::detect::segment(&frame, &[], &config);
-            let near: Vec<String> = discs
-                .iter()
-                .map(|d| {
-                    blobs
-                        .iter()
-                        .filter(|b| (b.centroid - d.centre).norm() < 3.0)
-                        .map(|b| {
-                            format!(
-                                "{}:{}:{:.2}",
-                                b.area_px,
-                                config.is_disc(b),
-                                (b.centroid - d.centre).norm()
-                            )
-                        })
-                        .collect::<Vec<_>>()
-                        .join(",")
-                })
-                .collect();
+            let near = blobs_near(&frame, &config, discs);
             if truth.as_ref().is_some_and(|t| t.2) {
                 eprintln!("frame {frame_no}: missed clear {id} near {near:?} {scene:?}");
             }

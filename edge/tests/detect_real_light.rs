@@ -5,8 +5,9 @@
 //! a brightness ramp of up to 40 grey levels across the frame in any direction, vignetting (up
 //! to 35 % darker in the corners), ambient light, noise σ 1–3, blur σ 0.6–1.2 px, lamps,
 //! reflections and sun spots cut by window bars, and 0–3 robots anywhere on the room's floor in
-//! view within the beacon's 8 m, so that their discs are 0.5–4 px across (equal-area diameter:
-//! the camera sees the floor obliquely, a far disc is a thin ellipse).
+//! view within the beacon's 8 m, so that their discs are 0.5–4 px across their narrowest (the
+//! camera sees the floor obliquely: a far disc is a thin ellipse, its minor axis the size
+//! tallied).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::needless_range_loop)]
 
 mod detect_common;
@@ -14,7 +15,8 @@ mod detect_common;
 use std::path::Path;
 
 use detect_common::{
-    Light, NoiseTable, PxDisc, Rng, beacon_px_discs, expose, random_spots, signal_ss, three_designs,
+    Light, NoiseTable, PxDisc, Rng, blobs_near, expose, plant_robots, random_spots, signal_ss,
+    three_designs,
 };
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
 use schemas::camera::Camera;
@@ -52,60 +54,12 @@ struct Tally {
     /// Per size bin: separated robots planted, found, and the squared centroid errors.
     planted: [usize; 4],
     found: [usize; 4],
+    /// Of those found, the T's left unnamed.
+    unnamed: [usize; 4],
     squared_error_px2: [f64; 4],
     centroids: [usize; 4],
     /// Robots whose discs touch each other or a spot: planted, found.
     crowded: (usize, usize),
-}
-
-/// Robots of random designs anywhere on the floor in view, all four discs inside the frame by
-/// 8 px, 0.5 m apart.
-fn plant(rng: &mut Rng, cam: &Camera, count: usize, light: &Light) -> Vec<(String, [PxDisc; 4])> {
-    let reg = three_designs();
-    let mut out: Vec<(String, [PxDisc; 4], (f64, f64))> = Vec::new();
-    let mut tries = 0;
-    while out.len() < count && tries < 200 {
-        tries += 1;
-        let design = &reg.designs[(rng.uniform() * 3.0) as usize];
-        let (x, y, yaw) = (
-            rng.range(-1.9, 4.9),
-            rng.range(-4.5, 1.9),
-            rng.range(-3.1, 3.1),
-        );
-        let centre = cam.centre_in_world().unwrap();
-        let range = (nalgebra::Point3::new(x, y, 0.3) - centre).norm();
-        if range > MAX_RANGE_M
-            || out
-                .iter()
-                .any(|(_, _, (ox, oy))| (x - ox).hypot(y - oy) < 0.5)
-        {
-            continue;
-        }
-        let level = rng.range(120.0, 230.0) * (1.0 - light.vignetting * 0.5);
-        // Well in front of the camera and in its frame, so that every disc projects.
-        let in_view = cam
-            .project(&nalgebra::Point3::new(x, y, 0.3))
-            .is_ok_and(|p| {
-                p.x > 20.0
-                    && p.y > 20.0
-                    && p.x < cam.width as f64 - 21.0
-                    && p.y < cam.height as f64 - 21.0
-            });
-        if !in_view {
-            continue;
-        }
-        let discs = beacon_px_discs(cam, design, x, y, yaw, level);
-        let inside = discs.iter().all(|p| {
-            p.centre.x > 8.0
-                && p.centre.y > 8.0
-                && p.centre.x < cam.width as f64 - 9.0
-                && p.centre.y < cam.height as f64 - 9.0
-        });
-        if inside {
-            out.push((design.robot.clone(), discs, (x, y)));
-        }
-    }
-    out.into_iter().map(|(id, d, _)| (id, d)).collect()
 }
 
 /// Whether two discs' edges are more than `gap` px apart.
@@ -131,7 +85,8 @@ fn run(first: u64, frames: u64, with_robots: bool, noise: &NoiseTable) -> Tally 
         let mut planted = Vec::new();
         if with_robots {
             let count = 1 + (rng.uniform() * 3.0) as usize;
-            for (id, discs) in plant(&mut rng, &cam, count, &light) {
+            let dimming = light.vignetting * 0.5;
+            for (id, discs) in plant_robots(&mut rng, &cam, count, MAX_RANGE_M, dimming) {
                 let s = signal_ss(w, h, &discs, light.blur_sigma, 4);
                 for (a, b) in signal.iter_mut().zip(s) {
                     *a += b;
@@ -144,9 +99,10 @@ fn run(first: u64, frames: u64, with_robots: bool, noise: &NoiseTable) -> Tally 
                             > s.semi_a.max(s.semi_b) + d.semi_a + 3.0 * light.blur_sigma + 6.0
                     })
                 });
+                // The smallest disc's width across its minor axis.
                 let size_px = discs
                     .iter()
-                    .map(|d| 2.0 * d.semi_b)
+                    .map(|d| 2.0 * d.semi_a.min(d.semi_b))
                     .fold(f64::INFINITY, f64::min);
                 planted.push(Planted {
                     id,
@@ -176,8 +132,11 @@ fn run(first: u64, frames: u64, with_robots: bool, noise: &NoiseTable) -> Tally 
         let result = detect_beacons(&frame, &reg, Some(&cam), &[], &config).unwrap();
         let mut matched = vec![false; planted.len()];
         for b in &result.beacons {
+            // A T is the robot's if its discs are, named right or left unnamed (a far T whose
+            // shape its centroids cannot tell from another design's: the fleet names it by
+            // tracking). Named wrong, it is a false robot.
             let hit = planted.iter().position(|p| {
-                b.robot.as_deref() == Some(p.id.as_str())
+                b.robot.as_deref().is_none_or(|id| id == p.id)
                     && (0..4).all(|k| (b.elements[k].centroid - p.discs[k].centre).norm() < 2.0)
             });
             match hit {
@@ -186,6 +145,7 @@ fn run(first: u64, frames: u64, with_robots: bool, noise: &NoiseTable) -> Tally 
                     let p = &planted[i];
                     if p.separated {
                         let bin = SIZE_BINS.iter().position(|&s| p.size_px < s).unwrap();
+                        t.unnamed[bin] += b.robot.is_none() as usize;
                         for k in 0..4 {
                             t.squared_error_px2[bin] +=
                                 (b.elements[k].centroid - p.discs[k].centre).norm_squared();
@@ -214,8 +174,9 @@ fn run(first: u64, frames: u64, with_robots: bool, noise: &NoiseTable) -> Tally 
                 t.planted[bin] += 1;
                 t.found[bin] += *found as usize;
                 if !found && std::env::var("DETECT_DEBUG").is_ok() {
+                    let near = blobs_near(&frame, &config, &p.discs);
                     eprintln!(
-                        "frame {frame_no}: missed {} discs {:.1} px at {:?} {light:?}",
+                        "frame {frame_no}: missed {} discs {:.1} px at {:?}, blobs {near:?} {light:?}",
                         p.id,
                         p.size_px,
                         p.discs.map(|d| (d.centre.x as i32, d.centre.y as i32)),
@@ -245,6 +206,7 @@ fn run_both(frames: u64, with_robots: bool, first: u64) -> Tally {
     for i in 0..4 {
         t.planted[i] += b.planted[i];
         t.found[i] += b.found[i];
+        t.unnamed[i] += b.unnamed[i];
         t.squared_error_px2[i] += b.squared_error_px2[i];
         t.centroids[i] += b.centroids[i];
     }
@@ -266,10 +228,11 @@ fn no_false_robot_and_every_separated_robot_found_in_ramps_vignetting_and_spots(
         let hi = &(hi.min(99.0));
         let rms = (robots.squared_error_px2[i] / robots.centroids[i].max(1) as f64).sqrt();
         println!(
-            "discs {lo:.1}–{hi:.1} px: {}/{} found ({:.2} %), centroid rms {rms:.3} px",
+            "discs {lo:.1}–{hi:.1} px: {}/{} found ({:.2} %, {} of them unnamed), centroid rms {rms:.3} px",
             robots.found[i],
             robots.planted[i],
-            100.0 * robots.found[i] as f64 / robots.planted[i].max(1) as f64
+            100.0 * robots.found[i] as f64 / robots.planted[i].max(1) as f64,
+            robots.unnamed[i]
         );
         lo = *hi;
     }
@@ -278,16 +241,18 @@ fn no_false_robot_and_every_separated_robot_found_in_ramps_vignetting_and_spots(
         robots.crowded.1, robots.crowded.0
     );
     assert_eq!(empty.false_beacons + robots.false_beacons, 0);
-    // Discs of 1.5 px and more (equal-area diameter): every separated T found. Smaller ones, a
-    // T seen at a grazing angle near the beacon's range, have 2–3 pixels above the threshold
-    // where the smallest blob kept has 4: measured (76 %) and held, not yet good enough.
+    // Discs of 1.5 px and more across their minor axis: every separated T found. Smaller ones, a
+    // T seen at a grazing angle near the beacon's range: 84.5 % (76 % when the metric check
+    // held every T to 7.5 mm whatever its centroids' uncertainty); most of the rest have discs
+    // with 1–3 pixels above the threshold where the smallest blob kept has 4. Held, not yet
+    // good enough.
     for i in 0..4 {
         assert!(
             robots.planted[i] > 300,
             "bin {i}: {} robots",
             robots.planted[i]
         );
-        let needed = if i == 0 { 70 } else { 99 };
+        let needed = if i == 0 { 80 } else { 99 };
         assert!(
             robots.found[i] * 100 >= robots.planted[i] * needed,
             "discs under {} px: {}/{} found",

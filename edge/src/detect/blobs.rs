@@ -23,7 +23,7 @@ mod split;
 
 use background::tile_levels;
 pub use background::{Background, NOISE_FLOOR, TILE_PX, estimate_background};
-use background::{histogram_median, median};
+use background::{median, median_of_counts};
 pub use components::threshold_level;
 pub(crate) use components::{Levels, Run, components, threshold_runs, threshold_runs_by};
 use components::{area_of, extent};

@@ -16,6 +16,10 @@ pub trait Sample: Copy + Send + Sync + 'static {
     const MAX: u32;
     /// The sample as an integer.
     fn value(self) -> u32;
+
+    /// Whether any of `samples` is above `level`, compared in the samples' own width without an
+    /// early exit, so that it vectorises.
+    fn any_above(samples: &[Self], level: u32) -> bool;
 }
 
 impl Sample for u8 {
@@ -24,6 +28,13 @@ impl Sample for u8 {
     fn value(self) -> u32 {
         self as u32
     }
+    #[inline]
+    fn any_above(samples: &[u8], level: u32) -> bool {
+        let Ok(level) = u8::try_from(level) else {
+            return false;
+        };
+        samples.iter().fold(false, |any, &s| any | (s > level))
+    }
 }
 
 impl Sample for u16 {
@@ -31,6 +42,13 @@ impl Sample for u16 {
     #[inline]
     fn value(self) -> u32 {
         self as u32
+    }
+    #[inline]
+    fn any_above(samples: &[u16], level: u32) -> bool {
+        let Ok(level) = u16::try_from(level) else {
+            return false;
+        };
+        samples.iter().fold(false, |any, &s| any | (s > level))
     }
 }
 

@@ -529,3 +529,84 @@ pub fn cluttered_frame(camera: &Camera) -> Vec<u8> {
     }
     expose(w, h, &signal, &light, &NoiseTable::new(7), 7)
 }
+
+/// Up to `count` robots of [`three_designs`] anywhere on the floor of paper test 2's room in
+/// `cam`'s view within `max_range_m`, all four discs inside the frame by 8 px, 0.5 m apart,
+/// their LEDs 120–230 grey levels dimmed by `dimming` (a fraction).
+pub fn plant_robots(
+    rng: &mut Rng,
+    cam: &Camera,
+    count: usize,
+    max_range_m: f64,
+    dimming: f64,
+) -> Vec<(String, [PxDisc; 4])> {
+    let reg = three_designs();
+    let mut out: Vec<(String, [PxDisc; 4], (f64, f64))> = Vec::new();
+    let mut tries = 0;
+    while out.len() < count && tries < 200 {
+        tries += 1;
+        let design = &reg.designs[(rng.uniform() * 3.0) as usize];
+        let (x, y, yaw) = (
+            rng.range(-1.9, 4.9),
+            rng.range(-4.5, 1.9),
+            rng.range(-3.1, 3.1),
+        );
+        let centre = cam.centre_in_world().unwrap();
+        let range = (nalgebra::Point3::new(x, y, 0.3) - centre).norm();
+        if range > max_range_m
+            || out
+                .iter()
+                .any(|(_, _, (ox, oy))| (x - ox).hypot(y - oy) < 0.5)
+        {
+            continue;
+        }
+        let level = rng.range(120.0, 230.0) * (1.0 - dimming);
+        // Well in front of the camera and in its frame, so that every disc projects.
+        let in_view = cam
+            .project(&nalgebra::Point3::new(x, y, 0.3))
+            .is_ok_and(|p| {
+                p.x > 20.0
+                    && p.y > 20.0
+                    && p.x < cam.width as f64 - 21.0
+                    && p.y < cam.height as f64 - 21.0
+            });
+        if !in_view {
+            continue;
+        }
+        let discs = beacon_px_discs(cam, design, x, y, yaw, level);
+        let inside = discs.iter().all(|p| {
+            p.centre.x > 8.0
+                && p.centre.y > 8.0
+                && p.centre.x < cam.width as f64 - 9.0
+                && p.centre.y < cam.height as f64 - 9.0
+        });
+        if inside {
+            out.push((design.robot.clone(), discs, (x, y)));
+        }
+    }
+    out.into_iter().map(|(id, d, _)| (id, d)).collect()
+}
+
+/// For each of `discs`, the blobs of `frame` within 3 px of it (a whole-frame scan): area,
+/// whether it passes as a disc, distance to the disc's centre (px). For the tests' debug lines.
+pub fn blobs_near(
+    frame: &edge::detect::FrameView<'_, u8>,
+    config: &edge::detect::DetectConfig,
+    discs: &[PxDisc],
+) -> Vec<String> {
+    let (blobs, _) = edge::detect::segment(frame, &[], config);
+    discs
+        .iter()
+        .map(|d| {
+            blobs
+                .iter()
+                .filter(|b| (b.centroid - d.centre).norm() < 3.0)
+                .map(|b| {
+                    let miss = (b.centroid - d.centre).norm();
+                    format!("{}:{}:{miss:.2}", b.area_px, config.is_disc(b))
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}

@@ -145,23 +145,29 @@ pub(super) fn histogram_median(values: &[i64]) -> Option<i64> {
     if values.is_empty() {
         return None;
     }
-    let h = histogram(values);
-    let rank = (values.len() / 2) as u32;
+    Some(median_of_counts(&histogram(values), values.len()).0)
+}
+
+/// The value of rank n/2 of the `n` values counted in `h`, and how many lie below it.
+pub(super) fn median_of_counts(h: &[u32; 256], n: usize) -> (i64, u32) {
+    let rank = (n / 2) as u32;
     let mut seen = 0;
     for (v, &c) in h.iter().enumerate() {
-        seen += c;
-        if seen > rank {
-            return Some(v as i64);
+        if seen + c > rank {
+            return (v as i64, seen);
         }
+        seen += c;
     }
-    Some(255)
+    (255, seen)
 }
 
 /// [`median_f`] by counting, for 8-bit values.
 fn histogram_median_f(values: &[i64]) -> Option<f64> {
-    let m = histogram_median(values)?;
+    if values.is_empty() {
+        return None;
+    }
     let h = histogram(values);
-    let below: u32 = h[..m as usize].iter().sum();
+    let (m, below) = median_of_counts(&h, values.len());
     Some(grouped_median(
         values.len(),
         m,

@@ -148,38 +148,42 @@ pub(crate) fn threshold_runs_by<T: Sample>(
 ) -> Vec<Run> {
     let mut runs = Vec::new();
     let (u_min, u_max) = (window.u_min_px as usize, window.u_max_px as usize);
-    // Chunks of one tile column, counted from the levels' first column.
-    let chunks_per_tile = (levels.tile_px / PRESCAN_CHUNK as u32).max(1) as usize;
-    let first_chunk = levels.column(window.u_min_px) * chunks_per_tile;
+    if u_max <= u_min {
+        return runs;
+    }
+    // The row is taken a tile column at a time (the window starts at a tile's edge, or has one
+    // level), each at its level.
+    let tile_w = (levels.tile_px as usize).min(u_max - u_min);
+    let first_column = levels.column(window.u_min_px);
     for v in window.v_min_px..window.v_max_px {
         let row = &frame.row(v)[u_min..u_max];
         let row_levels = levels.row_levels(v);
         let mut base = 0;
         let mut open: Option<usize> = None;
-        for (k, chunk) in row.chunks(PRESCAN_CHUNK).enumerate() {
-            let column = ((first_chunk + k) / chunks_per_tile).min(row_levels.len() - 1);
-            let level = row_levels[column];
-            let max = chunk.iter().fold(0u32, |m, s| m.max(s.value()));
-            if max <= level && open.is_none() {
-                base += chunk.len();
-                continue;
-            }
-            for (i, s) in chunk.iter().enumerate() {
-                let on = s.value() > level;
-                match (on, open) {
-                    (true, None) => open = Some(base + i),
-                    (false, Some(start)) => {
-                        runs.push(Run {
-                            v,
-                            u0: (u_min + start) as u32,
-                            u1: (u_min + base + i) as u32,
-                        });
-                        open = None;
-                    }
-                    _ => {}
+        for (t, segment) in row.chunks(tile_w).enumerate() {
+            let level = row_levels[(first_column + t).min(row_levels.len() - 1)];
+            for chunk in segment.chunks(PRESCAN_CHUNK) {
+                if open.is_none() && !T::any_above(chunk, level) {
+                    base += chunk.len();
+                    continue;
                 }
+                for (i, s) in chunk.iter().enumerate() {
+                    let on = s.value() > level;
+                    match (on, open) {
+                        (true, None) => open = Some(base + i),
+                        (false, Some(start)) => {
+                            runs.push(Run {
+                                v,
+                                u0: (u_min + start) as u32,
+                                u1: (u_min + base + i) as u32,
+                            });
+                            open = None;
+                        }
+                        _ => {}
+                    }
+                }
+                base += chunk.len();
             }
-            base += chunk.len();
         }
         if let Some(start) = open {
             runs.push(Run {

@@ -8,7 +8,7 @@ use schemas::messages::PixelWindow;
 
 use super::{
     Background, BlobConfig, BlobStats, CENTROID_MARGIN_PX, NOISE_FLOOR, Run, ShapeFigures,
-    equivalent_diameter_px, extent, histogram_median, median,
+    equivalent_diameter_px, extent, median, median_of_counts,
 };
 use crate::detect::ellipse::{self, Ellipse};
 use crate::detect::frame::{FrameView, Sample};
@@ -532,10 +532,17 @@ fn slope_chi2(plane: &BackgroundPlane) -> f64 {
 
 /// Median grey level of ring samples (by counting for 8-bit values).
 fn ring_median(ring: &[(i64, i64, i64)]) -> Option<i64> {
-    let mut values: Vec<i64> = ring.iter().map(|r| r.2).collect();
-    if values.iter().all(|v| (0..=255).contains(v)) {
-        histogram_median(&values)
+    if ring.is_empty() {
+        return None;
+    }
+    if ring.iter().all(|r| (0..=255).contains(&r.2)) {
+        let mut h = [0u32; 256];
+        for r in ring {
+            h[r.2 as usize] += 1;
+        }
+        Some(median_of_counts(&h, ring.len()).0)
     } else {
+        let mut values: Vec<i64> = ring.iter().map(|r| r.2).collect();
         median(&mut values)
     }
 }
