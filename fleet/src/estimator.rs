@@ -383,7 +383,11 @@ impl Estimator {
     /// placed has no extrinsics at its edge): the robot whose predicted discs project nearest.
     fn name_unnamed(&self, group: &mut Group) {
         for o in &mut group.observations {
-            let Some(entry) = self.cameras.get(&o.camera).filter(|c| c.watch.is_fused()) else {
+            // A fused camera, or a moved one: its former pose is off by a few pixels, well
+            // within the naming distance, and names its T's for placing it again.
+            let Some(entry) = self.cameras.get(&o.camera).filter(|c| {
+                c.watch.is_fused() || c.watch.placement == schemas::messages::CameraPlacement::Moved
+            }) else {
                 continue;
             };
             if o.beacons.iter().all(|b| b.robot.is_some()) {
@@ -401,7 +405,13 @@ impl Estimator {
                         Some((id.clone(), t.design.discs_in_world(p.x, p.y, p.z)))
                     })
                     .collect();
-            for b in o.beacons.iter_mut().filter(|b| b.robot.is_none()) {
+            let mut names: Vec<(usize, String)> = Vec::new();
+            for (i, b) in o
+                .beacons
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| b.robot.is_none())
+            {
                 let pixels: Vec<_> = b
                     .elements
                     .iter()
@@ -414,7 +424,13 @@ impl Estimator {
                     })
                     .collect();
                 if let Some(id) = selfcal::unique_nearest(scored, crate::placement::NAME_PX) {
-                    b.robot = Some(id.clone());
+                    names.push((i, id.clone()));
+                }
+            }
+            // A robot two T's are nearest to names neither (a look-alike beside it).
+            for (i, id) in &names {
+                if names.iter().filter(|(_, other)| other == id).count() == 1 {
+                    o.beacons[*i].robot = Some(id.clone());
                 }
             }
         }
@@ -592,9 +608,15 @@ impl Estimator {
             if entry.watch.is_fused() || o.beacons.is_empty() {
                 continue;
             }
+            // A moved camera's T's were named through its former pose; one left unnamed there
+            // is no robot's (a look-alike) and is not kept.
+            let moved = entry.watch.placement == schemas::messages::CameraPlacement::Moved;
             let mut views = fused_views.clone();
             for b in &o.beacons {
                 let robot = b.robot.as_deref().and_then(|r| robot_index.get(r).copied());
+                if moved && robot.is_none() {
+                    continue;
+                }
                 views.push(view_of(&o.camera, robot, b));
             }
             entry.watch.keep_capture(views);
