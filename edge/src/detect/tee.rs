@@ -11,10 +11,7 @@
 //! With a calibrated camera the four centroids are back-projected onto each design's beacon
 //! plane (world z = the design's height, metres), and the metric T (stem, left and right arms,
 //! squareness) is matched against the registry: the best design within
-//! [`METRIC_ID_TOLERANCE_M`] names the robot. A far T seen at a grazing angle is measured on
-//! the plane no better than [`METRIC_SIGMAS`] σ of its centroids' covariances carried there:
-//! it is held to that, and left unnamed when a design of another shape fits it as well (the
-//! fleet names such a T by tracking). Without a camera the robot is known only when
+//! [`METRIC_ID_TOLERANCE_M`] names the robot. Without a camera the robot is known only when
 //! the registry holds a single design. Overlapping candidates (two robots side by side offer
 //! mixed T's) are resolved greedily by score, each disc used once.
 
@@ -269,26 +266,12 @@ fn score_candidate(
                 members = [members[0], members[3], members[2], members[1]];
             }
             // Further than this from every design: a look-alike (or a beacon whose disc a spot
-            // touches, which would only mislead the fusion). A far T seen at a grazing angle is
-            // measured on the plane no better than its centroids allow: it is held to that
-            // many σ of its own, and left unnamed when another design fits as well.
-            let sigma = metric_sigma_m(members, points, blobs, design, cam)?;
-            let tolerance = METRIC_ID_TOLERANCE_M.max(METRIC_SIGMAS * sigma);
-            if residual > tolerance {
+            // touches, which would only mislead the fusion).
+            if residual > METRIC_ID_TOLERANCE_M {
                 return None;
             }
-            err2 += (residual / tolerance).powi(2);
-            let ambiguous = tolerance > METRIC_ID_TOLERANCE_M
-                && registry.designs.iter().any(|other| {
-                    design_distance_m(other, design) > SAME_DESIGN_TOLERANCE_M
-                        && metric_residual(members, points, other, cam)
-                            .is_some_and(|(r, _)| r <= tolerance)
-                });
-            let robot = if ambiguous {
-                None
-            } else {
-                unique_robot(registry, design)
-            };
+            err2 += (residual / METRIC_ID_TOLERANCE_M).powi(2);
+            let robot = unique_robot(registry, design);
             (robot, Some(residual))
         }
         None => {
@@ -353,95 +336,48 @@ fn metric_match<'r>(
     registry: &'r BeaconRegistry,
     camera: &Camera,
 ) -> Option<(&'r BeaconDesign, f64, bool)> {
+    let mut rays = Vec::with_capacity(4);
+    for &i in &members {
+        rays.push(camera.pixel_to_ray(points[i]).ok()?);
+    }
     let mut best: Option<(&BeaconDesign, f64, bool)> = None;
     for design in &registry.designs {
-        let (residual, swapped) = metric_residual(members, points, design, camera)?;
+        let h = design.height_m();
+        let mut p = [Point3::origin(); 4];
+        for (k, ray) in rays.iter().enumerate() {
+            let dz = ray.direction.z;
+            if dz.abs() < 1e-9 {
+                return None;
+            }
+            let s = (h - ray.origin.z) / dz;
+            if s <= 0.0 {
+                return None;
+            }
+            p[k] = ray.origin + ray.direction.into_inner() * s;
+        }
+        let [a, mut b, c, mut d] = p;
+        // Left/right from the metric T itself (z up): B is on the left of C→A.
+        let swapped = (a - c).cross(&(b - c)).z < 0.0;
+        if swapped {
+            std::mem::swap(&mut b, &mut d);
+        }
+        let bar = d - b;
+        let bar_len = bar.norm();
+        if bar_len < 1e-9 {
+            return None;
+        }
+        let dir = bar / bar_len;
+        let c_off = ((c - b) - dir * (c - b).dot(&dir)).norm();
+        let a_skew = (a - c).dot(&dir).abs();
+        let arms = [(a - c).norm(), (b - c).norm(), (d - c).norm()];
+        let want = design.arms_m();
+        let mut residual = c_off.max(a_skew);
+        for k in 0..3 {
+            residual = residual.max((arms[k] - want[k]).abs());
+        }
         if best.is_none_or(|(_, r, _)| residual < r) {
             best = Some((design, residual, swapped));
         }
     }
     best
-}
-
-/// Where the ray through pixel `px` meets the plane z = `h`; `None` if it does not, ahead.
-fn on_plane(camera: &Camera, px: Point2<f64>, h: f64) -> Option<Point3<f64>> {
-    let ray = camera.pixel_to_ray(px).ok()?;
-    let dz = ray.direction.z;
-    if dz.abs() < 1e-9 {
-        return None;
-    }
-    let s = (h - ray.origin.z) / dz;
-    (s > 0.0).then(|| ray.origin + ray.direction.into_inner() * s)
-}
-
-/// Centroids good to more than this many of their own σ on the beacon plane are held to it
-/// rather than to [`METRIC_ID_TOLERANCE_M`] alone.
-pub const METRIC_SIGMAS: f64 = 3.0;
-
-/// The standard deviation of a T's metric residual on `design`'s plane from its centroids'
-/// covariances, m: each centroid's worst direction carried to the plane through the local
-/// Jacobian of the back-projection, C's combined with the worst of A, B and D (each residual
-/// term is a difference between C and another disc).
-fn metric_sigma_m(
-    members: [usize; 4],
-    points: &[Point2<f64>],
-    blobs: &[BlobStats],
-    design: &BeaconDesign,
-    camera: &Camera,
-) -> Option<f64> {
-    const STEP_PX: f64 = 0.5;
-    let h = design.height_m();
-    let variance = |i: usize| -> Option<f64> {
-        let p = points[i];
-        let at = on_plane(camera, p, h)?;
-        let du = (on_plane(camera, p + nalgebra::Vector2::new(STEP_PX, 0.0), h)? - at) / STEP_PX;
-        let dv = (on_plane(camera, p + nalgebra::Vector2::new(0.0, STEP_PX), h)? - at) / STEP_PX;
-        let j = nalgebra::Matrix2::new(du.x, dv.x, du.y, dv.y);
-        let cov = j * blobs[i].cov * j.transpose();
-        let (tr, det) = (cov.trace(), cov.determinant());
-        Some(tr / 2.0 + (tr * tr / 4.0 - det).max(0.0).sqrt())
-    };
-    let vc = variance(members[2])?;
-    let mut worst: f64 = 0.0;
-    for k in [0, 1, 3] {
-        worst = worst.max(variance(members[k])?);
-    }
-    Some((vc + worst).sqrt())
-}
-
-/// The worst deviation (m) of the four centroids back-projected on `design`'s plane from its
-/// T, and whether B and D were swapped to make the T left-handed; `None` if a ray misses the
-/// plane.
-fn metric_residual(
-    members: [usize; 4],
-    points: &[Point2<f64>],
-    design: &BeaconDesign,
-    camera: &Camera,
-) -> Option<(f64, bool)> {
-    let h = design.height_m();
-    let mut p = [Point3::origin(); 4];
-    for (k, &i) in members.iter().enumerate() {
-        p[k] = on_plane(camera, points[i], h)?;
-    }
-    let [a, mut b, c, mut d] = p;
-    // Left/right from the metric T itself (z up): B is on the left of C→A.
-    let swapped = (a - c).cross(&(b - c)).z < 0.0;
-    if swapped {
-        std::mem::swap(&mut b, &mut d);
-    }
-    let bar = d - b;
-    let bar_len = bar.norm();
-    if bar_len < 1e-9 {
-        return None;
-    }
-    let dir = bar / bar_len;
-    let c_off = ((c - b) - dir * (c - b).dot(&dir)).norm();
-    let a_skew = (a - c).dot(&dir).abs();
-    let arms = [(a - c).norm(), (b - c).norm(), (d - c).norm()];
-    let want = design.arms_m();
-    let mut residual = c_off.max(a_skew);
-    for k in 0..3 {
-        residual = residual.max((arms[k] - want[k]).abs());
-    }
-    Some((residual, swapped))
 }
