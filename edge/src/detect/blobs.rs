@@ -311,11 +311,7 @@ pub fn extract_blobs_with<T: Sample>(
         MeasureContext {
             window: &w,
             background: Background {
-                level: if levels.is_uniform() {
-                    background.level
-                } else {
-                    levels.background_at(u, v)
-                },
+                level: levels.background_at(u, v),
                 noise_sigma: background.noise_sigma,
             },
             level: levels.at(u, v),

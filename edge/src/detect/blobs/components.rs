@@ -119,11 +119,6 @@ impl Levels {
     pub fn background_at(&self, u: u32, v: u32) -> f64 {
         self.backgrounds[self.index(u, v)]
     }
-
-    /// Whether one level holds everywhere.
-    pub fn is_uniform(&self) -> bool {
-        self.levels.len() == 1
-    }
 }
 
 /// Chunk of samples checked at once by the dark pre-scan: most chunks of a frame are dark, and
