@@ -10,6 +10,41 @@ use schemas::messages::PixelWindow;
 
 use super::DetectError;
 
+/// The largest of `samples` (0 for none): whole vectors of `N` lanes, then the rest.
+macro_rules! lane_max {
+    ($samples:expr, $simd:ty, $n:literal) => {{
+        let (chunks, rest) = $samples.as_chunks::<$n>();
+        let lanes = chunks
+            .iter()
+            .fold(<$simd>::splat(0), |m, c| m.max(<$simd>::new(*c)));
+        rest.iter()
+            .copied()
+            .fold(lanes.reduce_max(), |m, s| m.max(s))
+    }};
+}
+
+/// Bit i set where `samples[i] > level`, for up to 64 samples: a compare and a move-mask per
+/// vector of `N` lanes, the rest one by one.
+macro_rules! mask_above {
+    ($samples:expr, $level:expr, $simd:ty, $n:literal) => {{
+        let samples = $samples;
+        debug_assert!(samples.len() <= 64);
+        let level = $level;
+        let splat = <$simd>::splat(level);
+        let (chunks, rest) = samples.as_chunks::<$n>();
+        let mut mask = 0u64;
+        for (k, c) in chunks.iter().enumerate() {
+            let bits = <$simd>::new(*c).simd_gt(splat).to_bitmask();
+            mask |= u64::from(bits) << ($n * k);
+        }
+        let done = $n * chunks.len();
+        for (i, &s) in rest.iter().enumerate() {
+            mask |= u64::from(s > level) << (done + i);
+        }
+        mask
+    }};
+}
+
 /// A grey sample type the detector reads: `u8` or `u16`.
 pub trait Sample: Copy + Send + Sync + 'static {
     /// The largest value of the type (255 or 65535).
@@ -17,9 +52,12 @@ pub trait Sample: Copy + Send + Sync + 'static {
     /// The sample as an integer.
     fn value(self) -> u32;
 
-    /// Whether any of `samples` is above `level`, compared in the samples' own width without an
-    /// early exit, so that it vectorises.
-    fn any_above(samples: &[Self], level: u32) -> bool;
+    /// The largest of `samples` (0 for none), in the samples' own width a vector at a time:
+    /// one read of the samples.
+    fn max_of(samples: &[Self]) -> u32;
+
+    /// Bit i set where `samples[i]` is above `level`, for up to 64 samples.
+    fn mask_above(samples: &[Self], level: u32) -> u64;
 }
 
 impl Sample for u8 {
@@ -29,11 +67,15 @@ impl Sample for u8 {
         self as u32
     }
     #[inline]
-    fn any_above(samples: &[u8], level: u32) -> bool {
+    fn max_of(samples: &[u8]) -> u32 {
+        u32::from(lane_max!(samples, wide::u8x16, 16))
+    }
+    #[inline]
+    fn mask_above(samples: &[u8], level: u32) -> u64 {
         let Ok(level) = u8::try_from(level) else {
-            return false;
+            return 0;
         };
-        samples.iter().fold(false, |any, &s| any | (s > level))
+        mask_above!(samples, level, wide::u8x16, 16)
     }
 }
 
@@ -44,11 +86,15 @@ impl Sample for u16 {
         self as u32
     }
     #[inline]
-    fn any_above(samples: &[u16], level: u32) -> bool {
+    fn max_of(samples: &[u16]) -> u32 {
+        u32::from(lane_max!(samples, wide::u16x8, 8))
+    }
+    #[inline]
+    fn mask_above(samples: &[u16], level: u32) -> u64 {
         let Ok(level) = u16::try_from(level) else {
-            return false;
+            return 0;
         };
-        samples.iter().fold(false, |any, &s| any | (s > level))
+        mask_above!(samples, level, wide::u16x8, 8)
     }
 }
 

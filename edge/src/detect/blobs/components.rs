@@ -121,9 +121,9 @@ impl Levels {
     }
 }
 
-/// Chunk of samples checked at once by the dark pre-scan: most chunks of a frame are dark, and
-/// one max over 32 samples is far cheaper than 32 branches.
-const PRESCAN_CHUNK: usize = 32;
+/// Samples compared at once: one bit each of a mask, a tile's width (a chunk lies in one
+/// tile).
+const PRESCAN_CHUNK: usize = 64;
 
 /// Runs of samples above `level` in `window`, row by row, columns increasing.
 pub(crate) fn threshold_runs<T: Sample>(
@@ -136,6 +136,10 @@ pub(crate) fn threshold_runs<T: Sample>(
 
 /// Runs of samples above the local level of `levels` in `window`, row by row, columns
 /// increasing. A run ends where its tile's level does not hold the next sample.
+///
+/// Most of a frame is dark: a row is read 64 samples at a time, a vector at a time; a chunk
+/// whose largest sample is at or below its tile's level is passed over, the others are
+/// compared into a bit mask whose runs of set bits are the runs.
 pub(crate) fn threshold_runs_by<T: Sample>(
     frame: &FrameView<'_, T>,
     window: &PixelWindow,
@@ -158,25 +162,18 @@ pub(crate) fn threshold_runs_by<T: Sample>(
         for (t, segment) in row.chunks(tile_w).enumerate() {
             let level = row_levels[(first_column + t).min(row_levels.len() - 1)];
             for chunk in segment.chunks(PRESCAN_CHUNK) {
-                if open.is_none() && !T::any_above(chunk, level) {
+                if open.is_none() && T::max_of(chunk) <= level {
                     base += chunk.len();
                     continue;
                 }
-                for (i, s) in chunk.iter().enumerate() {
-                    let on = s.value() > level;
-                    match (on, open) {
-                        (true, None) => open = Some(base + i),
-                        (false, Some(start)) => {
-                            runs.push(Run {
-                                v,
-                                u0: (u_min + start) as u32,
-                                u1: (u_min + base + i) as u32,
-                            });
-                            open = None;
-                        }
-                        _ => {}
-                    }
-                }
+                let mask = T::mask_above(chunk, level);
+                runs_of_mask(mask, chunk.len(), base, &mut open, |start, end| {
+                    runs.push(Run {
+                        v,
+                        u0: (u_min + start) as u32,
+                        u1: (u_min + end) as u32,
+                    })
+                });
                 base += chunk.len();
             }
         }
@@ -189,6 +186,43 @@ pub(crate) fn threshold_runs_by<T: Sample>(
         }
     }
     runs
+}
+
+/// The runs of set bits of `mask`, `len` (at most 64) samples from column `base`: each run
+/// that ends in it is emitted as (start, end), a run still open at its end is left in `open`
+/// (a run open before it starts at `open`'s column).
+#[inline]
+fn runs_of_mask(
+    mask: u64,
+    len: usize,
+    base: usize,
+    open: &mut Option<usize>,
+    mut emit: impl FnMut(usize, usize),
+) {
+    debug_assert!(len <= 64 && (len == 64 || mask >> len == 0));
+    let mut i = 0;
+    while i < len {
+        let rest = mask >> i;
+        match *open {
+            None => {
+                if rest == 0 {
+                    return;
+                }
+                i += rest.trailing_zeros() as usize;
+                *open = Some(base + i);
+            }
+            Some(start) => {
+                // The bits past `len` are clear, so the run of ones ends by `len` (64 when
+                // every bit is set).
+                i += (!rest).trailing_zeros() as usize;
+                if i >= len {
+                    return;
+                }
+                emit(start, base + i);
+                *open = None;
+            }
+        }
+    }
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -311,6 +345,118 @@ mod tests {
         let f = FrameView::new(12, 10, &d).unwrap();
         let comps = components(&threshold_runs(&f, &f.full_window(), 100));
         assert_eq!(comps.len(), 1);
+    }
+
+    /// The runs of `window` found pixel by pixel, each against its own tile's level.
+    fn runs_one_by_one<T: Sample>(
+        frame: &FrameView<'_, T>,
+        window: &PixelWindow,
+        levels: &Levels,
+    ) -> Vec<Run> {
+        let mut runs = Vec::new();
+        for v in window.v_min_px..window.v_max_px {
+            let mut open = None;
+            for u in window.u_min_px..window.u_max_px {
+                let on = frame.row(v)[u as usize].value() > levels.at(u, v);
+                match (on, open) {
+                    (true, None) => open = Some(u),
+                    (false, Some(u0)) => {
+                        runs.push(Run { v, u0, u1: u });
+                        open = None;
+                    }
+                    _ => {}
+                }
+            }
+            if let Some(u0) = open {
+                runs.push(Run {
+                    v,
+                    u0,
+                    u1: window.u_max_px,
+                });
+            }
+        }
+        runs
+    }
+
+    /// Random frames of sparse light and of noise about the levels (8- and 16-bit, widths
+    /// that are and are not multiples of 64), tiled and uniform levels, windows from the tiles'
+    /// corner or anywhere for one level: the masks give the runs a sample-by-sample scan gives.
+    #[test]
+    fn runs_by_mask_are_the_runs_sample_by_sample() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+        fn check<T: Sample + Copy>(
+            data: &[T],
+            w: u32,
+            h: u32,
+            levels_of: &dyn Fn(&PixelWindow) -> Levels,
+            window: PixelWindow,
+        ) {
+            let f = FrameView::new(w, h, data).unwrap();
+            let levels = levels_of(&window);
+            assert_eq!(
+                threshold_runs_by(&f, &window, &levels),
+                runs_one_by_one(&f, &window, &levels),
+                "{w}×{h}, window {window:?}"
+            );
+        }
+        for case in 0..60 {
+            let w: u32 = [64, 100, 192, 257, 768][case % 5];
+            let h: u32 = rng.random_range(1..40);
+            let dense = case % 3 == 0;
+            let light = |rng: &mut rand_chacha::ChaCha8Rng, max: u32| -> u32 {
+                if dense {
+                    rng.random_range(max / 2 - 20..max / 2 + 20)
+                } else if rng.random_bool(0.03) {
+                    rng.random_range(0..=max)
+                } else {
+                    rng.random_range(0..10)
+                }
+            };
+            let n = (w * h) as usize;
+            let bytes: Vec<u8> = (0..n).map(|_| light(&mut rng, 255) as u8).collect();
+            let words: Vec<u16> = (0..n)
+                .map(|_| (light(&mut rng, 255) as u16) << 8 | rng.random_range(0..256))
+                .collect();
+            let cols = w.div_ceil(64) as usize;
+            let tiles = cols * h.div_ceil(64) as usize;
+            let backgrounds: Vec<f64> = (0..tiles).map(|_| rng.random_range(90.0..160.0)).collect();
+            let fixed = rng.random_range(100..160);
+            let whole = PixelWindow {
+                u_min_px: 0,
+                v_min_px: 0,
+                u_max_px: w,
+                v_max_px: h,
+            };
+            let (u0, u1) = (rng.random_range(0..w), rng.random_range(0..w));
+            let part = PixelWindow {
+                u_min_px: u0.min(u1),
+                v_min_px: 0,
+                u_max_px: u0.max(u1) + 1,
+                v_max_px: h,
+            };
+            // Each tile's level is its background's: no margin above it.
+            let on_background = Threshold::Auto {
+                k_sigma: 0.0,
+                min_contrast_fraction: 0.0,
+            };
+            let noise = Background {
+                level: 0.0,
+                noise_sigma: 1.0,
+            };
+            let tiled = |win: &PixelWindow, scale: f64| {
+                let scaled = backgrounds.iter().map(|b| b * scale).collect();
+                Levels::tiled::<u16>(win, 64, scaled, cols, &on_background, &noise)
+            };
+            let tiled_u8 = |win: &PixelWindow| tiled(win, 1.0);
+            let tiled_u16 = |win: &PixelWindow| tiled(win, 256.0);
+            let uniform_u8 = |win: &PixelWindow| Levels::uniform(win, fixed, 0.0);
+            let uniform_u16 = |win: &PixelWindow| Levels::uniform(win, fixed << 8, 0.0);
+            check(&bytes, w, h, &tiled_u8, whole);
+            check(&words, w, h, &tiled_u16, whole);
+            check(&bytes, w, h, &uniform_u8, part);
+            check(&words, w, h, &uniform_u16, part);
+        }
     }
 
     #[test]
