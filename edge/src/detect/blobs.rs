@@ -224,6 +224,8 @@ fn measure_components_on<'w, T: Sample>(
         .collect();
     let reach = 2 * CENTROID_MARGIN_PX + 2;
     let mut out = Vec::new();
+    let mut others: Vec<Point2<f64>> = Vec::new();
+    let mut scratch = measure::Scratch::default();
     for (i, c) in comps.iter().enumerate() {
         let (area, b, _) = boxes[i];
         let box_area = (b[2] - b[0]) as u64 * (b[3] - b[1]) as u64;
@@ -233,20 +235,22 @@ fn measure_components_on<'w, T: Sample>(
         {
             continue;
         }
-        let others: Vec<Point2<f64>> = boxes
-            .iter()
-            .enumerate()
-            .filter(|&(j, (a, o, _))| {
-                j != i
-                    && *a >= config.min_area_px
-                    && o[0] < b[2] + reach
-                    && b[0] < o[2] + reach
-                    && o[1] < b[3] + reach
-                    && b[1] < o[3] + reach
-            })
-            .map(|(_, (_, _, centre))| *centre)
-            .collect();
-        if let Some(stats) = measure(frame, c, &ctx_of(c), config, &others) {
+        others.clear();
+        others.extend(
+            boxes
+                .iter()
+                .enumerate()
+                .filter(|&(j, (a, o, _))| {
+                    j != i
+                        && *a >= config.min_area_px
+                        && o[0] < b[2] + reach
+                        && b[0] < o[2] + reach
+                        && o[1] < b[3] + reach
+                        && b[1] < o[3] + reach
+                })
+                .map(|(_, (_, _, centre))| *centre),
+        );
+        if let Some(stats) = measure(frame, c, &ctx_of(c), config, &others, &mut scratch) {
             out.push(stats);
         }
     }

@@ -240,20 +240,49 @@ fn geometric(w: &Vector6<f64>, frame: (f64, f64, f64)) -> Option<Ellipse> {
 /// Perimeter of the closed polygon through `points` taken in order of their angle about
 /// `centre`, px: the contour length P_c of eq. 18 for a star-shaped blob.
 pub fn contour_length_px(points: &[Point2<f64>], centre: &Point2<f64>) -> f64 {
+    contour_length_in(points, centre, &mut Vec::new())
+}
+
+/// [`contour_length_px`], sorting in `by_angle` (a buffer kept from call to call).
+pub(crate) fn contour_length_in(
+    points: &[Point2<f64>],
+    centre: &Point2<f64>,
+    by_angle: &mut Vec<(f64, Point2<f64>)>,
+) -> f64 {
     if points.len() < 2 {
         return 0.0;
     }
-    let mut sorted: Vec<(f64, Point2<f64>)> = points
-        .iter()
-        .map(|p| ((p.y - centre.y).atan2(p.x - centre.x), *p))
-        .collect();
-    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    by_angle.clear();
+    by_angle.extend(
+        points
+            .iter()
+            .map(|p| (pseudo_angle(p.x - centre.x, p.y - centre.y), *p)),
+    );
+    by_angle.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut len = 0.0;
-    for i in 0..sorted.len() {
-        let j = (i + 1) % sorted.len();
-        len += (sorted[j].1 - sorted[i].1).norm();
+    for i in 0..by_angle.len() {
+        let j = (i + 1) % by_angle.len();
+        len += (by_angle[j].1 - by_angle[i].1).norm();
     }
     len
+}
+
+/// A number in [0, 4) that grows with the angle of (x, y) from the +x axis, as the angle does
+/// over [0, 2π): the "diamond angle" y / (|x| + |y|) carried round the quadrants. It orders
+/// points about a centre as the angle does, without a trigonometric function.
+fn pseudo_angle(x: f64, y: f64) -> f64 {
+    let l1 = x.abs() + y.abs();
+    if l1 == 0.0 {
+        return 0.0;
+    }
+    let p = y / l1;
+    if x < 0.0 {
+        2.0 - p
+    } else if y < 0.0 {
+        4.0 + p
+    } else {
+        p
+    }
 }
 
 #[cfg(test)]
@@ -359,5 +388,40 @@ mod tests {
             Point2::new(0.0, 2.0),
         ];
         assert!((contour_length_px(&pts, &Point2::new(1.0, 1.0)) - 8.0).abs() < 1e-12);
+    }
+
+    /// The pseudo-angle orders points about a centre as their angle does (the same cycle,
+    /// started at another point): the contour length is the one the angles give.
+    #[test]
+    fn points_by_pseudo_angle_are_in_the_order_of_their_angles() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..200 {
+            let centre = Point2::new(next(), next());
+            let points: Vec<Point2<f64>> = (0..25)
+                .map(|_| Point2::new((10.0 * next()).round(), (10.0 * next()).round()))
+                .filter(|p| *p != centre)
+                .collect();
+            let order = |key: &dyn Fn(f64, f64) -> f64| {
+                let mut idx: Vec<usize> = (0..points.len()).collect();
+                idx.sort_by(|&a, &b| {
+                    let (pa, pb) = (points[a] - centre, points[b] - centre);
+                    key(pa.x, pa.y).total_cmp(&key(pb.x, pb.y))
+                });
+                idx
+            };
+            let by_angle = order(&|x, y| y.atan2(x).rem_euclid(std::f64::consts::TAU));
+            let by_pseudo = order(&pseudo_angle);
+            assert_eq!(by_angle, by_pseudo);
+        }
+        assert!(pseudo_angle(1.0, 0.0) < pseudo_angle(1.0, 1e-9));
+        assert!(pseudo_angle(-1.0, 1e-9) < pseudo_angle(-1.0, 0.0));
+        assert!(pseudo_angle(-1.0, 0.0) < pseudo_angle(-1.0, -1e-9));
+        assert!(pseudo_angle(1e-9, -1.0) < pseudo_angle(1.0, -1e-9));
     }
 }

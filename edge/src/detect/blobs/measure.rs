@@ -22,6 +22,19 @@ pub(crate) struct MeasureContext<'w> {
     pub level: u32,
 }
 
+/// The buffers a blob's measurement fills, kept from one blob to the next so that measuring
+/// allocates nothing per blob.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// The blob's padded mask, and the flood fill's stack.
+    mask: Vec<u8>,
+    stack: Vec<(usize, usize)>,
+    contour: Vec<Point2<f64>>,
+    ring: Vec<RingSample>,
+    /// The contour's points by their angle about the ellipse's centre.
+    by_angle: Vec<(f64, Point2<f64>)>,
+}
+
 /// Measure one component. `None` when it has no light above its local background.
 pub(crate) fn measure<T: Sample>(
     frame: &FrameView<'_, T>,
@@ -29,26 +42,27 @@ pub(crate) fn measure<T: Sample>(
     ctx: &MeasureContext<'_>,
     config: &BlobConfig,
     others: &[Point2<f64>],
+    scratch: &mut Scratch,
 ) -> Option<BlobStats> {
     let (bbox, area) = extent(runs)?;
     let (touches_frame_edge, touches_window_edge) =
         edges_touched(&bbox, ctx.window, frame.width(), frame.height());
-    let (contour, peak) = outline(frame, runs, &bbox);
+    let peak = outline(frame, runs, &bbox, scratch);
 
     // Local background: a plane fitted to the ring just outside the centroid box, after
     // dropping the ring's samples lit by a neighbouring disc (a spot's gradient under a disc
     // would otherwise pull its centroid uphill).
     let grown = GrownBox::around(&bbox);
-    let ring = background_ring(frame, &grown);
+    background_ring(frame, &grown, &mut scratch.ring);
     // The blob's own frame: coordinates about `own` (x, y).
     let (u0, v0, u1, v1) = (bbox.u_min_px, bbox.v_min_px, bbox.u_max_px, bbox.v_max_px);
     let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
     let noise_sigma = ctx.background.noise_sigma;
-    let plane = fit_background_plane(&ring, own, noise_sigma, ctx.background.level);
+    let plane = fit_background_plane(&scratch.ring, own, noise_sigma, ctx.background.level);
 
     let sums = CentroidSums::over(frame, &grown, own, &plane, others, config, ctx);
     let c = sums.centroid(&plane, area)?;
-    let (ellipse, shape) = shape_figures(&contour);
+    let (ellipse, shape) = shape_figures(&scratch.contour, &mut scratch.by_angle);
     Some(BlobStats {
         area_px: area,
         bbox,
@@ -85,16 +99,19 @@ fn edges_touched(bbox: &PixelWindow, window: &PixelWindow, fw: u32, fh: u32) -> 
 }
 
 /// The blob's contour (its boundary pixels, holes filled: the paper's edge rings become
-/// discs) and its brightest sample.
+/// discs) into `scratch.contour`, and its brightest sample.
 fn outline<T: Sample>(
     frame: &FrameView<'_, T>,
     runs: &[Run],
     bbox: &PixelWindow,
-) -> (Vec<Point2<f64>>, u32) {
+    scratch: &mut Scratch,
+) -> u32 {
     let (u0, v0, u1, v1) = (bbox.u_min_px, bbox.v_min_px, bbox.u_max_px, bbox.v_max_px);
     // Local mask with one pixel of padding all round: index (u − u0 + 1, v − v0 + 1).
     let (bw, bh) = ((u1 - u0 + 2) as usize, (v1 - v0 + 2) as usize);
-    let mut mask = vec![0u8; bw * bh];
+    let mask = &mut scratch.mask;
+    mask.clear();
+    mask.resize(bw * bh, 0);
     let mut peak = 0u32;
     for r in runs {
         let row = (r.v - v0 + 1) as usize * bw;
@@ -103,9 +120,18 @@ fn outline<T: Sample>(
             peak = peak.max(frame.at(u, r.v));
         }
     }
-    mark_outside(&mut mask, bw, bh);
-    let inside = |x: usize, y: usize| mask[y * bw + x] != 2;
-    let mut contour = Vec::new();
+    // A hole is enclosed, so the row through it holds two runs or more: a blob of one run a
+    // row has none, and its outside is what is not set.
+    let holes_possible = runs.windows(2).any(|w| w[0].v == w[1].v);
+    let outside = if holes_possible {
+        mark_outside(mask, bw, bh, &mut scratch.stack);
+        2
+    } else {
+        0
+    };
+    let inside = |x: usize, y: usize| mask[y * bw + x] != outside;
+    let contour = &mut scratch.contour;
+    contour.clear();
     for y in 1..bh - 1 {
         for x in 1..bw - 1 {
             if inside(x, y)
@@ -121,13 +147,14 @@ fn outline<T: Sample>(
             }
         }
     }
-    (contour, peak)
+    peak
 }
 
 /// Fills holes: floods the outside of a padded `bw × bh` mask from its corner, marking it 2;
 /// what stays 0 or 1 is inside the blob.
-fn mark_outside(mask: &mut [u8], bw: usize, bh: usize) {
-    let mut stack: Vec<(usize, usize)> = vec![(0, 0)];
+fn mark_outside(mask: &mut [u8], bw: usize, bh: usize, stack: &mut Vec<(usize, usize)>) {
+    stack.clear();
+    stack.push((0, 0));
     mask[0] = 2;
     while let Some((x, y)) = stack.pop() {
         let mut visit = |x: usize, y: usize| {
@@ -173,14 +200,24 @@ impl GrownBox {
     }
 }
 
+/// One background sample: its pixel and grey level.
+#[derive(Debug, Clone, Copy)]
+struct RingSample {
+    u: i32,
+    v: i32,
+    z: i32,
+}
+
 /// The samples (u, v, grey level) of the ring [`RING_WIDTH_PX`] wide just outside `grown`,
-/// clipped to the frame.
-fn background_ring<T: Sample>(frame: &FrameView<'_, T>, grown: &GrownBox) -> Vec<(i64, i64, i64)> {
+/// clipped to the frame, into `ring`.
+fn background_ring<T: Sample>(
+    frame: &FrameView<'_, T>,
+    grown: &GrownBox,
+    ring: &mut Vec<RingSample>,
+) {
     let (fw, fh) = (frame.width(), frame.height());
     let (bx0, by0, bx1, by1) = (grown.u0, grown.v0, grown.u1, grown.v1);
-    let mut ring: Vec<(i64, i64, i64)> = Vec::with_capacity(
-        ((bx1 - bx0 + by1 - by0 + 4 * RING_WIDTH_PX) * 2 * RING_WIDTH_PX) as usize,
-    );
+    ring.clear();
     let w = RING_WIDTH_PX;
     let clip_u = |a: i64, b: i64| {
         (
@@ -197,11 +234,14 @@ fn background_ring<T: Sample>(frame: &FrameView<'_, T>, grown: &GrownBox) -> Vec
         };
         for (a, b) in spans {
             for (u, sample) in row.iter().enumerate().take(b).skip(a) {
-                ring.push((u as i64, v, sample.value() as i64));
+                ring.push(RingSample {
+                    u: u as i32,
+                    v: v as i32,
+                    z: sample.value() as i32,
+                });
             }
         }
     }
-    ring
 }
 
 /// Sums over a blob's grown box, in coordinates about its own centre, from which the centroid,
@@ -215,6 +255,18 @@ struct CentroidSums {
     v: [f64; 6],
     /// Pixels at the saturation level (clipped).
     saturated_px: u32,
+}
+
+/// Adds a row's sums (Σ1, Σx, Σx²), all of one weight, at height `y` to the totals
+/// [Σ1, Σx, Σy, Σx², Σxy, Σy²].
+#[inline]
+fn fold_row(total: &mut [f64; 6], row: &[f64; 3], y: f64) {
+    total[0] += row[0];
+    total[1] += row[1];
+    total[2] += y * row[0];
+    total[3] += row[2];
+    total[4] += y * row[1];
+    total[5] += y * y * row[0];
 }
 
 /// An intensity-weighted centroid, about the blob's own centre.
@@ -257,41 +309,36 @@ impl CentroidSums {
         let noise_sigma = ctx.background.noise_sigma;
         let var0 = noise_sigma * noise_sigma;
         let gain = config.shot_noise_gain.max(0.0);
+        // Each row's sums in x alone (1, x, x²), folded into the totals with the row's y once
+        // the row is done: the sums in y follow from them, and the eleven row sums stay in
+        // registers.
         let mut s_n = [0.0f64; 6];
         let mut s_w = [0.0f64; 3];
         let mut s_p = [0.0f64; 6];
-        // Each pixel's noise variance, with its coordinates, for a second pass (one pass with
-        // all 21 sums runs out of registers).
-        let mut noisy: Vec<(f64, f64, f64)> =
-            Vec::with_capacity(((cx1 - cx0) * (cy1 - cy0)) as usize);
+        let mut s_v = [0.0f64; 6];
         let mut saturated_px = 0u32;
         for v in cy0..cy1 {
             let row = frame.row(v);
             let y = v as f64 - own.y;
+            let (mut r_n, mut r_w, mut r_p, mut r_v) =
+                ([0.0f64; 3], [0.0f64; 2], [0.0f64; 3], [0.0f64; 3]);
             for (u, sample) in row.iter().enumerate().take(cx1 as usize).skip(cx0 as usize) {
                 if !others.is_empty() && !mine(u, v) {
                     continue;
                 }
                 let x = u as f64 - own.x;
+                let xx = x * x;
                 let value = sample.value();
                 let wgt = value as f64 - plane.level_at(x, y);
-                let (xx, xy, yy) = (x * x, x * y, y * y);
-                s_n[0] += 1.0;
-                s_n[1] += x;
-                s_n[2] += y;
-                s_n[3] += xx;
-                s_n[4] += xy;
-                s_n[5] += yy;
-                s_w[0] += wgt;
-                s_w[1] += wgt * x;
-                s_w[2] += wgt * y;
+                r_n[0] += 1.0;
+                r_n[1] += x;
+                r_n[2] += xx;
+                r_w[0] += wgt;
+                r_w[1] += wgt * x;
                 let wp = wgt.max(0.0);
-                s_p[0] += wp;
-                s_p[1] += wp * x;
-                s_p[2] += wp * y;
-                s_p[3] += wp * xx;
-                s_p[4] += wp * xy;
-                s_p[5] += wp * yy;
+                r_p[0] += wp;
+                r_p[1] += wp * x;
+                r_p[2] += wp * xx;
                 // Shot noise grows with all the light above the window's background (a disc on
                 // a lit patch is noisier than the window); a clipped sample has lost its light's
                 // noise (and is no more than quantised).
@@ -301,17 +348,16 @@ impl CentroidSums {
                 } else {
                     var0 + gain * (value as f64 - ctx.background.level).max(0.0)
                 };
-                noisy.push((x, y, var));
+                r_v[0] += var;
+                r_v[1] += var * x;
+                r_v[2] += var * xx;
             }
-        }
-        let mut s_v = [0.0f64; 6];
-        for &(x, y, var) in &noisy {
-            s_v[0] += var;
-            s_v[1] += var * x;
-            s_v[2] += var * y;
-            s_v[3] += var * x * x;
-            s_v[4] += var * x * y;
-            s_v[5] += var * y * y;
+            fold_row(&mut s_n, &r_n, y);
+            fold_row(&mut s_p, &r_p, y);
+            fold_row(&mut s_v, &r_v, y);
+            s_w[0] += r_w[0];
+            s_w[1] += r_w[1];
+            s_w[2] += y * r_w[0];
         }
         CentroidSums {
             n: s_n,
@@ -385,10 +431,13 @@ fn moment_eccentricity(muu: f64, muv: f64, mvv: f64, mw: f64) -> f64 {
 }
 
 /// The direct least-squares ellipse of a blob's contour and the paper's figures of it.
-fn shape_figures(contour: &[Point2<f64>]) -> (Option<Ellipse>, Option<ShapeFigures>) {
+fn shape_figures(
+    contour: &[Point2<f64>],
+    by_angle: &mut Vec<(f64, Point2<f64>)>,
+) -> (Option<Ellipse>, Option<ShapeFigures>) {
     let ellipse = ellipse::fit_ellipse(contour);
     let shape = ellipse.map(|e| {
-        let pc = ellipse::contour_length_px(contour, &e.centre);
+        let pc = ellipse::contour_length_in(contour, &e.centre, by_angle);
         ShapeFigures {
             algebraic_distance_px: e.mean_distance_px(contour),
             eccentricity: e.eccentricity(),
@@ -449,7 +498,7 @@ const MIN_RING_FOR_PLANE: usize = 12;
 /// flat median (the window's level if the ring is empty), its variance that of a median,
 /// (π/2)·σ²/n.
 fn fit_background_plane(
-    ring: &[(i64, i64, i64)],
+    ring: &[RingSample],
     own: Point2<f64>,
     noise_sigma: f64,
     fallback_level: f64,
@@ -470,43 +519,45 @@ fn fit_background_plane(
         }
     };
     let cut = RING_OUTLIER_SIGMAS * noise_sigma;
-    // Samples in the blob's frame; the first pass keeps those not far above the median, the
-    // second those near the first plane.
+    // The sums are taken exactly, in integers about the pixel (iu, iv) at or just before
+    // `own`, and moved to `own` once per pass.
+    let (iu, iv) = (own.x.floor(), own.y.floor());
+    let origin = (iu as i64, iv as i64);
+    let (fx, fy) = (own.x - iu, own.y - iv);
+    // The first pass keeps the samples not far above the median, the second those near the
+    // first plane.
+    let first_limit = (med as f64 + cut).floor() as i64;
     let mut plane: Option<BackgroundPlane> = None;
     let mut n = 0;
     for _ in 0..2 {
-        // Sums of the normal equations: [1, x, y]ᵀ[1, x, y] and [1, x, y]ᵀ·level.
-        let (mut s1, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let (mut sv, mut sxv, mut syv) = (0.0, 0.0, 0.0);
-        for &(u, v, value) in ring {
-            let (x, y, z) = (u as f64 - own.x, v as f64 - own.y, value as f64);
-            let keep = match &plane {
-                None => z - med as f64 <= cut,
-                Some(p) => (z - p.level_at(x, y)).abs() <= cut,
-            };
-            if !keep {
-                continue;
+        let mut sums = RingSums::default();
+        match &plane {
+            None => {
+                for r in ring {
+                    if i64::from(r.z) <= first_limit {
+                        sums.add(r, origin);
+                    }
+                }
             }
-            s1 += 1.0;
-            sx += x;
-            sy += y;
-            sxx += x * x;
-            sxy += x * y;
-            syy += y * y;
-            sv += z;
-            sxv += x * z;
-            syv += y * z;
+            Some(p) => {
+                for r in ring {
+                    let (x, y) = (f64::from(r.u) - own.x, f64::from(r.v) - own.y);
+                    if (f64::from(r.z) - p.level_at(x, y)).abs() <= cut {
+                        sums.add(r, origin);
+                    }
+                }
+            }
         }
-        n = s1 as usize;
+        n = sums.n as usize;
         if n < MIN_RING_FOR_PLANE {
             return flat(n);
         }
-        let ata = nalgebra::Matrix3::new(s1, sx, sy, sx, sxx, sxy, sy, sxy, syy);
+        let (ata, atz) = sums.about(fx, fy);
         let Some(inv) = ata.try_inverse() else {
             return flat(n);
         };
         let fitted = BackgroundPlane {
-            theta: inv * nalgebra::Vector3::new(sv, sxv, syv),
+            theta: inv * atz,
             cov: inv * var,
         };
         // A slope far from significant after the first pass stays so: flat, without the
@@ -522,6 +573,57 @@ fn fit_background_plane(
     }
 }
 
+/// The sums of a plane's normal equations, [1, u, v]ᵀ[1, u, v] and [1, u, v]ᵀ·z, in integers
+/// (exact) with (u, v) about an integer origin.
+#[derive(Debug, Default)]
+struct RingSums {
+    n: i64,
+    u: i64,
+    v: i64,
+    uu: i64,
+    uv: i64,
+    vv: i64,
+    z: i64,
+    uz: i64,
+    vz: i64,
+}
+
+impl RingSums {
+    #[inline]
+    fn add(&mut self, r: &RingSample, origin: (i64, i64)) {
+        let (u, v, z) = (
+            i64::from(r.u) - origin.0,
+            i64::from(r.v) - origin.1,
+            i64::from(r.z),
+        );
+        self.n += 1;
+        self.u += u;
+        self.v += v;
+        self.uu += u * u;
+        self.uv += u * v;
+        self.vv += v * v;
+        self.z += z;
+        self.uz += u * z;
+        self.vz += v * z;
+    }
+
+    /// The normal equations in x = u − fx, y = v − fy.
+    fn about(&self, fx: f64, fy: f64) -> (nalgebra::Matrix3<f64>, nalgebra::Vector3<f64>) {
+        let [n, u, v, uu, uv, vv, z, uz, vz] = [
+            self.n, self.u, self.v, self.uu, self.uv, self.vv, self.z, self.uz, self.vz,
+        ]
+        .map(|s| s as f64);
+        let sx = u - n * fx;
+        let sy = v - n * fy;
+        let sxx = uu - 2.0 * fx * u + n * fx * fx;
+        let sxy = uv - fx * v - fy * u + n * fx * fy;
+        let syy = vv - 2.0 * fy * v + n * fy * fy;
+        let ata = nalgebra::Matrix3::new(n, sx, sy, sx, sxx, sxy, sy, sxy, syy);
+        let atz = nalgebra::Vector3::new(z, uz - fx * z, vz - fy * z);
+        (ata, atz)
+    }
+}
+
 /// χ² of a plane's two slopes against their covariance (0 if that is singular).
 fn slope_chi2(plane: &BackgroundPlane) -> f64 {
     let slopes = nalgebra::Vector2::new(plane.theta.y, plane.theta.z);
@@ -531,20 +633,21 @@ fn slope_chi2(plane: &BackgroundPlane) -> f64 {
 }
 
 /// Median grey level of ring samples (by counting for 8-bit values).
-fn ring_median(ring: &[(i64, i64, i64)]) -> Option<i64> {
+fn ring_median(ring: &[RingSample]) -> Option<i64> {
     if ring.is_empty() {
         return None;
     }
-    if ring.iter().all(|r| (0..=255).contains(&r.2)) {
-        let mut h = [0u32; 256];
-        for r in ring {
-            h[r.2 as usize] += 1;
+    let mut h = [0u32; 256];
+    for r in ring {
+        match usize::try_from(r.z).ok().and_then(|z| h.get_mut(z)) {
+            Some(count) => *count += 1,
+            None => {
+                let mut values: Vec<i64> = ring.iter().map(|r| i64::from(r.z)).collect();
+                return median(&mut values);
+            }
         }
-        Some(median_of_counts(&h, ring.len()).0)
-    } else {
-        let mut values: Vec<i64> = ring.iter().map(|r| r.2).collect();
-        median(&mut values)
     }
+    Some(median_of_counts(&h, ring.len()).0)
 }
 
 /// The centroid covariance of an intensity-weighted centroid c = Σ xᵢwᵢ / Σ wᵢ when each wᵢ
