@@ -41,6 +41,17 @@ pub const ARM_LENGTH_SLACK: f64 = 2.0;
 /// ([`schemas::beacon::MIN_DESIGN_SEPARATION_M`]). A T further than this from every design is
 /// a look-alike and is not reported.
 pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
+/// A T beyond [`METRIC_ID_TOLERANCE_M`] of every design is still a T, left unnamed, when its
+/// deviation is within this many standard deviations of what its centroids' noise makes of
+/// its arms on the beacon plane: far away and seen obliquely, a 0.15 px centroid error moves a
+/// disc by a centimetre along the floor, and no design can be told from another (the fleet
+/// names such a T by tracking).
+pub const UNNAMED_T_SIGMAS: f64 = 3.0;
+/// The largest deviation from every design (m) of a T kept unnamed, however noisy its
+/// centroids: the designs' smallest separation (twice [`METRIC_ID_TOLERANCE_M`]), a quarter of
+/// the shortest arm of the paper's designs. A pattern of unrelated discs is rarely that near a
+/// T (none in the real-light test set's 10 000 frames).
+pub const MAX_UNNAMED_RESIDUAL_M: f64 = 2.0 * METRIC_ID_TOLERANCE_M;
 /// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
 /// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
 pub const A_FOOT_SLACK: f64 = 0.25;
@@ -266,12 +277,21 @@ fn score_candidate(
                 members = [members[0], members[3], members[2], members[1]];
             }
             // Further than this from every design: a look-alike (or a beacon whose disc a spot
-            // touches, which would only mislead the fusion).
-            if residual > METRIC_ID_TOLERANCE_M {
-                return None;
+            // touches, which would only mislead the fusion), unless its centroids are too
+            // noisy to tell (a far T, kept unnamed).
+            let named = residual <= METRIC_ID_TOLERANCE_M;
+            if !named {
+                let sigma = plane_sigma_m(members, blobs, points, design, cam)?;
+                if residual > UNNAMED_T_SIGMAS * sigma || residual > MAX_UNNAMED_RESIDUAL_M {
+                    return None;
+                }
             }
             err2 += (residual / METRIC_ID_TOLERANCE_M).powi(2);
-            let robot = unique_robot(registry, design);
+            let robot = if named {
+                unique_robot(registry, design)
+            } else {
+                None
+            };
             (robot, Some(residual))
         }
         None => {
@@ -315,6 +335,40 @@ fn sizes_fit(
         let seen = blobs[i].equivalent_diameter_px();
         seen <= expected * DISC_SIZE_FACTOR && seen * DISC_SIZE_FACTOR >= expected
     })
+}
+
+/// The standard deviation (m) that the noisiest of the four centroids gives a metric arm on
+/// `design`'s beacon plane: the centroid's covariance carried through the ray's intersection
+/// with the plane (its Jacobian by central differences of half a pixel), its largest
+/// eigenvalue, twice (an arm is the difference of two discs). `None` if a ray misses the plane.
+fn plane_sigma_m(
+    members: [usize; 4],
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    design: &BeaconDesign,
+    camera: &Camera,
+) -> Option<f64> {
+    let h = design.height_m();
+    let on_plane = |p: Point2<f64>| -> Option<Vector2<f64>> {
+        let ray = camera.pixel_to_ray(p).ok()?;
+        let s = (h - ray.origin.z) / ray.direction.z;
+        (s.is_finite() && s > 0.0).then(|| {
+            let q = ray.origin + ray.direction.into_inner() * s;
+            Vector2::new(q.x, q.y)
+        })
+    };
+    let mut worst: f64 = 0.0;
+    for &i in &members {
+        let p = points[i];
+        let du = on_plane(p + Vector2::new(0.5, 0.0))? - on_plane(p - Vector2::new(0.5, 0.0))?;
+        let dv = on_plane(p + Vector2::new(0.0, 0.5))? - on_plane(p - Vector2::new(0.0, 0.5))?;
+        let j = nalgebra::Matrix2::from_columns(&[du, dv]);
+        let cov = j * blobs[i].cov * j.transpose();
+        let (a, b, c) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
+        let largest = (a + c) / 2.0 + (((a - c) / 2.0).powi(2) + b * b).sqrt();
+        worst = worst.max(largest);
+    }
+    Some((2.0 * worst).sqrt())
 }
 
 /// The robot of `design` unless another robot shares its shape (then tracking must tell).
@@ -380,4 +434,96 @@ fn metric_match<'r>(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use crate::detect::blobs::BlobStats;
+    use nalgebra::{Matrix2, Point3, Vector3};
+    use schemas::beacon::t_design;
+    use schemas::camera::{Distortion, Intrinsics, look_at};
+    use schemas::messages::PixelWindow;
+
+    /// A wall camera 3 m up, looking 6 m across the floor.
+    fn camera() -> Camera {
+        let intrinsics = Intrinsics {
+            fx: 700.0,
+            fy: 700.0,
+            cx: 383.5,
+            cy: 287.5,
+            distortion: Distortion::default(),
+        };
+        let pose = look_at(
+            &Point3::new(0.0, 0.0, 3.0),
+            &Point3::new(6.0, 0.0, 0.3),
+            &Vector3::z(),
+        )
+        .unwrap();
+        Camera::new("c", 768, 576, intrinsics).with_pose(pose)
+    }
+
+    /// A disc blob at `centre` whose centroid has standard deviation `sigma_px`.
+    fn blob(centre: Point2<f64>, sigma_px: f64) -> BlobStats {
+        let (u, v) = (centre.x as u32, centre.y as u32);
+        BlobStats {
+            area_px: 4,
+            bbox: PixelWindow {
+                u_min_px: u - 1,
+                v_min_px: v - 1,
+                u_max_px: u + 1,
+                v_max_px: v + 1,
+            },
+            centroid: centre,
+            cov: Matrix2::identity() * sigma_px * sigma_px,
+            bbox_centre: centre,
+            ellipse: None,
+            shape: None,
+            moment_eccentricity: 0.5,
+            background: 20.0,
+            peak: 60.0,
+            flux: 150.0,
+            noise_sigma: 2.0,
+            saturated_px: 0,
+            level: 32,
+            touches_frame_edge: false,
+            touches_window_edge: false,
+        }
+    }
+
+    /// The T found among the discs of a T whose stem is `stem_m` seen 7 m away, each centroid
+    /// of standard deviation `sigma_px`, with r1 (a 10 cm stem) the only design registered.
+    fn found(stem_m: f64, sigma_px: f64) -> Vec<TeeMatch> {
+        let cam = camera();
+        let registry = BeaconRegistry {
+            designs: vec![t_design("r1", 0.10, 0.06, 0.30)],
+        };
+        let seen = t_design("r1", stem_m, 0.06, 0.30);
+        let points: Vec<Point2<f64>> = seen
+            .discs_in_world(7.0, 0.4, 0.5)
+            .iter()
+            .map(|d| cam.project(d).unwrap())
+            .collect();
+        let blobs: Vec<BlobStats> = points.iter().map(|&p| blob(p, sigma_px)).collect();
+        group_tees(&blobs, &points, &registry, Some(&cam))
+    }
+
+    #[test]
+    fn a_far_t_within_its_noise_of_the_design_is_kept_unnamed() {
+        // The true T, 7 m away: named.
+        let exact = found(0.10, 0.05);
+        assert_eq!(exact.len(), 1);
+        assert_eq!(exact[0].robot.as_deref(), Some("r1"));
+        // 1 cm off the design, beyond the naming tolerance, with centroids of σ 0.2 px (a
+        // centimetre along the floor this far): a T, left unnamed.
+        let noisy = found(0.11, 0.2);
+        assert_eq!(noisy.len(), 1, "{noisy:?}");
+        assert_eq!(noisy[0].robot, None);
+        assert!(noisy[0].metric_residual_m.unwrap() > METRIC_ID_TOLERANCE_M);
+        // The same T with centroids good to 0.01 px: its noise cannot explain 1 cm.
+        assert!(found(0.11, 0.01).is_empty());
+        // 2 cm off: beyond what any noise is allowed to explain.
+        assert!(found(0.12, 0.5).is_empty());
+    }
 }
