@@ -14,22 +14,40 @@
 //!    cameras. The bundle ([`bundle`]) then moves every free camera and every robot pose; views
 //!    that still miss by far (a look-alike taken for a T, a T given the wrong robot) are left
 //!    out and it is solved again.
+//! 5. With [`AdjustOptions::refine_intrinsics`], the bundle estimates the cameras' intrinsics
+//!    too (fx, fy, cx, cy, k1, k2, p1, p2; k3 held). Where the views leave one undetermined
+//!    (its standard deviation moves the image's corner by more than
+//!    [`MAX_INTRINSIC_CORNER_PX`]), the worst is held at the value given and the bundle solved
+//!    again from the same start, until every one still estimated is determined; a camera with
+//!    fewer than [`MIN_INTRINSICS_VIEWS`] views, or whose estimate is not a camera, keeps them
+//!    all. [`CameraResult::intrinsics_held`] says why.
+//!
+//! Observability. The T's metric size and known height fix the scale, and the fixed cameras
+//! the world frame. Every T sits on a plane parallel to the floor, so a camera that sees one
+//! design height only sees a plane: a plane's image is a homography (8 numbers) against the
+//! pose's 6 and the pinhole's 4, and only the lens distortion (which acts about the principal
+//! point, in normalized coordinates) tells the remaining two apart. Designs at two or more
+//! heights make the points three-dimensional and every intrinsic determined. The covariances
+//! say which case a camera is in.
 //!
 //! Frames and units: world metres, z up; camera and pixels OpenCV's (docs/DESIGN.md). A camera's
 //! covariance is that of (δω, δc): a rotation about world axes (radians) and the optical centre
-//! in the world (metres).
+//! in the world (metres); its intrinsics' are in pixels (fx, fy, cx, cy) and unitless (k1, k2,
+//! p1, p2).
 
 pub mod bundle;
 pub mod place;
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use nalgebra::{IsometryMatrix3, Matrix2, Matrix6, Point2, Point3, Vector3};
+use nalgebra::{IsometryMatrix3, Matrix2, Matrix6, Point2, Point3, SMatrix, Vector2, Vector3};
 use schemas::beacon::{BeaconDesign, Element};
 use schemas::camera::Camera;
 
 use crate::localize::{BeaconView, Centroid, Method, locate};
-use bundle::{Bundle, CameraPose, Disc, RobotPose};
+use bundle::{
+    Bundle, CameraPose, Disc, INTRINSIC_NAMES, INTRINSIC_PARAMETERS, IntrinsicsMask, RobotPose,
+};
 
 /// Huber's threshold on a disc's whitened residual (σ): residuals of the centroids' own noise
 /// (within 3 σ) count in full, beyond it linearly, so a disc a reflection pulls off moves the
@@ -62,6 +80,37 @@ pub const CONSENSUS_MIN_VIEWS: usize = 6;
 /// Levenberg–Marquardt iterations per solve (it converges in 5–15 from a start a few
 /// centimetres off).
 pub const MAX_ITERATIONS: usize = 100;
+/// A camera's intrinsics are estimated only from this many views at least: each T is 4 discs
+/// where a target calibration's image is 30 dots, and 20 T's spread over the image are about
+/// the 3 images a target calibration needs at the least (its own check on the covariances
+/// below is what decides).
+pub const MIN_INTRINSICS_VIEWS: usize = 20;
+/// A camera keeps the intrinsics it was given when the standard deviation of one of the
+/// estimated ones moves the image's corner by more than this (px): a target calibration's
+/// intrinsics move it by a tenth to a few tenths of a pixel (BENCHMARKS.md), so an estimate
+/// less sure than this one is no refinement.
+pub const MAX_INTRINSIC_CORNER_PX: f64 = 1.0;
+
+/// Which cameras' intrinsics the adjustment estimates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum RefineIntrinsics {
+    /// None: every camera keeps its intrinsics (the poses-only bundle).
+    #[default]
+    Held,
+    /// The free cameras'.
+    Free,
+    /// Every camera's, the fixed ones' too (their poses still hold the world frame).
+    All,
+}
+
+/// How [`adjust_with`] adjusts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AdjustOptions {
+    pub refine_intrinsics: RefineIntrinsics,
+}
+
+/// A camera's intrinsics' covariance, in [`INTRINSIC_NAMES`]' order.
+pub type IntrinsicsCovariance = SMatrix<f64, INTRINSIC_PARAMETERS, INTRINSIC_PARAMETERS>;
 
 /// One camera's view of one T at a capture.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -102,6 +151,14 @@ pub struct CameraResult {
     /// radians); `None` when it had none.
     pub centre_shift_m: Option<f64>,
     pub rotation_shift_rad: Option<f64>,
+    /// Covariance of its intrinsics ([`INTRINSIC_NAMES`]' order; px², px, 1), scaled as the
+    /// pose's, when some were estimated (`camera.intrinsics` holds the estimate); the rows and
+    /// columns of those held are zero. `None` when it kept every intrinsic it was given.
+    pub intrinsics_covariance: Option<IntrinsicsCovariance>,
+    /// Which intrinsics were estimated.
+    pub intrinsics_estimated: IntrinsicsMask,
+    /// Why intrinsics that were to be estimated were held, one reason each time some were.
+    pub intrinsics_held: Vec<String>,
 }
 
 impl CameraResult {
@@ -113,6 +170,14 @@ impl CameraResult {
     /// Standard deviations of the rotation about world x, y, z (radians).
     pub fn rotation_std_rad(&self) -> Option<Vector3<f64>> {
         self.covariance.as_ref().map(|c| camera_std(c).0)
+    }
+
+    /// Standard deviations of the intrinsics, [`INTRINSIC_NAMES`]' order (px for fx, fy, cx,
+    /// cy), `None` for one held; `None` when none was estimated.
+    pub fn intrinsics_std(&self) -> Option<[Option<f64>; INTRINSIC_PARAMETERS]> {
+        self.intrinsics_covariance.as_ref().map(|c| {
+            std::array::from_fn(|i| self.intrinsics_estimated[i].then(|| c[(i, i)].max(0.0).sqrt()))
+        })
     }
 }
 
@@ -182,12 +247,24 @@ struct Used {
 }
 
 /// Adjust the cameras not in `fixed` (indices into `cameras`) from the captures' views of the
-/// robots of `designs`. Cameras without extrinsics are placed first.
+/// robots of `designs`. Cameras without extrinsics are placed first. Every camera keeps its
+/// intrinsics ([`adjust_with`] estimates them too).
 pub fn adjust(
     cameras: &[Camera],
     designs: &[BeaconDesign],
     fixed: &[usize],
     captures: &[Capture],
+) -> Result<Adjustment, SelfcalError> {
+    adjust_with(cameras, designs, fixed, captures, &AdjustOptions::default())
+}
+
+/// [`adjust`], with the cameras' intrinsics estimated as `options` say.
+pub fn adjust_with(
+    cameras: &[Camera],
+    designs: &[BeaconDesign],
+    fixed: &[usize],
+    captures: &[Capture],
+    options: &AdjustOptions,
 ) -> Result<Adjustment, SelfcalError> {
     if fixed.is_empty() {
         return Err(SelfcalError::NoFixedCamera);
@@ -204,6 +281,18 @@ pub fn adjust(
     }
     validate(cameras, designs, captures)?;
     let is_fixed: Vec<bool> = (0..cameras.len()).map(|c| fixed.contains(&c)).collect();
+    let refine: Vec<bool> = is_fixed
+        .iter()
+        .map(|&f| match options.refine_intrinsics {
+            RefineIntrinsics::Held => false,
+            RefineIntrinsics::Free => !f,
+            RefineIntrinsics::All => true,
+        })
+        .collect();
+    // Which intrinsics of each camera are to be estimated, and why others were held.
+    let mut to_estimate: Vec<IntrinsicsMask> =
+        refine.iter().map(|&r| [r; INTRINSIC_PARAMETERS]).collect();
+    let mut held: Vec<Vec<String>> = vec![Vec::new(); cameras.len()];
     let mut current: Vec<Camera> = cameras.to_vec();
     let mut names: Vec<Vec<Option<usize>>> = captures
         .iter()
@@ -249,23 +338,76 @@ pub fn adjust(
     let mut used = Vec::new();
     let mut unnamed_views = 0;
     for round in 0..MAX_ROUNDS {
+        let moves: Vec<bool> = (0..cameras.len())
+            .map(|c| !is_fixed[c] || to_estimate[c].iter().any(|e| *e))
+            .collect();
         (used, unnamed_views) =
-            collect_used(&current, &is_fixed, captures, &names, &starts, &left_out);
+            collect_used(&current, &moves, captures, &names, &starts, &left_out);
         check_links(&current, &is_fixed, captures, &used, &place_errors)?;
-        let (bundle, slots, disc_view) = build(
-            cameras, &current, designs, &is_fixed, captures, &used, &starts,
-        );
-        if slots.is_empty() {
-            return Err(SelfcalError::NothingToAdjust);
+        let mut views_of = vec![0usize; cameras.len()];
+        for u in &used {
+            views_of[captures[u.capture].views[u.view].camera] += 1;
         }
-        let solved = bundle
-            .clone()
-            .solve(MAX_ITERATIONS)
-            .ok_or_else(|| SelfcalError::Failed {
-                what: "a disc falls behind its camera at the start".into(),
-            })?;
+        for c in 0..cameras.len() {
+            if to_estimate[c].iter().any(|e| *e) && views_of[c] < MIN_INTRINSICS_VIEWS {
+                to_estimate[c] = [false; INTRINSIC_PARAMETERS];
+                held[c].push(format!(
+                    "{} views: at least {MIN_INTRINSICS_VIEWS} to estimate its intrinsics",
+                    views_of[c]
+                ));
+            }
+        }
+        // Solved with every intrinsic to refine, then again without the one the views
+        // determine worst of each camera where one is not determined, from the same start.
+        let (bundle, slots, disc_view, solved) = loop {
+            let estimated: Vec<IntrinsicsMask> = (0..cameras.len())
+                .map(|c| match current[c].camera_from_world {
+                    Some(_) => to_estimate[c],
+                    None => [false; INTRINSIC_PARAMETERS],
+                })
+                .collect();
+            let (bundle, slots, disc_view) = build(
+                &current, designs, &is_fixed, &estimated, captures, &used, &starts,
+            );
+            if slots.is_empty() {
+                return Err(SelfcalError::NothingToAdjust);
+            }
+            let solved =
+                bundle
+                    .clone()
+                    .solve(MAX_ITERATIONS)
+                    .ok_or_else(|| SelfcalError::Failed {
+                        what: "a disc falls behind its camera at the start".into(),
+                    })?;
+            let mut again = false;
+            for c in 0..cameras.len() {
+                if !estimated[c].iter().any(|e| *e) {
+                    continue;
+                }
+                let undetermined = intrinsics_undetermined(
+                    &current[c],
+                    &solved.intrinsics[c],
+                    &estimated[c],
+                    solved.intrinsics_covariances[c].as_ref(),
+                );
+                let Some((which, reason)) = undetermined else {
+                    continue;
+                };
+                tracing::info!(camera = %cameras[c].name, %reason, "intrinsics held");
+                match which {
+                    Some(i) => to_estimate[c][i] = false,
+                    None => to_estimate[c] = [false; INTRINSIC_PARAMETERS],
+                }
+                held[c].push(reason);
+                again = true;
+            }
+            if !again {
+                break (bundle, slots, disc_view, solved);
+            }
+        };
         let at_min = Bundle {
             poses_of_cameras: solved.poses_of_cameras.clone(),
+            intrinsics: solved.intrinsics.clone(),
             robots: solved.robots.clone(),
             ..bundle
         };
@@ -275,6 +417,7 @@ pub fn adjust(
         }
         for (c, pose) in solved.poses_of_cameras.iter().enumerate() {
             current[c].camera_from_world = Some(camera_from_world(pose));
+            current[c].intrinsics = solved.intrinsics[c];
         }
         // Each view's worst disc and RMS, whitened.
         let norms = at_min.whitened_norms();
@@ -350,8 +493,13 @@ pub fn adjust(
                 None => (None, None),
             };
             let (n, s) = per_cam[c];
+            let mut camera = original.clone().with_pose(pose);
+            let intrinsics_covariance = solved.intrinsics_covariances[c];
+            if intrinsics_covariance.is_some() {
+                camera.intrinsics = solved.intrinsics[c];
+            }
             CameraResult {
-                camera: original.clone().with_pose(pose),
+                camera,
                 fixed: is_fixed[c],
                 placed_from_robots: original.camera_from_world.is_none(),
                 views: views_per_cam[c],
@@ -360,6 +508,13 @@ pub fn adjust(
                 covariance: solved.covariances[c],
                 centre_shift_m,
                 rotation_shift_rad,
+                intrinsics_covariance,
+                intrinsics_estimated: if intrinsics_covariance.is_some() {
+                    to_estimate[c]
+                } else {
+                    [false; INTRINSIC_PARAMETERS]
+                },
+                intrinsics_held: held[c].clone(),
             }
         })
         .collect();
@@ -377,6 +532,84 @@ pub fn adjust(
         variance_factor: solved.variance_factor,
         iterations: solved.iterations,
     })
+}
+
+/// Why `estimate`, the intrinsics the bundle found for `camera` (those of `estimated`) with
+/// covariance `cov`, is no refinement: `None` when it is one; else the intrinsic to hold (its
+/// index; `None`: all of them) and the reason. Every intrinsic is held for a covariance the
+/// views did not give, a number that is not finite or a focal length not positive, or a lens
+/// model that cannot undistort the image's own corners; the one intrinsic whose standard
+/// deviation moves the image's corner most, when by more than [`MAX_INTRINSIC_CORNER_PX`].
+fn intrinsics_undetermined(
+    camera: &Camera,
+    estimate: &schemas::camera::Intrinsics,
+    estimated: &IntrinsicsMask,
+    cov: Option<&IntrinsicsCovariance>,
+) -> Option<(Option<usize>, String)> {
+    let Some(cov) = cov else {
+        return Some((
+            None,
+            "the views do not determine its intrinsics (a singular system)".into(),
+        ));
+    };
+    let numbers = [
+        estimate.fx,
+        estimate.fy,
+        estimate.cx,
+        estimate.cy,
+        estimate.distortion.k1,
+        estimate.distortion.k2,
+        estimate.distortion.p1,
+        estimate.distortion.p2,
+    ];
+    if numbers.iter().chain(cov.iter()).any(|x| !x.is_finite())
+        || estimate.fx <= 0.0
+        || estimate.fy <= 0.0
+    {
+        return Some((
+            None,
+            "the estimate is not a camera (a number not finite, or fx or fy not positive)".into(),
+        ));
+    }
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    let corners = [
+        (-0.5, -0.5),
+        (w - 0.5, -0.5),
+        (-0.5, h - 0.5),
+        (w - 0.5, h - 0.5),
+    ];
+    let mut worst: Option<(f64, usize)> = None;
+    for (u, v) in corners {
+        let Ok(n) = estimate.pixel_to_normalized(Point2::new(u, v)) else {
+            return Some((
+                None,
+                format!("the estimated lens model cannot undistort the image's corner ({u}, {v})"),
+            ));
+        };
+        let dist: Vector2<f64> = estimate.distortion.distort(n);
+        let jacobian = bundle::intrinsics_jacobian(estimate, n, dist);
+        for (i, j) in jacobian.iter().enumerate() {
+            if !estimated[i] {
+                continue;
+            }
+            let px = cov[(i, i)].max(0.0).sqrt() * j.norm();
+            if worst.is_none_or(|(p, _)| px > p) {
+                worst = Some((px, i));
+            }
+        }
+    }
+    match worst {
+        Some((px, i)) if px > MAX_INTRINSIC_CORNER_PX => Some((
+            Some(i),
+            format!(
+                "{} held: the views do not determine it, its standard deviation {:.3e} moves \
+                 the image's corner by {px:.2} px (at most {MAX_INTRINSIC_CORNER_PX} px)",
+                INTRINSIC_NAMES[i],
+                cov[(i, i)].sqrt()
+            ),
+        )),
+        _ => None,
+    }
 }
 
 fn validate(
@@ -756,11 +989,12 @@ fn place_camera(
     place::place_from_plane(camera, h, &points).map_err(|e| e.to_string())
 }
 
-/// The views the bundle uses: named, of a placed camera, with a started pose seen by a free
-/// camera, not left out; and the number of views still without a robot.
+/// The views the bundle uses: named, of a placed camera, with a started pose seen by a camera
+/// that `moves` (something of it is estimated), not left out; and the number of views still
+/// without a robot.
 fn collect_used(
     cameras: &[Camera],
-    is_fixed: &[bool],
+    moves: &[bool],
     captures: &[Capture],
     names: &[Vec<Option<usize>>],
     starts: &BTreeMap<Slot, RobotPose>,
@@ -787,10 +1021,10 @@ fn collect_used(
             }
         }
     }
-    // Only poses a free camera sees move a free camera.
+    // Only poses a camera to estimate sees move it.
     let seen_by_free: BTreeSet<Slot> = used
         .iter()
-        .filter(|u| !is_fixed[captures[u.capture].views[u.view].camera])
+        .filter(|u| moves[captures[u.capture].views[u.view].camera])
         .map(|u| (u.capture, u.robot))
         .collect();
     used.retain(|u| seen_by_free.contains(&(u.capture, u.robot)));
@@ -869,16 +1103,17 @@ fn check_links(
     }
 }
 
-/// The bundle of the used views: its poses' slots, and each disc's view (index into `used`).
-fn build<'a>(
-    cameras: &'a [Camera],
+/// The bundle of the used views, each camera's intrinsics as `estimated` says: its poses'
+/// slots, and each disc's view (index into `used`).
+fn build(
     current: &[Camera],
     designs: &[BeaconDesign],
     is_fixed: &[bool],
+    estimated: &[IntrinsicsMask],
     captures: &[Capture],
     used: &[Used],
     starts: &BTreeMap<Slot, RobotPose>,
-) -> (Bundle<'a>, Vec<Slot>, Vec<usize>) {
+) -> (Bundle, Vec<Slot>, Vec<usize>) {
     let mut slots: Vec<Slot> = used.iter().map(|u| (u.capture, u.robot)).collect();
     slots.sort_unstable();
     slots.dedup();
@@ -901,7 +1136,7 @@ fn build<'a>(
         }
     }
     let bundle = Bundle {
-        cameras,
+        intrinsics: current.iter().map(|c| c.intrinsics).collect(),
         poses_of_cameras: current
             .iter()
             .map(|c| {
@@ -919,6 +1154,11 @@ fn build<'a>(
             .enumerate()
             .map(|(c, f)| !f && current[c].camera_from_world.is_some())
             .collect(),
+        free_intrinsics: if estimated.iter().flatten().any(|e| *e) {
+            estimated.to_vec()
+        } else {
+            Vec::new()
+        },
         robots: slots.iter().map(|s| starts[s]).collect(),
         discs,
         huber_k: HUBER_K,

@@ -6,12 +6,15 @@
 mod common;
 
 use common::selfcal_scene::{camera_ring, perturbed, selfcal_captures};
-use fleet::selfcal::{Adjustment, Capture, SelfcalError, adjust, bundle::rotation_angle_rad};
+use fleet::selfcal::{
+    AdjustOptions, Adjustment, CameraResult, Capture, RefineIntrinsics, SelfcalError, adjust,
+    adjust_with, bundle::rotation_angle_rad,
+};
 use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use schemas::beacon::BeaconDesign;
-use schemas::camera::Camera;
+use schemas::beacon::{BeaconDesign, t_design};
+use schemas::camera::{Camera, Intrinsics};
 use schemas::scenario::Scenario;
 
 /// The perturbation of the issue's measurement: 2 cm and 0.5°.
@@ -255,5 +258,225 @@ fn refuses_no_fixed_camera_and_a_centroid_that_is_not_a_number() {
     assert!(
         text.contains("capture 4") && text.contains("disc C"),
         "{text}"
+    );
+}
+
+/// Robot poses anywhere in the middle 3 × 3 m, one entry per capture.
+fn random_poses(captures: usize, robots: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<[f64; 3]>> {
+    (0..captures)
+        .map(|_| {
+            (0..robots)
+                .map(|_| {
+                    [
+                        rng.random_range(-1.5..1.5),
+                        rng.random_range(-1.5..1.5),
+                        rng.random_range(-3.1..3.1),
+                    ]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// `k` off as a rough calibration leaves it: fx 1 % long, cx 3 px right, k1 0.02 off.
+fn intrinsics_off(k: &Intrinsics) -> Intrinsics {
+    let mut off = *k;
+    off.fx *= 1.01;
+    off.cx += 3.0;
+    off.distortion.k1 += 0.02;
+    off
+}
+
+/// Robots of two beacon heights (0.3 m and 0.7 m): the discs are not on one plane.
+fn two_heights() -> Vec<BeaconDesign> {
+    vec![
+        t_design("r1", 0.1, 0.06, 0.3),
+        t_design("r2", 0.13, 0.085, 0.7),
+    ]
+}
+
+/// The ring's cameras, c1 fixed and true, the others 2 cm and 0.5° off and c2's intrinsics
+/// off too; captures of robots of `designs`.
+fn intrinsics_scene(
+    designs: &[BeaconDesign],
+    captures: usize,
+    seed: u64,
+) -> (Vec<Camera>, Vec<Camera>, Vec<Capture>) {
+    let truth = camera_ring(4, 4.5, 2.6);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let poses = random_poses(captures, designs.len(), &mut rng);
+    let caps = selfcal_captures(&truth, designs, &poses, SIGMA_PX, &mut rng);
+    let mut start = start_from(&truth, seed + 1);
+    start[1].intrinsics = intrinsics_off(&truth[1].intrinsics);
+    (truth, start, caps)
+}
+
+const REFINE_FREE: AdjustOptions = AdjustOptions {
+    refine_intrinsics: RefineIntrinsics::Free,
+};
+
+/// `r`'s intrinsics are within `tolerance` (fx, cx in px; k1) of `truth`'s and within 5 σ.
+fn assert_intrinsics_recovered(r: &CameraResult, truth: &Intrinsics, tolerance: [f64; 3]) {
+    let k = &r.camera.intrinsics;
+    let sd = r.intrinsics_std().expect("intrinsics refined");
+    for (name, i, estimate, true_value, tol) in [
+        ("fx", 0, k.fx, truth.fx, tolerance[0]),
+        ("cx", 2, k.cx, truth.cx, tolerance[1]),
+        ("k1", 4, k.distortion.k1, truth.distortion.k1, tolerance[2]),
+    ] {
+        let sd = sd[i].expect("estimated");
+        let off = (estimate - true_value).abs();
+        assert!(
+            off < tol && off < 5.0 * sd,
+            "{}: {name} {estimate} against {true_value} (σ {sd})",
+            r.camera.name
+        );
+    }
+}
+
+#[test]
+fn intrinsics_started_off_are_recovered_when_refined_and_spoil_the_pose_when_not() {
+    let designs = two_heights();
+    let (truth, start, captures) = intrinsics_scene(&designs, 300, 23);
+    let held = adjust(&start, &designs, &[0], &captures).unwrap();
+    let refined = adjust_with(&start, &designs, &[0], &captures, &REFINE_FREE).unwrap();
+    let (de_held, dr_held) = errors(&held, &truth)[1];
+    let (de, dr) = errors(&refined, &truth)[1];
+    let c2 = &refined.cameras[1];
+    let (k, t) = (&c2.camera.intrinsics, &truth[1].intrinsics);
+    eprintln!(
+        "held: centre {:.3} mm, rotation {:.4}°, RMS {:.3} px; refined: centre {:.3} mm, \
+         rotation {:.4}°, RMS {:.3} px, fx {:+.3} px, cx {:+.3} px, k1 {:+.5}, σ {:?}",
+        de_held * 1e3,
+        dr_held.to_degrees(),
+        held.cameras[1].rms_px,
+        de * 1e3,
+        dr.to_degrees(),
+        c2.rms_px,
+        k.fx - t.fx,
+        k.cx - t.cx,
+        k.distortion.k1 - t.distortion.k1,
+        c2.intrinsics_std()
+    );
+    // From 9.9 px, 3 px and 0.02 off to within a pixel and a thousandth (σ: 0.13 px, 0.22 px,
+    // 0.0009), every intrinsic estimated.
+    assert_eq!(
+        c2.intrinsics_estimated, [true; 8],
+        "{:?}",
+        c2.intrinsics_held
+    );
+    assert_intrinsics_recovered(c2, t, [0.5, 1.0, 3e-3]);
+    assert!(c2.rms_px < 3.0 * SIGMA_PX, "RMS {} px", c2.rms_px);
+    assert!(de < 1e-3, "centre {:.3} mm off", de * 1e3);
+    assert!(
+        dr.to_degrees() < 0.05,
+        "rotation {:.4}° off",
+        dr.to_degrees()
+    );
+    // Held, the pose makes up for the wrong lens: tens of times as far off, and the discs miss.
+    assert!(de_held > 20.0 * de, "{de_held} m against {de} m");
+    assert!(held.cameras[1].rms_px > 3.0 * c2.rms_px);
+    // The other free cameras' true intrinsics stay near; the fixed camera keeps all.
+    for (r, s) in refined.cameras.iter().zip(&start).skip(2) {
+        assert!(r.intrinsics_std().is_some(), "{}", r.camera.name);
+        assert!((r.camera.intrinsics.fx - s.intrinsics.fx).abs() < 0.5);
+    }
+    assert_eq!(refined.cameras[0].camera, start[0]);
+    assert!(refined.cameras[0].intrinsics_covariance.is_none());
+}
+
+#[test]
+fn a_fixed_camera_s_intrinsics_are_refined_with_its_pose_held() {
+    let designs = two_heights();
+    let (truth, mut start, captures) = intrinsics_scene(&designs, 300, 23);
+    start[0].intrinsics = intrinsics_off(&truth[0].intrinsics);
+    let all = AdjustOptions {
+        refine_intrinsics: RefineIntrinsics::All,
+    };
+    let adj = adjust_with(&start, &designs, &[0], &captures, &all).unwrap();
+    let c1 = &adj.cameras[0];
+    assert_eq!(c1.camera.camera_from_world, start[0].camera_from_world);
+    assert!(c1.covariance.is_none());
+    assert_intrinsics_recovered(c1, &truth[0].intrinsics, [0.5, 1.0, 3e-3]);
+    assert_intrinsics_recovered(&adj.cameras[1], &truth[1].intrinsics, [0.5, 1.0, 3e-3]);
+    // The fixed camera's lens uncertain too, the robots' poses are a little less sure.
+    let (de, _) = errors(&adj, &truth)[1];
+    assert!(de < 2e-3, "c2's centre {:.3} mm off", de * 1e3);
+}
+
+#[test]
+fn too_few_views_keep_the_intrinsics_and_say_why() {
+    let designs = two_heights();
+    let (_, start, captures) = intrinsics_scene(&designs, 6, 25);
+    let adj = adjust_with(&start, &designs, &[0], &captures, &REFINE_FREE).unwrap();
+    for r in adj.cameras.iter().skip(1) {
+        assert!(
+            r.intrinsics_held
+                .iter()
+                .any(|h| h.contains("views: at least 20")),
+            "{}: {:?}",
+            r.camera.name,
+            r.intrinsics_held
+        );
+        assert!(r.intrinsics_covariance.is_none());
+        let p = r.camera.camera_from_world.unwrap();
+        assert!(p.translation.vector.iter().all(|x| x.is_finite()));
+    }
+    assert_eq!(adj.cameras[1].camera.intrinsics, start[1].intrinsics);
+}
+
+#[test]
+fn intrinsics_the_views_do_not_determine_are_held() {
+    // Enough views, but of one robot standing still: one T's four discs over and over.
+    let designs: Vec<BeaconDesign> = designs().into_iter().take(1).collect();
+    let truth = camera_ring(4, 4.5, 2.6);
+    let mut rng = ChaCha8Rng::seed_from_u64(27);
+    let poses = vec![vec![[0.3, -0.2, 0.5]]; 40];
+    let captures = selfcal_captures(&truth, &designs, &poses, SIGMA_PX, &mut rng);
+    let mut start = start_from(&truth, 28);
+    start[1].intrinsics = intrinsics_off(&truth[1].intrinsics);
+    let adj = adjust_with(&start, &designs, &[0], &captures, &REFINE_FREE).unwrap();
+    for (r, s) in adj.cameras.iter().zip(&start).skip(1) {
+        assert!(!r.intrinsics_held.is_empty(), "{}", r.camera.name);
+        // Whatever was not held is a finite estimate with a standard deviation.
+        match r.intrinsics_std() {
+            None => assert_eq!(r.camera.intrinsics, s.intrinsics),
+            Some(sd) => {
+                for (e, sd) in r.intrinsics_estimated.iter().zip(sd) {
+                    assert_eq!(*e, sd.is_some_and(f64::is_finite));
+                }
+            }
+        }
+        let k = &r.camera.intrinsics;
+        assert!(
+            [k.fx, k.fy, k.cx, k.cy, k.distortion.k1]
+                .iter()
+                .all(|x| x.is_finite())
+        );
+    }
+}
+
+#[test]
+fn one_beacon_height_holds_what_the_plane_leaves_undetermined() {
+    // Every disc on one plane, seen by cameras with no roll: the tilt trades with fy and cy
+    // (the homography leaves two of them to the distortion), so those are held and the rest
+    // recovered.
+    let designs: Vec<BeaconDesign> = designs().into_iter().take(2).collect();
+    let (truth, start, captures) = intrinsics_scene(&designs, 300, 23);
+    let adj = adjust_with(&start, &designs, &[0], &captures, &REFINE_FREE).unwrap();
+    let c2 = &adj.cameras[1];
+    assert!(
+        c2.intrinsics_held.iter().any(|h| h.starts_with("cy held")),
+        "{:?}",
+        c2.intrinsics_held
+    );
+    assert!(!c2.intrinsics_estimated[3]);
+    assert_intrinsics_recovered(c2, &truth[1].intrinsics, [0.5, 1.0, 3e-3]);
+    let (de, dr) = errors(&adj, &truth)[1];
+    assert!(de < 1.5e-3, "centre {:.3} mm off", de * 1e3);
+    assert!(
+        dr.to_degrees() < 0.05,
+        "rotation {:.4}° off",
+        dr.to_degrees()
     );
 }

@@ -1,34 +1,52 @@
-//! The sparse bundle of the self-calibration: every free camera's pose and every robot pose at
-//! once, from the beacon discs the cameras saw, minimising the robust reprojection error.
+//! The sparse bundle of the self-calibration: every free camera's pose (and, when asked, its
+//! intrinsics) and every robot pose at once, from the beacon discs the cameras saw, minimising
+//! the robust reprojection error.
 //!
 //! Model. A robot pose is (x, y, θ) of its disc C on the floor-parallel beacon plane (z is the
 //! design's height of C: robots drive on the floor). Disc e sits in the world at
 //! X = (x, y, h_C) + R_z(θ)·(e − C) (robot frame, metres), and a camera of rotation
 //! `world_from_camera` = R_w and optical centre c (world, metres) sees it at
-//! x_cam = R_wᵀ·(X − c), projected by its fixed intrinsics to raw pixels. A camera's increment
-//! is (δω, δc): R_w ← exp([δω]×)·R_w (a rotation about world axes, radians), c ← c + δc
-//! (metres), so the covariance blocks read directly as the centre's and the rotation's
-//! uncertainty in the world.
+//! x_cam = R_wᵀ·(X − c), projected by its intrinsics to raw pixels: u = fx·x_d + cx,
+//! v = fy·y_d + cy, (x_d, y_d) = distort(x/z, y/z). A camera's increment is (δω, δc):
+//! R_w ← exp([δω]×)·R_w (a rotation about world axes, radians), c ← c + δc (metres), so the
+//! covariance blocks read directly as the centre's and the rotation's uncertainty in the
+//! world; with its intrinsics, eight more: fx, fy, cx, cy (px), k1, k2, p1, p2, added to.
 //!
 //! Each disc's residual (predicted − observed pixel) is whitened by its centroid covariance
 //! and weighted by Huber's loss on its whitened norm (IRLS: the weight k/s beyond k σ). The
 //! normal equations are sparse: each robot pose is a 3 × 3 block tied only to the cameras that
 //! saw it. Levenberg–Marquardt eliminates the pose blocks (Schur complement), solves the
-//! 6F × 6F camera system (F free cameras) by Cholesky and back-substitutes the poses: the cost
-//! of a step is linear in the poses and cubic in the free cameras only.
+//! NF × NF camera system (F cameras with something estimated, N = 6 parameters each, or 14 when
+//! any camera's intrinsics are estimated) by Cholesky and back-substitutes the poses: the cost
+//! of a step is linear in the poses and cubic in the cameras only. In a block of 14 a parameter
+//! not estimated (a fixed camera's pose, a held intrinsic) has a zero Jacobian column and a
+//! unit diagonal, so its step is 0; the poses-only problem keeps its blocks of 6.
 
 use std::ops::{AddAssign, SubAssign};
 
-use nalgebra::{DMatrix, DVector, Point2, Point3, Rotation3, SMatrix, Vector2, Vector3};
-use schemas::camera::Camera;
+use nalgebra::{DMatrix, DVector, Point2, Rotation3, SMatrix, SVector, Vector2, Vector3};
+use schemas::camera::Intrinsics;
 
 type Matrix2 = SMatrix<f64, 2, 2>;
 type Matrix3 = SMatrix<f64, 3, 3>;
 type Matrix6 = SMatrix<f64, 6, 6>;
 type Matrix2x3 = SMatrix<f64, 2, 3>;
-type Matrix6x3 = SMatrix<f64, 6, 3>;
-type Matrix2x6 = SMatrix<f64, 2, 6>;
-type Vector6 = SMatrix<f64, 6, 1>;
+
+/// A camera block's pose parameters: δω (rad), δc (m).
+pub const POSE_PARAMETERS: usize = 6;
+/// The intrinsics the bundle can estimate, in a camera block after its pose's six: fx, fy, cx,
+/// cy (px), k1, k2, p1, p2 (OpenCV's plumb_bob order). k3 stays at the camera file's value:
+/// robots on the floor reach the image's corners only here and there, and over the radii they
+/// fill r⁶ is nearly a multiple of r⁴, so k3 would trade with k2 and neither be determined
+/// (OpenCV holds k3 for ordinary lenses for the same reason, `CALIB_FIX_K3`).
+pub const INTRINSIC_PARAMETERS: usize = 8;
+/// The estimated intrinsics' names, in their order.
+pub const INTRINSIC_NAMES: [&str; INTRINSIC_PARAMETERS] =
+    ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"];
+/// A camera block with its intrinsics.
+const WITH_INTRINSICS: usize = POSE_PARAMETERS + INTRINSIC_PARAMETERS;
+/// Which of a camera's intrinsics the bundle estimates (fx, fy, cx, cy, k1, k2, p1, p2).
+pub type IntrinsicsMask = [bool; INTRINSIC_PARAMETERS];
 
 /// Floor under a diagonal entry before it is damped (a parameter the residuals barely see).
 const DIAGONAL_FLOOR: f64 = 1e-12;
@@ -41,6 +59,12 @@ const MAX_DAMPING: f64 = 1e12;
 const RELATIVE_COST_TOLERANCE: f64 = 1e-12;
 /// A disc nearer the camera than this (metres) is behind it for the cost: the step is refused.
 const MIN_DEPTH_M: f64 = 0.05;
+/// With intrinsics estimated, the covariances invert the camera system with this fraction of
+/// its diagonal added: a combination of parameters the views do not determine then comes out
+/// with a standard deviation 1e5 times the one it would have alone (and is refused by the
+/// caller), where the bare factorization would fail for every camera at once. It moves a
+/// determined parameter's standard deviation by 5e-11 of itself.
+const COVARIANCE_RIDGE: f64 = 1e-10;
 
 /// The angle of a rotation (radians), accurate near zero as well (atan2 of the skew part's
 /// norm and the trace), where `acos` of the trace loses half the digits or returns NaN.
@@ -107,37 +131,51 @@ pub struct Disc {
     pub whiten: Matrix2,
 }
 
-/// The problem: cameras (intrinsics, pose, free or fixed), robot poses, discs.
+/// The problem: cameras (intrinsics, pose, what of them is estimated), robot poses, discs.
 #[derive(Debug, Clone)]
-pub struct Bundle<'a> {
-    /// Intrinsics (and names) of every camera.
-    pub cameras: &'a [Camera],
+pub struct Bundle {
+    /// Every camera's intrinsics: the current estimate of those estimated.
+    pub intrinsics: Vec<Intrinsics>,
     pub poses_of_cameras: Vec<CameraPose>,
-    /// Which cameras are estimated.
+    /// Which cameras' poses are estimated.
     pub free: Vec<bool>,
+    /// Which of each camera's intrinsics are estimated; a camera beyond the end of the list
+    /// has none (an empty list: intrinsics held, the 6-parameter camera blocks).
+    pub free_intrinsics: Vec<IntrinsicsMask>,
     pub robots: Vec<RobotPose>,
     pub discs: Vec<Disc>,
     /// Huber's threshold on a disc's whitened residual norm (σ).
     pub huber_k: f64,
 }
 
-/// A disc's whitened residual and its Jacobians (camera increment, robot increment).
-struct Linear {
+/// A disc's whitened residual and its Jacobians (camera block, robot increment).
+struct Linear<const N: usize> {
     r: Vector2<f64>,
-    j_cam: Matrix2x6,
+    j_cam: SMatrix<f64, 2, N>,
     j_robot: Matrix2x3,
 }
 
+/// The cameras of the camera system (those with a parameter estimated), each a block of N.
+struct Blocks<const N: usize> {
+    /// Each camera's block, `None` when nothing of it is estimated.
+    index: Vec<Option<usize>>,
+    /// Per block, which of its N parameters are estimated; `None`: all of them.
+    masks: Vec<Option<[bool; N]>>,
+    /// Parameters estimated, over every block.
+    estimated: usize,
+}
+
 /// Normal equations at the current estimate, in blocks.
-struct Normal {
-    /// Per free camera (by free index): Hcc block and gradient.
-    hcc: Vec<Matrix6>,
-    gc: Vec<Vector6>,
+struct Normal<const N: usize> {
+    /// Per camera block: Hcc block and gradient. A parameter not estimated has a zero row and
+    /// column and a unit diagonal: its step is 0.
+    hcc: Vec<SMatrix<f64, N, N>>,
+    gc: Vec<SVector<f64, N>>,
     /// Per robot pose: Hpp block and gradient.
     hpp: Vec<Matrix3>,
     gp: Vec<Vector3<f64>>,
-    /// Per robot pose: (free camera index, Hcp block).
-    hcp: Vec<Vec<(usize, Matrix6x3)>>,
+    /// Per robot pose: (camera block, Hcp block).
+    hcp: Vec<Vec<(usize, SMatrix<f64, N, 3>)>>,
     cost: f64,
 }
 
@@ -145,6 +183,8 @@ struct Normal {
 #[derive(Debug, Clone)]
 pub struct Solved {
     pub poses_of_cameras: Vec<CameraPose>,
+    /// Every camera's intrinsics (those not estimated as given).
+    pub intrinsics: Vec<Intrinsics>,
     pub robots: Vec<RobotPose>,
     /// Robust cost Σ ρ(s²) at the minimum (whitened units).
     pub cost: f64,
@@ -152,23 +192,84 @@ pub struct Solved {
     /// Covariance of each free camera's (δω, δc), scaled by the posterior variance factor
     /// (χ² / degrees of freedom, at least 1): rad², rad·m, m². `None` for fixed cameras.
     pub covariances: Vec<Option<Matrix6>>,
+    /// Covariance of the intrinsics of each camera that has some estimated, in
+    /// [`INTRINSIC_NAMES`]' order (px², px, 1), scaled as the poses'; the rows and columns of
+    /// those held are zero. `None` when none is estimated, or the system could not be inverted.
+    pub intrinsics_covariances:
+        Vec<Option<SMatrix<f64, INTRINSIC_PARAMETERS, INTRINSIC_PARAMETERS>>>,
     /// χ² / (residuals − parameters), from the robust cost.
     pub variance_factor: f64,
 }
 
-impl Bundle<'_> {
-    /// Index of each free camera among the free ones.
-    fn free_index(&self) -> Vec<Option<usize>> {
-        let mut next = 0;
-        self.free
-            .iter()
-            .map(|&f| {
-                f.then(|| {
-                    next += 1;
-                    next - 1
-                })
-            })
-            .collect()
+/// Each estimated intrinsic's ∂(u, v), raw pixels, at the normalized point `n` whose
+/// distortion is `dist`: u = fx·x_d + cx, v = fy·y_d + cy, (x_d, y_d) = distort(x, y).
+pub fn intrinsics_jacobian(
+    k: &Intrinsics,
+    n: Vector2<f64>,
+    dist: Vector2<f64>,
+) -> [Vector2<f64>; INTRINSIC_PARAMETERS] {
+    let (x, y) = (n.x, n.y);
+    let r2 = x * x + y * y;
+    let (fx, fy) = (k.fx, k.fy);
+    [
+        Vector2::new(dist.x, 0.0),
+        Vector2::new(0.0, dist.y),
+        Vector2::new(1.0, 0.0),
+        Vector2::new(0.0, 1.0),
+        Vector2::new(fx * x * r2, fy * y * r2),
+        Vector2::new(fx * x * r2 * r2, fy * y * r2 * r2),
+        Vector2::new(fx * 2.0 * x * y, fy * (r2 + 2.0 * y * y)),
+        Vector2::new(fx * (r2 + 2.0 * x * x), fy * 2.0 * x * y),
+    ]
+}
+
+/// `k` moved by an increment of its estimated intrinsics (additive, [`INTRINSIC_NAMES`]' order).
+fn moved_intrinsics(k: &Intrinsics, d: &[f64]) -> Intrinsics {
+    let mut k = *k;
+    let p = |i: usize| d.get(i).copied().unwrap_or(0.0);
+    k.fx += p(0);
+    k.fy += p(1);
+    k.cx += p(2);
+    k.cy += p(3);
+    k.distortion.k1 += p(4);
+    k.distortion.k2 += p(5);
+    k.distortion.p1 += p(6);
+    k.distortion.p2 += p(7);
+    k
+}
+
+impl Bundle {
+    /// The camera blocks of N parameters (6: the poses only; 14: poses and intrinsics).
+    fn blocks<const N: usize>(&self) -> Blocks<N> {
+        let mut blocks = Blocks {
+            index: Vec::with_capacity(self.free.len()),
+            masks: Vec::new(),
+            estimated: 0,
+        };
+        for c in 0..self.poses_of_cameras.len() {
+            let pose = self.free.get(c).copied().unwrap_or(false);
+            let intrinsics = if N == WITH_INTRINSICS {
+                self.free_intrinsics.get(c).copied().unwrap_or_default()
+            } else {
+                [false; INTRINSIC_PARAMETERS]
+            };
+            let mut mask = [false; N];
+            for (i, m) in mask.iter_mut().enumerate() {
+                *m = match i.checked_sub(POSE_PARAMETERS) {
+                    None => pose,
+                    Some(j) => intrinsics[j],
+                };
+            }
+            let count = mask.iter().filter(|m| **m).count();
+            if count == 0 {
+                blocks.index.push(None);
+                continue;
+            }
+            blocks.index.push(Some(blocks.masks.len()));
+            blocks.masks.push((count < N).then_some(mask));
+            blocks.estimated += count;
+        }
+        blocks
     }
 
     fn residual(&self, d: &Disc) -> Option<Vector2<f64>> {
@@ -177,13 +278,12 @@ impl Bundle<'_> {
         if xc.z.is_nan() || xc.z < MIN_DEPTH_M {
             return None;
         }
-        let px = self.cameras[d.camera]
-            .intrinsics
-            .normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
+        let px =
+            self.intrinsics[d.camera].normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
         Some(d.whiten * (px - d.pixel))
     }
 
-    fn linear(&self, d: &Disc) -> Option<Linear> {
+    fn linear<const N: usize>(&self, d: &Disc) -> Option<Linear<N>> {
         let robot = &self.robots[d.pose];
         let cam = &self.poses_of_cameras[d.camera];
         let (world, d_yaw) = robot.disc(&d.arm_m);
@@ -193,22 +293,36 @@ impl Bundle<'_> {
         if xc.z.is_nan() || xc.z < MIN_DEPTH_M {
             return None;
         }
-        let camera = &self.cameras[d.camera];
-        let px = camera
-            .intrinsics
-            .normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
-        let (j_proj, _) = camera.camera_point_jacobian(&Point3::from(xc));
-        let j_proj = d.whiten * j_proj;
+        let k = &self.intrinsics[d.camera];
+        let px = k.normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
+        // ∂(u, v)/∂x_cam, as `Camera::camera_point_jacobian`.
+        let inv_z = 1.0 / xc.z;
+        let n = Vector2::new(xc.x * inv_z, xc.y * inv_z);
+        let j_norm = Matrix2x3::new(
+            inv_z,
+            0.0,
+            -xc.x * inv_z * inv_z,
+            0.0,
+            inv_z,
+            -xc.y * inv_z * inv_z,
+        );
+        let (dist, j_dist) = k.distortion.distort_with_jacobian(n);
+        let j_proj = d.whiten * (Matrix2::new(k.fx, 0.0, 0.0, k.fy) * j_dist * j_norm);
         let r = d.whiten * (px - d.pixel);
         // x_cam = R_wᵀ(X − c): ∂/∂δω = R_wᵀ[X − c]×, ∂/∂δc = −R_wᵀ.
         let rm = r_cw.matrix();
-        let mut j_cam = Matrix2x6::zeros();
+        let mut j_cam = SMatrix::<f64, 2, N>::zeros();
         j_cam
             .fixed_view_mut::<2, 3>(0, 0)
             .copy_from(&(j_proj * rm * rel.cross_matrix()));
         j_cam
             .fixed_view_mut::<2, 3>(0, 3)
             .copy_from(&(-(j_proj * rm)));
+        if N == WITH_INTRINSICS {
+            for (i, col) in intrinsics_jacobian(k, n, dist).iter().enumerate() {
+                j_cam.set_column(POSE_PARAMETERS + i, &(d.whiten * col));
+            }
+        }
         let d_world = Matrix3::from_columns(&[Vector3::x(), Vector3::y(), d_yaw]);
         let j_robot = j_proj * rm * d_world;
         Some(Linear { r, j_cam, j_robot })
@@ -234,24 +348,32 @@ impl Bundle<'_> {
         Some(cost)
     }
 
-    fn normal(&self, free: &[Option<usize>], n_free: usize) -> Option<Normal> {
+    fn normal<const N: usize>(&self, blocks: &Blocks<N>) -> Option<Normal<N>> {
+        let n_blocks = blocks.masks.len();
         let n_poses = self.robots.len();
         let mut n = Normal {
-            hcc: vec![Matrix6::zeros(); n_free],
-            gc: vec![Vector6::zeros(); n_free],
+            hcc: vec![SMatrix::<f64, N, N>::zeros(); n_blocks],
+            gc: vec![SVector::<f64, N>::zeros(); n_blocks],
             hpp: vec![Matrix3::zeros(); n_poses],
             gp: vec![Vector3::zeros(); n_poses],
             hcp: vec![Vec::new(); n_poses],
             cost: 0.0,
         };
         for d in &self.discs {
-            let l = self.linear(d)?;
+            let mut l = self.linear::<N>(d)?;
             let (rho, w) = self.huber(l.r.norm_squared());
             n.cost += rho;
             let jp_t = l.j_robot.transpose() * w;
             n.hpp[d.pose] += jp_t * l.j_robot;
             n.gp[d.pose] += jp_t * l.r;
-            if let Some(f) = free[d.camera] {
+            if let Some(f) = blocks.index[d.camera] {
+                if let Some(mask) = &blocks.masks[f] {
+                    for (i, estimated) in mask.iter().enumerate() {
+                        if !estimated {
+                            l.j_cam.column_mut(i).fill(0.0);
+                        }
+                    }
+                }
                 let jc_t = l.j_cam.transpose() * w;
                 n.hcc[f] += jc_t * l.j_cam;
                 n.gc[f] += jc_t * l.r;
@@ -263,22 +385,35 @@ impl Bundle<'_> {
                 }
             }
         }
+        for (h, mask) in n.hcc.iter_mut().zip(&blocks.masks) {
+            if let Some(mask) = mask {
+                for (i, estimated) in mask.iter().enumerate() {
+                    if !estimated {
+                        h[(i, i)] = 1.0;
+                    }
+                }
+            }
+        }
         Some(n)
     }
 
-    /// The damped step (cameras by free index, robot poses), `None` when the damped system
-    /// cannot be factored.
-    fn step(n: &Normal, damping: f64) -> Option<(Vec<Vector6>, Vec<Vector3<f64>>)> {
+    /// The damped step (cameras by block, robot poses), `None` when the damped system cannot
+    /// be factored.
+    #[allow(clippy::type_complexity)]
+    fn step<const N: usize>(
+        n: &Normal<N>,
+        damping: f64,
+    ) -> Option<(Vec<SVector<f64, N>>, Vec<Vector3<f64>>)> {
         let n_free = n.hcc.len();
-        let mut s = DMatrix::<f64>::zeros(6 * n_free, 6 * n_free);
-        let mut rhs = DVector::<f64>::zeros(6 * n_free);
+        let mut s = DMatrix::<f64>::zeros(N * n_free, N * n_free);
+        let mut rhs = DVector::<f64>::zeros(N * n_free);
         for (f, (h, g)) in n.hcc.iter().zip(&n.gc).enumerate() {
             let mut h = *h;
-            for i in 0..6 {
+            for i in 0..N {
                 h[(i, i)] += damping * h[(i, i)].max(DIAGONAL_FLOOR);
             }
-            s.fixed_view_mut::<6, 6>(6 * f, 6 * f).add_assign(&h);
-            rhs.fixed_rows_mut::<6>(6 * f).sub_assign(g);
+            s.fixed_view_mut::<N, N>(N * f, N * f).add_assign(&h);
+            rhs.fixed_rows_mut::<N>(N * f).sub_assign(g);
         }
         let mut inverses = Vec::with_capacity(n.hpp.len());
         for (p, h) in n.hpp.iter().enumerate() {
@@ -290,9 +425,9 @@ impl Bundle<'_> {
             let gp = inv * n.gp[p];
             for (a, wa) in &n.hcp[p] {
                 let wa_inv = wa * inv;
-                rhs.fixed_rows_mut::<6>(6 * a).add_assign(&(wa * gp));
+                rhs.fixed_rows_mut::<N>(N * a).add_assign(&(wa * gp));
                 for (b, wb) in &n.hcp[p] {
-                    s.fixed_view_mut::<6, 6>(6 * a, 6 * b)
+                    s.fixed_view_mut::<N, N>(N * a, N * b)
                         .sub_assign(&(wa_inv * wb.transpose()));
                 }
             }
@@ -303,8 +438,8 @@ impl Bundle<'_> {
         } else {
             DVector::zeros(0)
         };
-        let cams: Vec<Vector6> = (0..n_free)
-            .map(|f| dc.fixed_rows::<6>(6 * f).into_owned())
+        let cams: Vec<SVector<f64, N>> = (0..n_free)
+            .map(|f| dc.fixed_rows::<N>(N * f).into_owned())
             .collect();
         let robots = inverses
             .iter()
@@ -320,14 +455,24 @@ impl Bundle<'_> {
         Some((cams, robots))
     }
 
-    fn moved(&self, free: &[Option<usize>], dc: &[Vector6], dp: &[Vector3<f64>]) -> Self {
+    fn moved<const N: usize>(
+        &self,
+        blocks: &Blocks<N>,
+        dc: &[SVector<f64, N>],
+        dp: &[Vector3<f64>],
+    ) -> Self {
         let mut next = self.clone();
         for (c, pose) in next.poses_of_cameras.iter_mut().enumerate() {
-            if let Some(f) = free[c] {
-                let d = &dc[f];
+            let Some(f) = blocks.index[c] else { continue };
+            let d = &dc[f];
+            if blocks.masks[f].is_none_or(|m| m[0]) {
                 pose.world_from_camera =
                     Rotation3::new(d.fixed_rows::<3>(0).into_owned()) * pose.world_from_camera;
                 pose.centre_m += d.fixed_rows::<3>(3);
+            }
+            if N == WITH_INTRINSICS {
+                next.intrinsics[c] =
+                    moved_intrinsics(&self.intrinsics[c], &d.as_slice()[POSE_PARAMETERS..]);
             }
         }
         for (robot, d) in next.robots.iter_mut().zip(dp) {
@@ -341,10 +486,17 @@ impl Bundle<'_> {
     /// Levenberg–Marquardt from the current estimate. `None` when the start puts a disc behind
     /// its camera.
     pub fn solve(self, max_iterations: usize) -> Option<Solved> {
-        let free = self.free_index();
-        let n_free = free.iter().flatten().count();
+        if self.free_intrinsics.iter().flatten().any(|f| *f) {
+            self.solve_blocks::<WITH_INTRINSICS>(max_iterations)
+        } else {
+            self.solve_blocks::<POSE_PARAMETERS>(max_iterations)
+        }
+    }
+
+    fn solve_blocks<const N: usize>(self, max_iterations: usize) -> Option<Solved> {
+        let blocks = self.blocks::<N>();
         let mut current = self;
-        let mut normal = current.normal(&free, n_free)?;
+        let mut normal = current.normal(&blocks)?;
         let mut damping = INITIAL_DAMPING;
         let mut iterations = 0;
         while iterations < max_iterations && damping < MAX_DAMPING {
@@ -353,11 +505,11 @@ impl Bundle<'_> {
                 damping *= 10.0;
                 continue;
             };
-            let candidate = current.moved(&free, &dc, &dp);
+            let candidate = current.moved(&blocks, &dc, &dp);
             match candidate.cost() {
                 Some(cost) if cost < normal.cost => {
                     let gain = (normal.cost - cost) / normal.cost.max(f64::MIN_POSITIVE);
-                    let Some(next) = candidate.normal(&free, n_free) else {
+                    let Some(next) = candidate.normal(&blocks) else {
                         damping *= 10.0;
                         continue;
                     };
@@ -372,44 +524,92 @@ impl Bundle<'_> {
             }
         }
         let residuals = 2 * current.discs.len();
-        let params = 6 * n_free + 3 * current.robots.len();
+        let params = blocks.estimated + 3 * current.robots.len();
         let variance_factor = normal.cost / residuals.saturating_sub(params).max(1) as f64;
-        let covs = Self::covariances(&normal, variance_factor.max(1.0));
-        let covariances = free
-            .iter()
-            .map(|f| f.and_then(|f| covs.as_ref().map(|c| c[f])))
+        let covs = Self::covariances(&normal, &blocks, variance_factor.max(1.0));
+        let block_of = |c: usize| {
+            blocks.index[c].and_then(|f| covs.as_ref().map(|covs| (f, &covs[f], blocks.masks[f])))
+        };
+        let covariances = (0..blocks.index.len())
+            .map(|c| {
+                block_of(c)
+                    .filter(|(_, _, mask)| mask.is_none_or(|m| m[0]))
+                    .map(|(_, cov, _)| cov.fixed_view::<6, 6>(0, 0).into_owned())
+            })
+            .collect();
+        let intrinsics_covariances = (0..blocks.index.len())
+            .map(|c| {
+                if N != WITH_INTRINSICS {
+                    return None;
+                }
+                let (_, cov, mask) = block_of(c)?;
+                if mask.is_some_and(|m| m[POSE_PARAMETERS..].iter().all(|e| !e)) {
+                    return None;
+                }
+                let mut k = SMatrix::<f64, INTRINSIC_PARAMETERS, INTRINSIC_PARAMETERS>::zeros();
+                for i in 0..INTRINSIC_PARAMETERS {
+                    for j in 0..INTRINSIC_PARAMETERS {
+                        k[(i, j)] = cov[(POSE_PARAMETERS + i, POSE_PARAMETERS + j)];
+                    }
+                }
+                Some(k)
+            })
             .collect();
         Some(Solved {
             poses_of_cameras: current.poses_of_cameras,
+            intrinsics: current.intrinsics,
             robots: current.robots,
             cost: normal.cost,
             iterations,
             covariances,
+            intrinsics_covariances,
             variance_factor,
         })
     }
 
-    /// The free cameras' marginal covariances: the inverse of the undamped Schur complement.
-    fn covariances(n: &Normal, scale: f64) -> Option<Vec<Matrix6>> {
+    /// The camera blocks' marginal covariances: the inverse of the undamped Schur complement
+    /// (with [`COVARIANCE_RIDGE`] when intrinsics are estimated); the rows and columns of a
+    /// parameter not estimated are zero.
+    fn covariances<const N: usize>(
+        n: &Normal<N>,
+        blocks: &Blocks<N>,
+        scale: f64,
+    ) -> Option<Vec<SMatrix<f64, N, N>>> {
         let n_free = n.hcc.len();
-        let mut s = DMatrix::<f64>::zeros(6 * n_free, 6 * n_free);
+        let mut s = DMatrix::<f64>::zeros(N * n_free, N * n_free);
         for (f, h) in n.hcc.iter().enumerate() {
-            s.fixed_view_mut::<6, 6>(6 * f, 6 * f).add_assign(h);
+            s.fixed_view_mut::<N, N>(N * f, N * f).add_assign(h);
         }
         for (p, h) in n.hpp.iter().enumerate() {
             let inv = h.try_inverse()?;
             for (a, wa) in &n.hcp[p] {
                 let wa_inv = wa * inv;
                 for (b, wb) in &n.hcp[p] {
-                    s.fixed_view_mut::<6, 6>(6 * a, 6 * b)
+                    s.fixed_view_mut::<N, N>(N * a, N * b)
                         .sub_assign(&(wa_inv * wb.transpose()));
                 }
+            }
+        }
+        if N == WITH_INTRINSICS {
+            for i in 0..N * n_free {
+                s[(i, i)] += COVARIANCE_RIDGE * s[(i, i)].max(DIAGONAL_FLOOR);
             }
         }
         let inv = s.cholesky()?.inverse();
         Some(
             (0..n_free)
-                .map(|f| inv.fixed_view::<6, 6>(6 * f, 6 * f).into_owned() * scale)
+                .map(|f| {
+                    let mut c = inv.fixed_view::<N, N>(N * f, N * f).into_owned() * scale;
+                    if let Some(mask) = &blocks.masks[f] {
+                        for (i, estimated) in mask.iter().enumerate() {
+                            if !estimated {
+                                c.row_mut(i).fill(0.0);
+                                c.column_mut(i).fill(0.0);
+                            }
+                        }
+                    }
+                    c
+                })
                 .collect(),
         )
     }
@@ -430,8 +630,7 @@ impl Bundle<'_> {
                 let (world, _) = self.robots[d.pose].disc(&d.arm_m);
                 let xc = self.poses_of_cameras[d.camera].camera_point(&world);
                 (xc.z >= MIN_DEPTH_M).then(|| {
-                    let px = self.cameras[d.camera]
-                        .intrinsics
+                    let px = self.intrinsics[d.camera]
                         .normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
                     (px - d.pixel).norm()
                 })
@@ -444,7 +643,7 @@ impl Bundle<'_> {
 pub(crate) mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
-    use schemas::camera::{Distortion, Intrinsics};
+    use schemas::camera::{Camera, Distortion, Intrinsics};
 
     /// A camera of the paper's room: its intrinsics (scenario paper-test2), no pose.
     pub(crate) fn camera() -> Camera {
@@ -462,16 +661,16 @@ pub(crate) mod tests {
         )
     }
 
-    #[test]
-    fn analytic_jacobians_match_central_differences() {
-        let cams = [camera()];
-        let bundle = Bundle {
-            cameras: &cams,
+    /// A bundle of one camera seeing one disc, the camera's pose and `intrinsics` estimated.
+    fn one_disc(intrinsics: IntrinsicsMask) -> Bundle {
+        Bundle {
+            intrinsics: vec![camera().intrinsics],
             poses_of_cameras: vec![CameraPose {
                 world_from_camera: Rotation3::new(Vector3::new(2.2, 0.3, -0.4)),
                 centre_m: Vector3::new(-1.0, 0.5, 2.6),
             }],
             free: vec![true],
+            free_intrinsics: vec![intrinsics],
             robots: vec![RobotPose {
                 x_m: 0.8,
                 y_m: -1.2,
@@ -486,35 +685,78 @@ pub(crate) mod tests {
                 whiten: Matrix2::new(2.0, 0.3, 0.0, 1.5),
             }],
             huber_k: 3.0,
-        };
+        }
+    }
+
+    /// Every column of the N-parameter camera block and of the robot's against central
+    /// differences of the whitened residual.
+    fn check_jacobians<const N: usize>(bundle: &Bundle) {
         let d = bundle.discs[0];
-        let lin = bundle.linear(&d).expect("in front");
-        let free = bundle.free_index();
-        let h = 1e-6;
-        for k in 0..9 {
+        let lin = bundle.linear::<N>(&d).expect("in front");
+        let blocks = bundle.blocks::<N>();
+        for k in 0..N + 3 {
+            // Steps relative to the parameter's size: 1e-6 rad or m, 1e-4 px, 1e-7 of k1...
+            let h = match k.checked_sub(POSE_PARAMETERS) {
+                Some(2..=3) => 1e-4,
+                Some(0..=1) => 1e-3,
+                Some(_) if k < N => 1e-7,
+                _ => 1e-6,
+            };
             let shifted = |sign: f64| {
-                let mut dc = vec![Vector6::zeros()];
+                let mut dc = vec![SVector::<f64, N>::zeros()];
                 let mut dp = vec![Vector3::zeros()];
-                if k < 6 {
+                if k < N {
                     dc[0][k] = sign * h;
                 } else {
-                    dp[0][k - 6] = sign * h;
+                    dp[0][k - N] = sign * h;
                 }
                 bundle
-                    .moved(&free, &dc, &dp)
+                    .moved(&blocks, &dc, &dp)
                     .residual(&d)
                     .expect("in front")
             };
             let numeric = (shifted(1.0) - shifted(-1.0)) / (2.0 * h);
-            let analytic = if k < 6 {
+            let analytic = if k < N {
                 lin.j_cam.column(k).into_owned()
             } else {
-                lin.j_robot.column(k - 6).into_owned()
+                lin.j_robot.column(k - N).into_owned()
             };
             assert!(
-                (numeric - analytic).norm() < 1e-4 * (1.0 + analytic.norm()),
+                (numeric - analytic).norm() < 1e-5 * (1.0 + analytic.norm()),
                 "parameter {k}: numeric {numeric:?}, analytic {analytic:?}"
             );
         }
+    }
+
+    #[test]
+    fn analytic_jacobians_match_central_differences() {
+        check_jacobians::<POSE_PARAMETERS>(&one_disc([false; INTRINSIC_PARAMETERS]));
+    }
+
+    #[test]
+    fn intrinsics_jacobians_match_central_differences() {
+        check_jacobians::<WITH_INTRINSICS>(&one_disc([true; INTRINSIC_PARAMETERS]));
+    }
+
+    #[test]
+    fn a_held_parameter_has_no_step_and_no_covariance() {
+        // fx and k2 held, the rest of the 14 estimated: their steps are exactly 0.
+        let mut mask = [true; INTRINSIC_PARAMETERS];
+        mask[0] = false;
+        mask[5] = false;
+        let bundle = one_disc(mask);
+        let blocks = bundle.blocks::<WITH_INTRINSICS>();
+        assert_eq!(blocks.estimated, 12);
+        let normal = bundle.normal(&blocks).expect("in front");
+        let (dc, _) = Bundle::step(&normal, 1e-3).expect("damped");
+        assert_eq!(dc[0][POSE_PARAMETERS], 0.0);
+        assert_eq!(dc[0][POSE_PARAMETERS + 5], 0.0);
+        assert!(dc[0][POSE_PARAMETERS + 2] != 0.0);
+        let moved = bundle.moved(&blocks, &dc, &[Vector3::zeros()]);
+        assert_eq!(moved.intrinsics[0].fx, bundle.intrinsics[0].fx);
+        assert_eq!(
+            moved.intrinsics[0].distortion.k2,
+            bundle.intrinsics[0].distortion.k2
+        );
     }
 }
