@@ -8,14 +8,17 @@
 //! camera with extrinsics names robots by their metric T), then every camera is adjusted and
 //! written to `--out DIR/NAME.json` with a `calibration.extrinsics` report. `--recording RUN.mcap`
 //! takes, instead of frames, the beacons the edges of a recorded live run found.
+//! `--refine-intrinsics` estimates the cameras' intrinsics too and reports them in
+//! `calibration.intrinsics`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result, anyhow, bail};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use fleet::selfcal::{self, Adjustment, Capture, View};
+use fleet::selfcal::bundle::{INTRINSIC_NAMES, INTRINSIC_PARAMETERS};
+use fleet::selfcal::{self, AdjustOptions, Adjustment, Capture, RefineIntrinsics, View};
 use nalgebra::Point3;
 use schemas::beacon::BeaconRegistry;
 use schemas::camera::Camera;
@@ -43,8 +46,32 @@ pub struct BeaconsArgs {
     /// The directory to write every camera's file to (NAME.json).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Estimate the cameras' intrinsics too: fx, fy, cx, cy, k1, k2, p1, p2 (k3 is kept).
+    /// `free` (the flag alone) the adjusted cameras', `all` the fixed ones' as well (their
+    /// poses still hold the world frame). The T's must cover the image, and robots of two
+    /// beacon heights or more determine every intrinsic: one height leaves the focal lengths
+    /// and the principal point to the lens distortion. A camera whose views do not determine
+    /// its intrinsics keeps them, and the command says why.
+    #[arg(
+        long,
+        value_enum,
+        value_name = "WHICH",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "free"
+    )]
+    refine_intrinsics: Option<RefineArg>,
     #[command(flatten)]
     sensor: crate::detect_cmd::SensorArgs,
+}
+
+/// Which cameras `--refine-intrinsics` refines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum RefineArg {
+    /// The adjusted (not fixed) cameras'.
+    Free,
+    /// Every camera's, the fixed ones' too.
+    All,
 }
 
 /// One `CAM=IMAGE` of a frames file.
@@ -88,14 +115,24 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
     };
     let views: usize = captures.iter().map(|c| c.views.len()).sum();
     eprintln!("{views} beacon views: adjusting");
-    let adj = selfcal::adjust(&cameras, &registry.designs, &fixed, &captures)?;
+    let options = AdjustOptions {
+        refine_intrinsics: match args.refine_intrinsics {
+            None => RefineIntrinsics::Held,
+            Some(RefineArg::Free) => RefineIntrinsics::Free,
+            Some(RefineArg::All) => RefineIntrinsics::All,
+        },
+    };
+    let adj = selfcal::adjust_with(&cameras, &registry.designs, &fixed, &captures, &options)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("{}: cannot create the directory", args.out.display()))?;
     print_summary(&adj);
-    for result in &adj.cameras {
+    for (result, start) in adj.cameras.iter().zip(&cameras) {
         let mut camera = result.camera.clone();
         let report = report(result, &adj, &cameras, &fixed, source);
         crate::calibrate_cmd::set_extrinsics_report(&mut camera, report);
+        if let Some(report) = intrinsics_report(result, start, source) {
+            set_calibration_key(&mut camera, "intrinsics", report);
+        }
         let path = args.out.join(format!("{}.json", camera.name));
         camera.save(&path)?;
         println!("wrote {}", path.display());
@@ -383,6 +420,67 @@ fn report(
     Value::Object(m)
 }
 
+/// `calibration.KEY = report`, the other keys of `calibration` kept.
+fn set_calibration_key(camera: &mut Camera, key: &str, report: Value) {
+    let calibration = camera
+        .extra
+        .entry("calibration")
+        .or_insert_with(|| Value::Object(Map::new()));
+    if !calibration.is_object() {
+        *calibration = Value::Object(Map::new());
+    }
+    if let Value::Object(m) = calibration {
+        m.insert(key.into(), report);
+    }
+}
+
+/// The intrinsics in [`INTRINSIC_NAMES`]' order.
+fn intrinsics_array(k: &schemas::camera::Intrinsics) -> [f64; INTRINSIC_PARAMETERS] {
+    let d = &k.distortion;
+    [k.fx, k.fy, k.cx, k.cy, d.k1, d.k2, d.p1, d.p2]
+}
+
+/// `{"fx": …, …}` of the values given (`None`: left out).
+fn named(values: &[Option<f64>; INTRINSIC_PARAMETERS]) -> Value {
+    Value::Object(
+        INTRINSIC_NAMES
+            .iter()
+            .zip(values)
+            .filter_map(|(n, v)| v.map(|v| (n.to_string(), json!(v))))
+            .collect(),
+    )
+}
+
+/// `calibration.intrinsics` for a camera whose intrinsics were to be refined: the estimated
+/// ones' standard deviations, the intrinsics it started from, and why any were held. `None`
+/// when they were not to be refined.
+fn intrinsics_report(r: &selfcal::CameraResult, start: &Camera, frames: &Path) -> Option<Value> {
+    let mut m = Map::new();
+    m.insert(
+        "method".into(),
+        json!("bundle adjustment over the robots' beacons"),
+    );
+    m.insert("frames".into(), json!(frames.display().to_string()));
+    match r.intrinsics_std() {
+        Some(sd) => {
+            m.insert("refined".into(), json!(true));
+            m.insert("std_dev".into(), named(&sd));
+            m.insert(
+                "start".into(),
+                named(&intrinsics_array(&start.intrinsics).map(Some)),
+            );
+        }
+        None if r.intrinsics_held.is_empty() => return None,
+        None => {
+            m.insert("refined".into(), json!(false));
+        }
+    }
+    if !r.intrinsics_held.is_empty() {
+        m.insert("held_because".into(), json!(r.intrinsics_held));
+    }
+    Some(Value::Object(m))
+}
+
 fn print_summary(adj: &Adjustment) {
     println!(
         "adjusted from {} robot poses, {} views ({} left out as misfits, {} without a robot): \
@@ -422,5 +520,24 @@ fn print_summary(adj: &Adjustment) {
              RMS {:.4} px",
             r.camera.name, c.x, c.y, c.z, r.views, r.dropped_views, r.rms_px
         );
+        if let Some(sd) = r.intrinsics_std() {
+            let k = intrinsics_array(&r.camera.intrinsics);
+            let each: Vec<String> = INTRINSIC_NAMES
+                .iter()
+                .zip(k.iter().zip(&sd))
+                .map(|(n, (v, s))| match s {
+                    Some(s) => format!("{n} {v:.6} ± {s:.2e}"),
+                    None => format!("{n} {v:.6} (held)"),
+                })
+                .collect();
+            println!(
+                "camera {}: intrinsics refined: {}",
+                r.camera.name,
+                each.join(", ")
+            );
+        }
+        for reason in &r.intrinsics_held {
+            eprintln!("camera {}: intrinsics: {reason}", r.camera.name);
+        }
     }
 }

@@ -12,7 +12,7 @@ use common::{lps, s};
 use edge::sim::{RobotView, SimWorld};
 use fleet::selfcal::bundle::rotation_angle_rad;
 use nalgebra::{Point3, Rotation3, Vector3};
-use schemas::camera::Camera;
+use schemas::camera::{Camera, Intrinsics};
 use schemas::geometry::Pose2;
 use schemas::scenario::Scenario;
 
@@ -109,7 +109,7 @@ fn scene() -> &'static Scene {
             room.push_str(&format!("{}\n", line[..2].join(" ")));
             all.push_str(&format!("{}\n", line.join("  ")));
         }
-        std::fs::write(root.join("room.txt"), room).unwrap();
+        std::fs::write(root.join("room.txt"), &room).unwrap();
         std::fs::write(root.join("all.txt"), all).unwrap();
         std::fs::write(
             root.join("beacons.json"),
@@ -131,6 +131,11 @@ fn scene() -> &'static Scene {
         let mut unplaced = truth[1].clone();
         unplaced.camera_from_world = None;
         unplaced.save(&root.join("C2-intrinsics.json")).unwrap();
+        let mut lens_off = perturbed(&truth[1]);
+        lens_off.intrinsics = intrinsics_off(&truth[1].intrinsics);
+        lens_off.save(&root.join("C2-lens-off.json")).unwrap();
+        let few: String = room.lines().take(4).map(|l| format!("{l}\n")).collect();
+        std::fs::write(root.join("few.txt"), few).unwrap();
         Scene {
             _dir: dir,
             root,
@@ -147,6 +152,15 @@ fn perturbed(c: &Camera) -> Camera {
     )
 }
 
+/// `k` as a rough calibration leaves it: fx 1 % long, cx 3 px right, k1 0.02 off.
+fn intrinsics_off(k: &Intrinsics) -> Intrinsics {
+    let mut off = *k;
+    off.fx *= 1.01;
+    off.cx += 3.0;
+    off.distortion.k1 += 0.02;
+    off
+}
+
 /// Centre (m) and rotation (degrees) of `a` from `b`.
 fn offset(a: &Camera, b: &Camera) -> (f64, f64) {
     let (pa, pb) = (a.camera_from_world.unwrap(), b.camera_from_world.unwrap());
@@ -158,7 +172,14 @@ fn offset(a: &Camera, b: &Camera) -> (f64, f64) {
 /// `lps calibrate beacons` on the scene's frames file `frames` (a name in the scene's
 /// directory).
 fn calibrate(frames: &str, cameras: &[&str], fix: &[&str], out: &Path) -> (bool, String, String) {
-    calibrate_from("--frames", &scene().root.join(frames), cameras, fix, out)
+    calibrate_from(
+        "--frames",
+        &scene().root.join(frames),
+        cameras,
+        fix,
+        out,
+        &[],
+    )
 }
 
 /// `lps calibrate beacons` with `input` (`--frames` or `--recording`) at `path`, the scene's
@@ -169,6 +190,7 @@ fn calibrate_from(
     cameras: &[&str],
     fix: &[&str],
     out: &Path,
+    more: &[&str],
 ) -> (bool, String, String) {
     let sc = scene();
     let mut args: Vec<String> = vec![
@@ -189,6 +211,7 @@ fn calibrate_from(
         args.push("--fix".into());
         args.push((*f).into());
     }
+    args.extend(more.iter().map(|m| m.to_string()));
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     lps(&refs)
 }
@@ -269,7 +292,7 @@ fn a_recorded_live_run_brings_the_camera_back_as_frames_do() {
     let run = dir.path().join("run.mcap");
     common::record_up(SCENARIO, &run, "6", false);
     let out = dir.path().join("out");
-    let (ok, stdout, err) = calibrate_from("--recording", &run, &["C1", "C2"], &["C1"], &out);
+    let (ok, stdout, err) = calibrate_from("--recording", &run, &["C1", "C2"], &["C1"], &out, &[]);
     assert!(ok, "{err}\n{stdout}");
     assert!(err.contains("left out: C3, C4"), "{err}");
     let adjusted = Camera::load(&out.join("C2.json")).unwrap();
@@ -286,6 +309,7 @@ fn a_recorded_live_run_brings_the_camera_back_as_frames_do() {
         &["C1"],
         &["C1"],
         &out,
+        &[],
     );
     assert!(!ok);
     assert!(err.contains("room.txt") && err.contains("MCAP"), "{err}");
@@ -315,10 +339,112 @@ fn a_frame_of_the_wrong_size_is_named() {
     let frames = dir.path().join("frames.txt");
     let c1 = sc.root.join("000_C1.png");
     std::fs::write(&frames, format!("C1={} C2=small.png\n", s(&c1))).unwrap();
-    let (ok, _, err) = calibrate_from("--frames", &frames, &["C1", "C2"], &["C1"], dir.path());
+    let (ok, _, err) = calibrate_from("--frames", &frames, &["C1", "C2"], &["C1"], dir.path(), &[]);
     assert!(!ok);
     assert!(
         err.contains("small.png") && err.contains("320×240") && err.contains("camera C2"),
         "{err}"
     );
+}
+
+#[test]
+fn refine_intrinsics_brings_a_lens_started_off_towards_the_truth() {
+    let sc = scene();
+    let out = tempfile::tempdir().unwrap();
+    let frames = sc.root.join("room.txt");
+    let cams = ["C1", "C2-lens-off"];
+    let (ok, stdout, err) = calibrate_from(
+        "--frames",
+        &frames,
+        &cams,
+        &["C1"],
+        out.path(),
+        &["--refine-intrinsics"],
+    );
+    assert!(ok, "{err}\n{stdout}");
+    eprintln!("{stdout}\n{err}");
+    let start = Camera::load(&sc.root.join("C2-lens-off.json")).unwrap();
+    let adjusted = Camera::load(&out.path().join("C2.json")).unwrap();
+    let (k0, k, t) = (
+        &start.intrinsics,
+        &adjusted.intrinsics,
+        &sc.truth[1].intrinsics,
+    );
+    // fx, cx and k1 at least halfway back (one beacon height: fy and cy may be held).
+    assert!(
+        (k.fx - t.fx).abs() < 0.5 * (k0.fx - t.fx).abs(),
+        "fx {}",
+        k.fx
+    );
+    assert!(
+        (k.cx - t.cx).abs() < 0.5 * (k0.cx - t.cx).abs(),
+        "cx {}",
+        k.cx
+    );
+    let dk1 = |k: &Intrinsics| (k.distortion.k1 - t.distortion.k1).abs();
+    assert!(dk1(k) < 0.5 * dk1(k0), "k1 {}", k.distortion.k1);
+    let report = &adjusted.extra["calibration"]["intrinsics"];
+    assert_eq!(report["refined"], serde_json::json!(true), "{report}");
+    assert!(report["std_dev"]["fx"].as_f64().unwrap() > 0.0, "{report}");
+    assert_eq!(report["start"]["fx"].as_f64().unwrap(), k0.fx);
+    assert!(stdout.contains("intrinsics refined"), "{stdout}");
+    // Without the option the lens is kept and the pose makes up for it.
+    let (ok, _, err) = calibrate_from("--frames", &frames, &cams, &["C1"], out.path(), &[]);
+    assert!(ok, "{err}");
+    let held = Camera::load(&out.path().join("C2.json")).unwrap();
+    assert_eq!(held.intrinsics, *k0);
+    let (d_held, _) = offset(&held, &sc.truth[1]);
+    let (d, _) = offset(&adjusted, &sc.truth[1]);
+    eprintln!(
+        "C2's centre {:.3} mm off refined, {:.3} mm held",
+        d * 1e3,
+        d_held * 1e3
+    );
+    assert!(d < 0.5 * d_held, "{d} m refined against {d_held} m held");
+}
+
+#[test]
+fn refine_intrinsics_from_too_few_views_keeps_them_and_says_why() {
+    let sc = scene();
+    let out = tempfile::tempdir().unwrap();
+    let (ok, stdout, err) = calibrate_from(
+        "--frames",
+        &sc.root.join("few.txt"),
+        &["C1", "C2-lens-off"],
+        &["C1"],
+        out.path(),
+        &["--refine-intrinsics=all"],
+    );
+    assert!(ok, "{err}\n{stdout}");
+    assert!(
+        err.contains("camera C2: intrinsics:") && err.contains("at least 20"),
+        "{err}"
+    );
+    let start = Camera::load(&sc.root.join("C2-lens-off.json")).unwrap();
+    let written = std::fs::read_to_string(out.path().join("C2.json")).unwrap();
+    assert!(
+        !written.contains("NaN") && !written.contains("null"),
+        "{written}"
+    );
+    let adjusted = Camera::load(&out.path().join("C2.json")).unwrap();
+    assert_eq!(adjusted.intrinsics, start.intrinsics);
+    let report = &adjusted.extra["calibration"]["intrinsics"];
+    assert_eq!(report["refined"], serde_json::json!(false), "{report}");
+    assert!(
+        report["held_because"][0]
+            .as_str()
+            .unwrap()
+            .contains("views")
+    );
+    // A value that is not one of free and all is refused by name.
+    let (ok, _, err) = calibrate_from(
+        "--frames",
+        &sc.root.join("few.txt"),
+        &["C1", "C2-lens-off"],
+        &["C1"],
+        out.path(),
+        &["--refine-intrinsics=some"],
+    );
+    assert!(!ok);
+    assert!(err.contains("--refine-intrinsics"), "{err}");
 }
