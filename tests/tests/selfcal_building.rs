@@ -5,8 +5,9 @@
 //! cameras' frames are rendered (motion blur included) and their beacons detected as `lps
 //! calibrate beacons` does, each camera naming robots through the model it starts from. C1
 //! stays at the truth and is fixed; C2 starts 2 cm and 0.5° off (three directions of the
-//! perturbation), or with no extrinsics at all. Then the room's localization (`lps_tests::room`)
-//! with the adjusted C2 against the true one.
+//! perturbation), or with no extrinsics at all, or 2 cm and 0.5° off with its lens off too (fx
+//! 1 % long, cx 3 px, k1 0.02: adjusted with its intrinsics held, then refined). Then the room's
+//! localization (`lps_tests::room`) with the adjusted C2 against the true one.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::Path;
@@ -15,12 +16,15 @@ use std::time::Instant;
 use deploy::selfcal_views::beacon_views;
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
 use edge::sim::SimWorld;
-use fleet::selfcal::{Capture, SelfcalError, View, adjust, bundle::rotation_angle_rad};
+use fleet::selfcal::{
+    AdjustOptions, Capture, RefineIntrinsics, SelfcalError, View, adjust, adjust_with,
+    bundle::rotation_angle_rad,
+};
 use lps_tests::room::{self, POSES};
 use lps_tests::traffic::{FollowUps, TrafficOptions, run};
 use nalgebra::{Point3, Rotation3, Vector3};
 use schemas::beacon::BeaconRegistry;
-use schemas::camera::Camera;
+use schemas::camera::{Camera, Intrinsics};
 use schemas::scenario::Scenario;
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/scenarios/demo.toml");
@@ -48,6 +52,15 @@ fn perturbed(camera: &Camera, dir: Vector3<f64>, axis: Vector3<f64>) -> Camera {
         &(dir.normalize() * SHIFT_M),
         &Rotation3::new(axis.normalize() * TURN_DEG.to_radians()),
     )
+}
+
+/// `k` as a rough calibration leaves it: fx 1 % long, cx 3 px right, k1 0.02 off.
+fn intrinsics_off(k: &Intrinsics) -> Intrinsics {
+    let mut off = *k;
+    off.fx *= 1.01;
+    off.cx += 3.0;
+    off.distortion.k1 += 0.02;
+    off
 }
 
 /// Centre (m) and rotation (degrees) of `a` from `b`.
@@ -109,8 +122,10 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
         ),
     ];
     let unplaced = Camera::new("C2", truth[1].width, truth[1].height, truth[1].intrinsics);
-    // C2's views through each start model: (start index or 3 = unplaced) × capture.
-    let c2_models: Vec<&Camera> = starts.iter().chain([&unplaced]).collect();
+    let mut lens_off = starts[0].clone();
+    lens_off.intrinsics = intrinsics_off(&truth[1].intrinsics);
+    // C2's views through each start model: (start index, 3 = unplaced, 4 = lens off) × capture.
+    let c2_models: Vec<&Camera> = starts.iter().chain([&unplaced, &lens_off]).collect();
     let started = Instant::now();
     let mut fixed_views: Vec<Vec<View>> = Vec::new();
     let mut c2_views: Vec<Vec<Vec<View>>> = vec![Vec::new(); c2_models.len()];
@@ -196,7 +211,7 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             .collect()
     };
     let e_true = errors_with(&truth[..2]);
-    for (m, start) in c2_models.iter().enumerate() {
+    for (m, start) in c2_models.iter().enumerate().take(starts.len() + 1) {
         let cams = [truth[0].clone(), (*start).clone()];
         let captures = captures_of(m, &[0, 1]);
         let t0 = Instant::now();
@@ -250,4 +265,77 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             mt * 1e3
         );
     }
+
+    // C2's lens off too: held, the pose makes up for it; refined, it comes back.
+    let m = c2_models.len() - 1;
+    let cams = [truth[0].clone(), lens_off.clone()];
+    let captures = captures_of(m, &[0, 1]);
+    let (t, k0) = (&truth[1].intrinsics, &lens_off.intrinsics);
+    let mut by_option = Vec::new();
+    for refine in [RefineIntrinsics::Held, RefineIntrinsics::Free] {
+        let options = AdjustOptions {
+            refine_intrinsics: refine,
+        };
+        let t0 = Instant::now();
+        let adj = adjust_with(&cams, &registry.designs, &[0], &captures, &options).unwrap();
+        let solve_s = t0.elapsed().as_secs_f64();
+        let c2 = &adj.cameras[1];
+        let (d, a) = offset(&c2.camera, &truth[1]);
+        let k = &c2.camera.intrinsics;
+        let e_adj = errors_with(&[truth[0].clone(), c2.camera.clone()]);
+        let (both_true, both_adj): (Vec<f64>, Vec<f64>) = e_true
+            .iter()
+            .zip(&e_adj)
+            .filter_map(|(a, b)| Some(((*a)?, (*b)?)))
+            .unzip();
+        let ((mt, _), (ma, xa)) = (room::mean_max(&both_true), room::mean_max(&both_adj));
+        eprintln!(
+            "C2 started 20 mm, 0.5° and its lens off (fx {:+.2} px, cx {:+.2} px, k1 {:+.4}), \
+             intrinsics {refine:?}: {} views of C2, centre error {:.3} mm, rotation error \
+             {:.4}°, fx {:+.3} px, cx {:+.3} px, k1 {:+.5} off (σ {:?}; held: {:?}), RMS {:.4} \
+             px, χ²/dof {:.2}, solved in {:.2} s; room localization ({} poses) mean {:.3} mm \
+             (max {:.3}) against {:.3} mm with the true C2: ×{:.2}",
+            k0.fx - t.fx,
+            k0.cx - t.cx,
+            k0.distortion.k1 - t.distortion.k1,
+            c2.views,
+            d * 1e3,
+            a,
+            k.fx - t.fx,
+            k.cx - t.cx,
+            k.distortion.k1 - t.distortion.k1,
+            c2.intrinsics_std(),
+            c2.intrinsics_held,
+            c2.rms_px,
+            adj.variance_factor,
+            solve_s,
+            both_true.len(),
+            ma * 1e3,
+            xa * 1e3,
+            mt * 1e3,
+            ma / mt
+        );
+        by_option.push((d, *k, ma));
+    }
+    let ((d_held, _, room_held), (d, k, room_refined)) = (by_option[0], by_option[1]);
+    assert!(
+        d < 0.1 * d_held,
+        "C2's centre {d} m refined, {d_held} m held"
+    );
+    assert!(
+        room_refined < room_held,
+        "room {room_refined} m refined, {room_held} m held"
+    );
+    assert!(
+        (k.fx - t.fx).abs() < 0.2 * (k0.fx - t.fx).abs(),
+        "fx {}",
+        k.fx
+    );
+    assert!(
+        (k.cx - t.cx).abs() < 0.5 * (k0.cx - t.cx).abs(),
+        "cx {}",
+        k.cx
+    );
+    let dk1 = |k: &Intrinsics| (k.distortion.k1 - t.distortion.k1).abs();
+    assert!(dk1(&k) < 0.2 * dk1(k0), "k1 {}", k.distortion.k1);
 }
