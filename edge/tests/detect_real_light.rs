@@ -242,18 +242,17 @@ fn no_false_robot_and_every_separated_robot_found_in_ramps_vignetting_and_spots(
     );
     assert_eq!(empty.false_beacons + robots.false_beacons, 0);
     // Discs of 1.5 px and more across their minor axis: every separated T found. Smaller ones, a
-    // T seen at a grazing angle near the beacon's range: 84 %, one in eleven unnamed (their
-    // centroids' noise is more than the designs' separation on the floor). Of the rest, a few
-    // have all four discs but a T further than 15 mm from its design; most have discs with
-    // 1–3 pixels above the threshold where the smallest blob kept has 4. Held, not yet good
-    // enough.
+    // T seen at a grazing angle near the beacon's range: 93 %, one in eight unnamed (their
+    // centroids' noise is more than the designs' separation on the floor). Of the rest, some
+    // have four discs but a T further from its design than its noise (or 15 mm) allows, the
+    // others a disc with one pixel or none above the threshold. Held, not yet good enough.
     for i in 0..4 {
         assert!(
             robots.planted[i] > 300,
             "bin {i}: {} robots",
             robots.planted[i]
         );
-        let needed = if i == 0 { 82 } else { 99 };
+        let needed = if i == 0 { 90 } else { 99 };
         assert!(
             robots.found[i] * 100 >= robots.planted[i] * needed,
             "discs under {} px: {}/{} found",

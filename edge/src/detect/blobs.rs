@@ -87,8 +87,12 @@ pub struct BlobConfig {
     pub saturation: Option<u32>,
 }
 
-/// A disc 3 px across has ~7 pixels above a low threshold; fewer is noise or a hot pixel.
-pub const DEFAULT_MIN_AREA_PX: u32 = 4;
+/// A disc 3 px across has ~7 pixels above a low threshold, but a far disc seen at a grazing
+/// angle (under 1.5 px across its narrowest) may have only 2; one pixel alone is a hot pixel or
+/// noise. On the real-light test set (BENCHMARKS.md, "In real light") robots with such discs
+/// are found 93 % of the time keeping blobs of 2 pixels, 76 % keeping 4; keeping single pixels
+/// finds 94 % but takes the benchmark frame 1.5 times as long (its spots' fringes).
+pub const DEFAULT_MIN_AREA_PX: u32 = 2;
 /// A 2 cm disc at the paper's nearest range (≈1.5 m, f ≈ 1000 px) is ~13 px across, ~140 px;
 /// the bound leaves room for blur and closer views.
 pub const DEFAULT_MAX_AREA_PX: u32 = 2000;
