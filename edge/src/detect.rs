@@ -381,6 +381,13 @@ pub fn paper_select(discs: Vec<BlobStats>, windows: &[PixelWindow]) -> Vec<BlobS
         .collect()
 }
 
+/// The smallest disc (pixels above the threshold) taken into a T when no camera pose checks
+/// the T on the beacon plane: blobs of 2 or 3 pixels (a far disc seen at a grazing angle) are
+/// kept only for the metric check, where they make no false T in the real-light test set; in
+/// the image alone their look-alikes are many (a camera placed from such T's lands metres
+/// off).
+pub const MIN_DISC_AREA_WITHOUT_POSE_PX: u32 = 4;
+
 /// Find and tag the beacons of `registry` in `frame` (see the module docs). `camera`, if
 /// given, must have the frame's size; with extrinsics it names robots by their metric T.
 /// `windows`: the windows of interest ([`window_of_interest`]); empty = the whole frame.
@@ -403,7 +410,18 @@ pub fn detect_beacons<T: Sample>(
         });
     }
     let (blobs, scan) = segment(frame, windows, config);
-    let mut discs: Vec<BlobStats> = blobs.into_iter().filter(|b| config.is_disc(b)).collect();
+    // Without the metric check (no camera pose) a T is told from a look-alike by the image
+    // alone, and the smallest blobs make more look-alikes than T's.
+    let metric = camera.is_some_and(|c| c.camera_from_world.is_some());
+    let min_area = if metric {
+        0
+    } else {
+        MIN_DISC_AREA_WITHOUT_POSE_PX
+    };
+    let mut discs: Vec<BlobStats> = blobs
+        .into_iter()
+        .filter(|b| config.is_disc(b) && b.area_px >= min_area)
+        .collect();
     if config.method == Method::Paper
         && let Scan::Windows(regions) = &scan
     {
