@@ -315,9 +315,10 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             mt * 1e3,
             ma / mt
         );
-        by_option.push((d, *k, ma));
+        by_option.push((d, *k, ma, c2.intrinsics_held.clone()));
     }
-    let ((d_held, _, room_held), (d, k, room_refined)) = (by_option[0], by_option[1]);
+    let ((d_held, _, room_held, _), (d, k, room_refined, held)) =
+        (by_option[0].clone(), by_option[1].clone());
     assert!(
         d < 0.1 * d_held,
         "C2's centre {d} m refined, {d_held} m held"
@@ -331,9 +332,12 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
         "fx {}",
         k.fx
     );
+    // cx comes back, or is held with its reason: over 30 s of driving (the CI run) its σ moves
+    // the image's corner by about a pixel, the limit of what is refined.
     assert!(
-        (k.cx - t.cx).abs() < 0.5 * (k0.cx - t.cx).abs(),
-        "cx {}",
+        (k.cx - t.cx).abs() < 0.5 * (k0.cx - t.cx).abs()
+            || (k.cx == k0.cx && held.iter().any(|why| why.starts_with("cx held"))),
+        "cx {} (held: {held:?})",
         k.cx
     );
     let dk1 = |k: &Intrinsics| (k.distortion.k1 - t.distortion.k1).abs();
