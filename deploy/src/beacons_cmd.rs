@@ -131,7 +131,7 @@ pub fn run(args: BeaconsArgs) -> Result<ExitCode> {
         let report = report(result, &adj, &cameras, &fixed, source);
         crate::calibrate_cmd::set_extrinsics_report(&mut camera, report);
         if let Some(report) = intrinsics_report(result, start, source) {
-            set_calibration_key(&mut camera, "intrinsics", report);
+            crate::calibrate_cmd::set_calibration_report(&mut camera, "intrinsics", report);
         }
         let path = args.out.join(format!("{}.json", camera.name));
         camera.save(&path)?;
@@ -418,20 +418,6 @@ fn report(
     m.insert("robot_poses".into(), json!(adj.robot_poses));
     m.insert("variance_factor".into(), json!(adj.variance_factor));
     Value::Object(m)
-}
-
-/// `calibration.KEY = report`, the other keys of `calibration` kept.
-fn set_calibration_key(camera: &mut Camera, key: &str, report: Value) {
-    let calibration = camera
-        .extra
-        .entry("calibration")
-        .or_insert_with(|| Value::Object(Map::new()));
-    if !calibration.is_object() {
-        *calibration = Value::Object(Map::new());
-    }
-    if let Value::Object(m) = calibration {
-        m.insert(key.into(), report);
-    }
 }
 
 /// The intrinsics in [`INTRINSIC_NAMES`]' order.

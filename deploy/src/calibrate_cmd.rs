@@ -340,6 +340,12 @@ fn placement_report(p: &Placement, method: Value) -> Value {
 /// Put `report` as the camera file's `calibration.extrinsics` (other calibration keys kept; a
 /// `calibration` that is not an object replaced).
 pub fn set_extrinsics_report(camera: &mut Camera, report: Value) {
+    set_calibration_report(camera, "extrinsics", report);
+}
+
+/// Put `report` as the camera file's `calibration.KEY` (other calibration keys kept; a
+/// `calibration` that is not an object replaced).
+pub fn set_calibration_report(camera: &mut Camera, key: &str, report: Value) {
     let calibration = camera
         .extra
         .entry("calibration")
@@ -348,7 +354,7 @@ pub fn set_extrinsics_report(camera: &mut Camera, report: Value) {
         *calibration = Value::Object(Map::new());
     }
     if let Value::Object(m) = calibration {
-        m.insert("extrinsics".into(), report);
+        m.insert(key.into(), report);
     }
 }
 

@@ -211,6 +211,21 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             .collect()
     };
     let e_true = errors_with(&truth[..2]);
+    // The poses both the true C2 and `c2` localize: how many, and the mean and max error with
+    // each.
+    let room_against_true = |c2: &Camera| {
+        let e_adj = errors_with(&[truth[0].clone(), c2.clone()]);
+        let (both_true, both_adj): (Vec<f64>, Vec<f64>) = e_true
+            .iter()
+            .zip(&e_adj)
+            .filter_map(|(a, b)| Some(((*a)?, (*b)?)))
+            .unzip();
+        (
+            both_true.len(),
+            room::mean_max(&both_true),
+            room::mean_max(&both_adj),
+        )
+    };
     for (m, start) in c2_models.iter().enumerate().take(starts.len() + 1) {
         let cams = [truth[0].clone(), (*start).clone()];
         let captures = captures_of(m, &[0, 1]);
@@ -220,13 +235,7 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
         let c2 = &adj.cameras[1];
         let (d, a) = offset(&c2.camera, &truth[1]);
         let sd = c2.centre_std_m().unwrap() * 1e3;
-        let e_adj = errors_with(&[truth[0].clone(), c2.camera.clone()]);
-        let (both_true, both_adj): (Vec<f64>, Vec<f64>) = e_true
-            .iter()
-            .zip(&e_adj)
-            .filter_map(|(a, b)| Some(((*a)?, (*b)?)))
-            .unzip();
-        let ((mt, xt), (ma, xa)) = (room::mean_max(&both_true), room::mean_max(&both_adj));
+        let (localized, (mt, xt), (ma, xa)) = room_against_true(&c2.camera);
         let from = if m < starts.len() {
             let (d0, a0) = offset(start, &truth[1]);
             format!("started {:.1} mm, {:.2}° off", d0 * 1e3, a0)
@@ -248,14 +257,14 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             c2.rms_px,
             adj.variance_factor,
             solve_s,
-            both_true.len(),
+            localized,
             ma * 1e3,
             xa * 1e3,
             mt * 1e3,
             xt * 1e3,
             ma / mt
         );
-        assert!(both_true.len() >= POSES * 2 / 3, "too few poses localized");
+        assert!(localized >= POSES * 2 / 3, "too few poses localized");
         assert!(d < 0.5e-3, "C2's centre {:.3} mm off", d * 1e3);
         assert!(a < 0.01, "C2's rotation {a:.4}° off");
         assert!(
@@ -282,13 +291,7 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
         let c2 = &adj.cameras[1];
         let (d, a) = offset(&c2.camera, &truth[1]);
         let k = &c2.camera.intrinsics;
-        let e_adj = errors_with(&[truth[0].clone(), c2.camera.clone()]);
-        let (both_true, both_adj): (Vec<f64>, Vec<f64>) = e_true
-            .iter()
-            .zip(&e_adj)
-            .filter_map(|(a, b)| Some(((*a)?, (*b)?)))
-            .unzip();
-        let ((mt, _), (ma, xa)) = (room::mean_max(&both_true), room::mean_max(&both_adj));
+        let (localized, (mt, _), (ma, xa)) = room_against_true(&c2.camera);
         eprintln!(
             "C2 started 20 mm, 0.5° and its lens off (fx {:+.2} px, cx {:+.2} px, k1 {:+.4}), \
              intrinsics {refine:?}: {} views of C2, centre error {:.3} mm, rotation error \
@@ -309,7 +312,7 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             c2.rms_px,
             adj.variance_factor,
             solve_s,
-            both_true.len(),
+            localized,
             ma * 1e3,
             xa * 1e3,
             mt * 1e3,
