@@ -198,7 +198,8 @@ pub struct Adjustment {
     pub cameras: Vec<CameraResult>,
     /// Robot poses estimated (capture × robot seen by a free camera).
     pub robot_poses: usize,
-    /// Views used, left out as gross misfits, and left out without a robot.
+    /// Views used, left out as gross misfits, and left out without a robot (or with a name the
+    /// robot's pose does not bear out).
     pub views: usize,
     pub dropped_views: usize,
     pub unnamed_views: usize,
@@ -341,8 +342,9 @@ pub fn adjust_with(
         let moves: Vec<bool> = (0..cameras.len())
             .map(|c| !is_fixed[c] || to_estimate[c].iter().any(|e| *e))
             .collect();
-        (used, unnamed_views) =
-            collect_used(&current, &moves, captures, &names, &starts, &left_out);
+        (used, unnamed_views) = collect_used(
+            &current, designs, &moves, captures, &names, &starts, &left_out,
+        );
         check_links(&current, &is_fixed, captures, &used, &place_errors)?;
         let mut views_of = vec![0usize; cameras.len()];
         for u in &used {
@@ -990,10 +992,13 @@ fn place_camera(
 }
 
 /// The views the bundle uses: named, of a placed camera, with a started pose seen by a camera
-/// that `moves` (something of it is estimated), not left out; and the number of views still
-/// without a robot.
+/// that `moves` (something of it is estimated), not left out, and where the started pose
+/// projects within [`ASSOCIATE_PX`] of the view (a look-alike given a robot's name in another
+/// room would put the robot behind its camera); and the number of views without a robot, or
+/// with a name their robot's pose does not bear out.
 fn collect_used(
     cameras: &[Camera],
+    designs: &[BeaconDesign],
     moves: &[bool],
     captures: &[Capture],
     names: &[Vec<Option<usize>>],
@@ -1004,17 +1009,27 @@ fn collect_used(
     let mut unnamed = 0;
     for (k, capture) in captures.iter().enumerate() {
         for (i, view) in capture.views.iter().enumerate() {
+            let camera = &cameras[view.camera];
             match names[k][i] {
                 Some(robot)
-                    if cameras[view.camera].camera_from_world.is_some()
-                        && starts.contains_key(&(k, robot))
-                        && !left_out.contains(&(k, i)) =>
+                    if camera.camera_from_world.is_some() && !left_out.contains(&(k, i)) =>
                 {
-                    used.push(Used {
-                        capture: k,
-                        view: i,
-                        robot,
-                    });
+                    let Some(start) = starts.get(&(k, robot)) else {
+                        continue;
+                    };
+                    let pixels = view.elements.map(|e| e.pixel);
+                    let near =
+                        mean_distance_px(camera, &world_discs(&designs[robot], start), &pixels)
+                            .is_some_and(|d| d <= ASSOCIATE_PX);
+                    if near {
+                        used.push(Used {
+                            capture: k,
+                            view: i,
+                            robot,
+                        });
+                    } else {
+                        unnamed += 1;
+                    }
                 }
                 Some(_) => {}
                 None => unnamed += 1,
