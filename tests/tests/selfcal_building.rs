@@ -179,7 +179,10 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
         started.elapsed().as_secs_f64()
     );
 
-    // The whole building: the corridor cameras see nothing any room camera sees.
+    // The whole building. Over a short drive the corridor cameras see no robot any room camera
+    // sees at the same instant, and the command says so; over a longer one a robot far down
+    // the corridor may be seen by two of them, and they are adjusted from those views: started
+    // at the truth, each must then end within 4 σ of it (its covariance honest).
     let all = [
         truth[0].clone(),
         starts[0].clone(),
@@ -197,7 +200,27 @@ fn the_building_calibrated_from_its_robots_localizes_as_with_the_true_cameras() 
             eprintln!("all four cameras, C1 fixed: {text}");
             assert!(text.contains("C3") && text.contains("C4") && !text.contains("C2"));
         }
-        other => panic!("expected C3 and C4 unlinked, got {other:?}"),
+        Ok(adj) => {
+            for (c, truth_c) in adj.cameras.iter().zip(&truth).skip(2) {
+                let (d, a) = offset(&c.camera, truth_c);
+                let sd = c.centre_std_m().unwrap_or_default();
+                eprintln!(
+                    "all four cameras, C1 fixed: {} linked by {} views, {:.2} mm and {:.4}° \
+                     from the truth, centre σ {:.2?} mm",
+                    c.camera.name,
+                    c.views,
+                    d * 1e3,
+                    a,
+                    sd * 1e3
+                );
+                assert!(
+                    d <= 4.0 * sd.norm(),
+                    "{}: {d} m from the truth, σ {sd:?}",
+                    c.camera.name
+                );
+            }
+        }
+        other => panic!("expected C3 and C4 unlinked or adjusted, got {other:?}"),
     }
 
     // The room: C1 fixed, C2 from each start.
