@@ -1,6 +1,6 @@
 //! Detection in real light (BENCHMARKS.md, "Detection in real light"; `cargo test -p edge
 //! --test detect_real_light -- --nocapture` prints the tallies, `DETECT_DEBUG=1` each miss and
-//! false T): whole 768×576 frames of paper test 2's camera C1 (its camera file, as a user
+//! false T, `DETECT_FIRST_FRAME=N` draws other frames): whole 768×576 frames of paper test 2's camera C1 (its camera file, as a user
 //! has it), made apart from the frames the detector was tuned on. Each frame draws at random:
 //! a brightness ramp of up to 40 grey levels across the frame in any direction, vignetting (up
 //! to 35 % darker in the corners), ambient light, noise σ 1–3, blur σ 0.6–1.2 px, lamps,
@@ -217,8 +217,14 @@ fn run_both(frames: u64, with_robots: bool, first: u64) -> Tally {
 
 #[test]
 fn no_false_robot_and_every_separated_robot_found_in_ramps_vignetting_and_spots() {
-    let empty = run_both(EMPTY_FRAMES, false, 0);
-    let robots = run_both(ROBOT_FRAMES, true, 1_000_000);
+    // DETECT_FIRST_FRAME=N draws the frames from other seeds (N onwards, and N + 1 000 000
+    // onwards for the frames with robots).
+    let first = std::env::var("DETECT_FIRST_FRAME")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .unwrap_or(0);
+    let empty = run_both(EMPTY_FRAMES, false, first);
+    let robots = run_both(ROBOT_FRAMES, true, first + 1_000_000);
     println!(
         "{} frames without robots: {} false T's; {} frames with robots: {} false T's",
         empty.frames, empty.false_beacons, robots.frames, robots.false_beacons
