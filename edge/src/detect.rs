@@ -4,7 +4,8 @@
 //! Pipeline, per window of interest ([`window`], §3.1; the whole frame when there is none):
 //! 1. **Segmentation** (§3.2). [`Method::Default`]: the window's background level and noise
 //!    are estimated from a sparse sample, pixels above level + max(6σ, 5 % of full scale) are
-//!    found by a chunked pre-scan (most of a frame is dark) and grouped into 8-connected
+//!    found 64 at a time (a dark chunk passed over after one vector read, the others compared
+//!    into a bit mask) and grouped into 8-connected
 //!    components on row runs ([`blobs`]); a blob that is not a disc is thresholded again at
 //!    half its height, which splits discs merged by blur and discs standing on a bright patch. [`Method::Paper`]: Prewitt 3×3 edges and an Otsu
 //!    threshold on the window's histogram of edge magnitude, components of edge pixels
@@ -12,7 +13,8 @@
 //! 2. **Identification** (§3.3). Area filter; per blob a direct least-squares ellipse
 //!    ([`ellipse`], eq. 7–13) and the algebraic-distance, eccentricity (eq. 14–17) and
 //!    perimeter-ratio (eq. 18–19) filters; grouping into T's and the T-geometry check, with the
-//!    metric match against the registry when a calibrated camera is given ([`tee`]).
+//!    metric match against the registry when a calibrated camera is given ([`tee`]; a far T
+//!    whose centroids' noise hides its design is reported unnamed).
 //! 3. **Centroid** (§3.4). [`CentroidMethod::Intensity`] (default: the most accurate on the
 //!    accuracy benchmark, see BENCHMARKS.md), the ellipse centre, or the paper's bounding-box
 //!    centre.

@@ -5,7 +5,7 @@
 //! native grey levels (8- or 16-bit), never rescaled.
 //!
 //! The code, by subject: `background` (background level and noise of a window), `components`
-//! (thresholding with a cheap pre-scan, connected components on row runs), `measure` (one
+//! (thresholding into bit masks, connected components on row runs), `measure` (one
 //! blob's centroid, covariance, ellipse and shape figures), `split` (thresholding a blob again
 //! at half its height to part merged discs); this module holds the configuration and results
 //! and runs the steps in order.

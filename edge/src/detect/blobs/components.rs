@@ -1,5 +1,6 @@
-//! From pixels to components: the threshold level, the runs of samples above it (with a dark
-//! pre-scan), and their 8-connected components (union-find on row runs).
+//! From pixels to components: the threshold level, the runs of samples above it (64 samples
+//! at a time into a bit mask, dark chunks passed over), and their 8-connected components
+//! (union-find on row runs).
 
 use schemas::messages::PixelWindow;
 
