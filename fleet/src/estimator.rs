@@ -537,16 +537,32 @@ impl Estimator {
             // cameras being placed.
             located_now.push((robot, pose));
         }
+        // A residual is measured against the other cameras' views: when one camera is knocked,
+        // the cameras it shares robots with see high residuals too. Of those found moved at one
+        // instant only the worst is marked, and every other camera's residuals, measured with
+        // its views, are forgotten: two cameras of one room are never both taken out.
+        let mut worst: Option<(String, f64)> = None;
         for (camera, px) in residual_updates {
             if let Some(c) = self.cameras.get_mut(&camera)
-                && c.watch.record_residual(px, group.stamp_ns)
+                && let Some(median) = c.watch.record_residual(px, group.stamp_ns)
+                && worst.as_ref().is_none_or(|(_, m)| median > *m)
             {
-                tracing::warn!(
-                    camera,
-                    residual_px = px,
-                    "camera moved: its views no longer fit the other cameras'; placing it again"
-                );
+                worst = Some((camera, median));
             }
+        }
+        if let Some((camera, median)) = worst {
+            for (name, c) in self.cameras.iter_mut() {
+                if *name == camera {
+                    c.watch.mark_moved();
+                } else {
+                    c.watch.clear_residuals();
+                }
+            }
+            tracing::warn!(
+                camera,
+                residual_px = median,
+                "camera moved: its views no longer fit the other cameras'; placing it again"
+            );
         }
         self.keep_for_placement(&group, &located_now);
         let next = group.stamp_ns.saturating_add(self.config.frame_period_ns);

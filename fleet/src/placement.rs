@@ -123,25 +123,35 @@ impl CameraWatch {
                 .is_none_or(|t| stamp_ns >= t.saturating_add(RESIDUAL_EVERY_NS))
     }
 
-    /// Record one residual (px) at `stamp_ns`. Returns true when it makes the camera `moved`.
-    pub fn record_residual(&mut self, px: f64, stamp_ns: u64) -> bool {
+    /// Record one residual (px) at `stamp_ns`. Returns the median of the window once it is full
+    /// and above [`MOVED_PX`]: the camera has moved, or the one it was measured against has
+    /// (the caller marks one of them, [`CameraWatch::mark_moved`]).
+    pub fn record_residual(&mut self, px: f64, stamp_ns: u64) -> Option<f64> {
         if !px.is_finite() {
-            return false;
+            return None;
         }
         self.last_residual_ns = Some(stamp_ns);
         self.residuals.push_back(px);
         while self.residuals.len() > RESIDUAL_WINDOW {
             self.residuals.pop_front();
         }
-        let moved = self.residuals.len() >= RESIDUAL_WINDOW
-            && self.residual_px().is_some_and(|m| m > MOVED_PX);
-        if moved {
-            self.placement = CameraPlacement::Moved;
-            self.estimate = None;
-            self.captures.clear();
-            self.new_captures = 0;
+        if self.residuals.len() < RESIDUAL_WINDOW {
+            return None;
         }
-        moved
+        self.residual_px().filter(|m| *m > MOVED_PX)
+    }
+
+    /// The camera is `moved`: not fused, to be placed again.
+    pub fn mark_moved(&mut self) {
+        self.placement = CameraPlacement::Moved;
+        self.estimate = None;
+        self.captures.clear();
+        self.new_captures = 0;
+    }
+
+    /// Forget the recent residuals: they were measured against a camera found moved.
+    pub fn clear_residuals(&mut self) {
+        self.residuals.clear();
     }
 
     /// Keep one capture's views for the placement (this camera's and the fused cameras' of

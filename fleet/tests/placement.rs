@@ -205,6 +205,31 @@ fn a_camera_added_with_intrinsics_only_is_placed_from_the_robots_and_then_fused(
     );
 }
 
+/// Two cameras alone on the robots: when one is knocked both see the same residual (each is
+/// measured against the other), and only one may be taken out, or no fused camera is left to
+/// place it again by.
+#[test]
+fn of_two_cameras_sharing_the_robots_only_one_is_flagged_moved() {
+    let mut run = Run::new(&[true, true]);
+    for _ in 0..125 {
+        run.frame(&[]);
+    }
+    run.truth[1] = run.truth[1].moved(
+        &Vector3::zeros(),
+        &Rotation3::new(Vector3::new(0.4, 0.2, 1.0).normalize() * 0.3f64.to_radians()),
+    );
+    let flagged = run.until("c2", CameraPlacement::Moved, 10.0, &[]);
+    eprintln!("c2 of two knocked by 0.3°: moved after {flagged:.2} s");
+    for _ in 0..100 {
+        run.frame(&[]);
+        assert_eq!(
+            run.status("c1").placement,
+            CameraPlacement::Given,
+            "c1 taken out with the knocked c2"
+        );
+    }
+}
+
 #[test]
 fn a_camera_knocked_by_a_third_of_a_degree_is_flagged_moved_and_placed_again() {
     let mut run = Run::new(&[true; 4]);
