@@ -24,7 +24,7 @@
 
 use std::ops::{AddAssign, SubAssign};
 
-use nalgebra::{DMatrix, DVector, Point2, Rotation3, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Point2, Point3, Rotation3, SMatrix, SVector, Vector2, Vector3};
 use schemas::camera::Intrinsics;
 
 type Matrix2 = SMatrix<f64, 2, 2>;
@@ -295,19 +295,8 @@ impl Bundle {
         }
         let k = &self.intrinsics[d.camera];
         let px = k.normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
-        // ∂(u, v)/∂x_cam, as `Camera::camera_point_jacobian`.
-        let inv_z = 1.0 / xc.z;
-        let n = Vector2::new(xc.x * inv_z, xc.y * inv_z);
-        let j_norm = Matrix2x3::new(
-            inv_z,
-            0.0,
-            -xc.x * inv_z * inv_z,
-            0.0,
-            inv_z,
-            -xc.y * inv_z * inv_z,
-        );
-        let (dist, j_dist) = k.distortion.distort_with_jacobian(n);
-        let j_proj = d.whiten * (Matrix2::new(k.fx, 0.0, 0.0, k.fy) * j_dist * j_norm);
+        let (j_proj, n, dist) = k.camera_point_jacobian(&Point3::from(xc));
+        let j_proj = d.whiten * j_proj;
         let r = d.whiten * (px - d.pixel);
         // x_cam = R_wᵀ(X − c): ∂/∂δω = R_wᵀ[X − c]×, ∂/∂δc = −R_wᵀ.
         let rm = r_cw.matrix();

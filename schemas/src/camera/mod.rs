@@ -167,6 +167,27 @@ impl Intrinsics {
         self.distortion.undistort(d)
     }
 
+    /// ∂(u, v)/∂(camera point), the normalized point and the distorted one (eq. 1), for a point
+    /// in front of the camera.
+    pub fn camera_point_jacobian(
+        &self,
+        p: &Point3<f64>,
+    ) -> (Matrix2x3<f64>, Vector2<f64>, Vector2<f64>) {
+        let inv_z = 1.0 / p.z;
+        let n = Vector2::new(p.x * inv_z, p.y * inv_z);
+        let j_norm = Matrix2x3::new(
+            inv_z,
+            0.0,
+            -p.x * inv_z * inv_z,
+            0.0,
+            inv_z,
+            -p.y * inv_z * inv_z,
+        );
+        let (distorted, j_dist) = self.distortion.distort_with_jacobian(n);
+        let k = Matrix2::new(self.fx, 0.0, 0.0, self.fy);
+        (k * j_dist * j_norm, n, distorted)
+    }
+
     /// The camera matrix K (no skew).
     pub fn matrix(&self) -> Matrix3<f64> {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
@@ -291,19 +312,8 @@ impl Camera {
 
     /// ∂(u, v)/∂(camera point) and the normalized point, for a point in front of the camera.
     pub fn camera_point_jacobian(&self, p: &Point3<f64>) -> (Matrix2x3<f64>, Vector2<f64>) {
-        let inv_z = 1.0 / p.z;
-        let n = Vector2::new(p.x * inv_z, p.y * inv_z);
-        let j_norm = Matrix2x3::new(
-            inv_z,
-            0.0,
-            -p.x * inv_z * inv_z,
-            0.0,
-            inv_z,
-            -p.y * inv_z * inv_z,
-        );
-        let (_, j_dist) = self.intrinsics.distortion.distort_with_jacobian(n);
-        let k = Matrix2::new(self.intrinsics.fx, 0.0, 0.0, self.intrinsics.fy);
-        (k * j_dist * j_norm, n)
+        let (j, n, _) = self.intrinsics.camera_point_jacobian(p);
+        (j, n)
     }
 
     /// Raw pixel to normalized coordinates (undistorted).
