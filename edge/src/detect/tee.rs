@@ -17,7 +17,7 @@
 
 use nalgebra::{Point2, Point3, Vector2};
 use schemas::beacon::{BeaconDesign, BeaconRegistry, SAME_DESIGN_TOLERANCE_M, design_distance_m};
-use schemas::camera::Camera;
+use schemas::camera::{Camera, Ray};
 
 use super::blobs::BlobStats;
 
@@ -318,19 +318,14 @@ fn sizes_fit(
     design: &BeaconDesign,
     camera: &Camera,
 ) -> bool {
-    let Ok(centre) = camera.centre_in_world() else {
-        return false;
-    };
     let f = camera.intrinsics.fx.max(camera.intrinsics.fy);
     members.iter().all(|&i| {
         let Ok(ray) = camera.pixel_to_ray(points[i]) else {
             return false;
         };
-        let dz = ray.direction.z;
-        let s = (design.height_m() - centre.z) / dz;
-        if !(s.is_finite() && s > 0.0) {
+        let Some(s) = range_to_plane(&ray, design.height_m()) else {
             return false;
-        }
+        };
         let expected = f * design.element_diameter_m / s;
         let seen = blobs[i].equivalent_diameter_px();
         seen <= expected * DISC_SIZE_FACTOR && seen * DISC_SIZE_FACTOR >= expected
@@ -351,11 +346,8 @@ fn plane_sigma_m(
     let h = design.height_m();
     let on_plane = |p: Point2<f64>| -> Option<Vector2<f64>> {
         let ray = camera.pixel_to_ray(p).ok()?;
-        let s = (h - ray.origin.z) / ray.direction.z;
-        (s.is_finite() && s > 0.0).then(|| {
-            let q = ray.origin + ray.direction.into_inner() * s;
-            Vector2::new(q.x, q.y)
-        })
+        let q = ray.origin + ray.direction.into_inner() * range_to_plane(&ray, h)?;
+        Some(Vector2::new(q.x, q.y))
     };
     let mut worst: f64 = 0.0;
     for &i in &members {
@@ -369,6 +361,13 @@ fn plane_sigma_m(
         worst = worst.max(largest);
     }
     Some((2.0 * worst).sqrt())
+}
+
+/// How far along `ray` (m) it meets the horizontal plane at height `h_m`, `None` when it does
+/// not ahead of the camera.
+fn range_to_plane(ray: &Ray, h_m: f64) -> Option<f64> {
+    let s = (h_m - ray.origin.z) / ray.direction.z;
+    (s.is_finite() && s > 0.0).then_some(s)
 }
 
 /// The robot of `design` unless another robot shares its shape (then tracking must tell).
@@ -399,15 +398,10 @@ fn metric_match<'r>(
         let h = design.height_m();
         let mut p = [Point3::origin(); 4];
         for (k, ray) in rays.iter().enumerate() {
-            let dz = ray.direction.z;
-            if dz.abs() < 1e-9 {
+            if ray.direction.z.abs() < 1e-9 {
                 return None;
             }
-            let s = (h - ray.origin.z) / dz;
-            if s <= 0.0 {
-                return None;
-            }
-            p[k] = ray.origin + ray.direction.into_inner() * s;
+            p[k] = ray.origin + ray.direction.into_inner() * range_to_plane(ray, h)?;
         }
         let [a, mut b, c, mut d] = p;
         // Left/right from the metric T itself (z up): B is on the left of C→A.
