@@ -17,7 +17,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use edge::detect::{DetectConfig, FrameView, detect_beacons};
-use fleet::selfcal::bundle::{INTRINSIC_NAMES, INTRINSIC_PARAMETERS};
+use fleet::selfcal::bundle::{INTRINSIC_NAMES, INTRINSIC_PARAMETERS, intrinsic_values};
 use fleet::selfcal::{self, AdjustOptions, Adjustment, Capture, RefineIntrinsics, View};
 use nalgebra::Point3;
 use schemas::beacon::BeaconRegistry;
@@ -420,12 +420,6 @@ fn report(
     Value::Object(m)
 }
 
-/// The intrinsics in [`INTRINSIC_NAMES`]' order.
-fn intrinsics_array(k: &schemas::camera::Intrinsics) -> [f64; INTRINSIC_PARAMETERS] {
-    let d = &k.distortion;
-    [k.fx, k.fy, k.cx, k.cy, d.k1, d.k2, d.p1, d.p2]
-}
-
 /// `{"fx": …, …}` of the values given (`None`: left out).
 fn named(values: &[Option<f64>; INTRINSIC_PARAMETERS]) -> Value {
     Value::Object(
@@ -453,7 +447,7 @@ fn intrinsics_report(r: &selfcal::CameraResult, start: &Camera, frames: &Path) -
             m.insert("std_dev".into(), named(&sd));
             m.insert(
                 "start".into(),
-                named(&intrinsics_array(&start.intrinsics).map(Some)),
+                named(&intrinsic_values(&start.intrinsics).map(Some)),
             );
         }
         None if r.intrinsics_held.is_empty() => return None,
@@ -507,7 +501,7 @@ fn print_summary(adj: &Adjustment) {
             r.camera.name, c.x, c.y, c.z, r.views, r.dropped_views, r.rms_px
         );
         if let Some(sd) = r.intrinsics_std() {
-            let k = intrinsics_array(&r.camera.intrinsics);
+            let k = intrinsic_values(&r.camera.intrinsics);
             let each: Vec<String> = INTRINSIC_NAMES
                 .iter()
                 .zip(k.iter().zip(&sd))

@@ -554,16 +554,7 @@ fn intrinsics_undetermined(
             "the views do not determine its intrinsics (a singular system)".into(),
         ));
     };
-    let numbers = [
-        estimate.fx,
-        estimate.fy,
-        estimate.cx,
-        estimate.cy,
-        estimate.distortion.k1,
-        estimate.distortion.k2,
-        estimate.distortion.p1,
-        estimate.distortion.p2,
-    ];
+    let numbers = bundle::intrinsic_values(estimate);
     if numbers.iter().chain(cov.iter()).any(|x| !x.is_finite())
         || estimate.fx <= 0.0
         || estimate.fy <= 0.0

@@ -43,6 +43,12 @@ pub const INTRINSIC_PARAMETERS: usize = 8;
 /// The estimated intrinsics' names, in their order.
 pub const INTRINSIC_NAMES: [&str; INTRINSIC_PARAMETERS] =
     ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"];
+
+/// The estimated intrinsics of `k`, in [`INTRINSIC_NAMES`]' order.
+pub fn intrinsic_values(k: &Intrinsics) -> [f64; INTRINSIC_PARAMETERS] {
+    let d = &k.distortion;
+    [k.fx, k.fy, k.cx, k.cy, d.k1, d.k2, d.p1, d.p2]
+}
 /// A camera block with its intrinsics.
 const WITH_INTRINSICS: usize = POSE_PARAMETERS + INTRINSIC_PARAMETERS;
 /// Which of a camera's intrinsics the bundle estimates (fx, fy, cx, cy, k1, k2, p1, p2).
