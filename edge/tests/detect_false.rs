@@ -25,6 +25,8 @@ struct Tally {
     false_beacons: usize,
     planted: usize,
     found: usize,
+    /// Of those found, the T's left unnamed.
+    unnamed: usize,
     /// Planted beacons no spot comes near (within its extent, 3 blur σ and 6 px).
     clear: usize,
     clear_found: usize,
@@ -50,6 +52,7 @@ fn run(with_camera: bool, frames: u64) -> Tally {
         false_beacons: 0,
         planted: 0,
         found: 0,
+        unnamed: 0,
         clear: 0,
         clear_found: 0,
     };
@@ -113,12 +116,16 @@ fn run(with_camera: bool, frames: u64) -> Tally {
         }
         for b in &result.beacons {
             let real = truth.as_ref().is_some_and(|(id, discs, _)| {
-                // A spot touching a disc may pull its centroid: still the real beacon.
+                // A spot touching a disc may pull its centroid: still the real beacon. With a
+                // camera it is named right, or left unnamed (a T beyond the naming tolerance
+                // but within its centroids' noise of a design: the fleet names it by
+                // tracking); named wrong it is a false robot.
                 (0..4).all(|k| (b.elements[k].centroid - discs[k].centre).norm() < 2.0)
-                    && (!with_camera || b.robot.as_deref() == Some(id))
+                    && (!with_camera || b.robot.as_deref().is_none_or(|r| r == id))
             });
             if real {
                 t.found += 1;
+                t.unnamed += b.robot.is_none() as usize;
                 t.clear_found += truth.as_ref().is_some_and(|t| t.2) as usize;
             } else {
                 t.false_beacons += 1;
@@ -139,9 +146,9 @@ fn run(with_camera: bool, frames: u64) -> Tally {
         }
     }
     println!(
-        "{frames} frames, camera {with_camera}: {} false beacons; {}/{} real beacons found, \
-         {}/{} of those no spot comes near",
-        t.false_beacons, t.found, t.planted, t.clear_found, t.clear
+        "{frames} frames, camera {with_camera}: {} false beacons; {}/{} real beacons found \
+         ({} unnamed), {}/{} of those no spot comes near",
+        t.false_beacons, t.found, t.planted, t.unnamed, t.clear_found, t.clear
     );
     t
 }

@@ -15,7 +15,7 @@
 //! the registry holds a single design. Overlapping candidates (two robots side by side offer
 //! mixed T's) are resolved greedily by score, each disc used once.
 
-use nalgebra::{Point2, Point3, Vector2};
+use nalgebra::{Matrix2, Point2, Point3, Vector2};
 use schemas::beacon::{BeaconDesign, BeaconRegistry, SAME_DESIGN_TOLERANCE_M, design_distance_m};
 use schemas::camera::{Camera, Ray};
 
@@ -32,6 +32,10 @@ pub const RATIO_TOLERANCE: f64 = 0.06;
 /// Largest ratio of area (or of light) between two discs of one beacon: identical LEDs at the
 /// same range; small discs' thresholded areas vary by up to ×2 with their sub-pixel phase.
 pub const MAX_SIZE_RATIO: f64 = 3.0;
+/// Two discs' areas are compared only if both have at least this many pixels: a far disc a
+/// few noise deviations above its background has 2 pixels above the threshold in one frame
+/// and 8 in the next, and its light says more.
+pub const MIN_AREA_COMPARED_PX: u32 = 6;
 /// An arm may be at most this many times the longest design arm in disc diameters, times the
 /// blob's equivalent diameter: slack for a dim disc whose thresholded area is smaller than the
 /// disc (blur and threshold make it larger, which only helps).
@@ -42,16 +46,25 @@ pub const ARM_LENGTH_SLACK: f64 = 2.0;
 /// a look-alike and is not reported.
 pub const METRIC_ID_TOLERANCE_M: f64 = 0.0075;
 /// A T beyond [`METRIC_ID_TOLERANCE_M`] of every design is still a T, left unnamed, when its
-/// deviation is within this many standard deviations of what its centroids' noise makes of
-/// its arms on the beacon plane: far away and seen obliquely, a 0.15 px centroid error moves a
-/// disc by a centimetre along the floor, and no design can be told from another (the fleet
-/// names such a T by tracking).
-pub const UNNAMED_T_SIGMAS: f64 = 3.0;
+/// discs carried onto the beacon plane with their covariances fit a design within their noise:
+/// χ² at most this over 5 degrees of freedom (1 in 10 000 of true T's beyond it). Far away and
+/// seen obliquely, a 0.15 px centroid error moves a disc by a centimetre along the floor, and
+/// no design can be told from another (the fleet names such a T by tracking).
+pub const UNNAMED_T_MAX_CHI2: f64 = 25.7;
+/// A T whose centroids are all good to this (px) is named by its residual alone: up to the
+/// beacon's range (8 m, the floor seen at 15°, 40 mm a pixel along the view) its discs are
+/// placed on the floor to 4 mm, under a third of the designs' separation. A noisier one is
+/// named only if no other design fits it within its noise.
+pub const NAMING_CHECK_SIGMA_PX: f64 = 0.1;
+/// Standard deviation (m) of a disc's place on the beacon plane that no centroid noise
+/// explains: the camera file's error and the beacon's build.
+pub const PLANE_MODEL_SIGMA_M: f64 = 0.0015;
 /// The largest deviation from every design (m) of a T kept unnamed, however noisy its
-/// centroids: the designs' smallest separation (twice [`METRIC_ID_TOLERANCE_M`]), a quarter of
-/// the shortest arm of the paper's designs. A pattern of unrelated discs is rarely that near a
-/// T (none in the real-light test set's 10 000 frames).
-pub const MAX_UNNAMED_RESIDUAL_M: f64 = 2.0 * METRIC_ID_TOLERANCE_M;
+/// centroids: twice the designs' smallest separation, half the shortest arm of the paper's
+/// designs. Far T's of the real-light test set deviate by up to 37 mm at their worst arm;
+/// patterns of unrelated discs within this and within their noise of a design were none in its
+/// 50 000 frames.
+pub const MAX_UNNAMED_RESIDUAL_M: f64 = 4.0 * METRIC_ID_TOLERANCE_M;
 /// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
 /// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
 pub const A_FOOT_SLACK: f64 = 0.25;
@@ -63,6 +76,13 @@ pub const A_FOOT_SLACK_WITH_CAMERA: f64 = 1.0;
 /// disc seen at its back-projected range (f·d/range, px): blur and a low threshold widen a
 /// small disc up to ×2 (3 px disc, blur σ 1.5 px), a split at half height narrows it.
 pub const DISC_SIZE_FACTOR: f64 = 2.5;
+/// The image checks' tolerances (collinearity, bar ratio) widen by this many times what the
+/// centroids' own noise makes of them: a far disc's centroid is good to 0.2–0.4 px, a near
+/// one's to 0.02 px.
+pub const CENTROID_SIGMAS: f64 = 3.0;
+/// With a camera, A must stand at least this far (px) off the bar's line, whatever its
+/// centroid's noise.
+pub const MIN_STEM_PX: f64 = 1.0;
 /// At most this many neighbours of each C are considered as its A, B, D (nearest first).
 const MAX_NEIGHBOURS: usize = 12;
 
@@ -126,6 +146,7 @@ pub fn group_tees(
         .iter()
         .map(BlobStats::equivalent_diameter_px)
         .collect();
+    let sigma: Vec<f64> = blobs.iter().map(BlobStats::sigma_px).collect();
     let mut candidates = Vec::new();
     for c in 0..n {
         let reach = shapes.max_arm_diameters * ARM_LENGTH_SLACK * diam[c];
@@ -154,10 +175,19 @@ pub fn group_tees(
                 let dir = bar / bar_len;
                 let along = (pc - px).dot(&dir) / bar_len;
                 let off = cross(dir, pc - px).abs();
-                let col_tol = COLLINEAR_TOLERANCE_PX + COLLINEAR_TOLERANCE_FRACTION * bar_len;
+                // C's offset from the line and its place along the bar, with what the three
+                // centroids' noise makes of them.
+                let noise = ((1.0 - along).powi(2) * sigma[x].powi(2)
+                    + sigma[c].powi(2)
+                    + along.powi(2) * sigma[y].powi(2))
+                .sqrt();
+                let col_tol = COLLINEAR_TOLERANCE_PX
+                    + COLLINEAR_TOLERANCE_FRACTION * bar_len
+                    + CENTROID_SIGMAS * noise;
                 if off > col_tol || !(0.0..=1.0).contains(&along) {
                     continue;
                 }
+                let ratio_slack = CENTROID_SIGMAS * noise / bar_len;
                 for &(_, a) in &nbrs {
                     if a == x
                         || a == y
@@ -169,7 +199,15 @@ pub fn group_tees(
                     let pa = points[a];
                     let stem = pa - pc;
                     let a_off = cross(dir, pa - px).abs();
-                    if a_off < diam[a].max(diam[c]) {
+                    // A off the bar's line: by a disc's width in the image alone; with the
+                    // metric check to come, by more than the centroids' noise (a far T seen at
+                    // a grazing angle has its stem foreshortened to a few pixels).
+                    let min_off = if camera.is_some() {
+                        (CENTROID_SIGMAS * sigma[a].hypot(sigma[c])).max(MIN_STEM_PX)
+                    } else {
+                        diam[a].max(diam[c])
+                    };
+                    if a_off < min_off {
                         continue;
                     }
                     // A's foot on the bar's line lies along the bar (a T, not an L).
@@ -188,6 +226,7 @@ pub fn group_tees(
                     if let Some(m) = score_candidate(
                         members,
                         t,
+                        ratio_slack,
                         off / col_tol,
                         blobs,
                         points,
@@ -202,6 +241,7 @@ pub fn group_tees(
         }
     }
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    drop_ambiguous_far_tees(&mut candidates);
     let mut used = vec![false; n];
     let mut out = Vec::new();
     for m in candidates {
@@ -216,12 +256,45 @@ pub fn group_tees(
     out
 }
 
+/// Drop the far T's (beyond [`METRIC_ID_TOLERANCE_M`] of every design) whose four discs read
+/// as another T as well, with other discs as the stem and the bar: seen at a grazing angle
+/// from far away, a T's stem and an arm can trade places within the centroids' noise, and
+/// the robot's heading is then unknown. Then drop the T's further than
+/// [`MAX_UNNAMED_RESIDUAL_M`] from every design (they count as readings above, so that the
+/// bound does not pick the reading). `candidates` sorted best first.
+fn drop_ambiguous_far_tees(candidates: &mut Vec<TeeMatch>) {
+    let key = |m: &TeeMatch| {
+        let mut k = m.members;
+        k.sort_unstable();
+        k
+    };
+    let far = |m: &TeeMatch| {
+        m.metric_residual_m
+            .is_some_and(|r| r > METRIC_ID_TOLERANCE_M)
+    };
+    let mut ambiguous = Vec::new();
+    for (i, m) in candidates.iter().enumerate() {
+        let k = key(m);
+        let first = candidates.iter().position(|o| key(o) == k);
+        // The best reading of these discs is the first; it is dropped if far and not alone.
+        if first != Some(i) && first.is_some_and(|f| far(&candidates[f])) {
+            ambiguous.push(k);
+        }
+    }
+    candidates.retain(|m| {
+        !ambiguous.contains(&key(m))
+            && m.metric_residual_m
+                .is_none_or(|r| r <= MAX_UNNAMED_RESIDUAL_M)
+    });
+}
+
 /// Two discs of one beacon: similar light, and similar area when both were cut at the same
 /// level (a disc split from its neighbours at half height has a smaller area than one
 /// thresholded just above the background).
 fn alike(a: &BlobStats, b: &BlobStats) -> bool {
     let ratio = |x: f64, y: f64| if x > y { x / y } else { y / x };
-    (a.level != b.level || ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO)
+    let comparable = a.level == b.level && a.area_px.min(b.area_px) >= MIN_AREA_COMPARED_PX;
+    (!comparable || ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO)
         && a.flux > 0.0
         && b.flux > 0.0
         && ratio(a.flux, b.flux) <= MAX_SIZE_RATIO
@@ -249,6 +322,7 @@ fn size_spread(members: [usize; 4], blobs: &[BlobStats]) -> f64 {
 fn score_candidate(
     mut members: [usize; 4],
     ratio: f64,
+    ratio_slack: f64,
     collinear_err: f64,
     blobs: &[BlobStats],
     points: &[Point2<f64>],
@@ -261,7 +335,7 @@ fn score_candidate(
         .iter()
         .map(|r| (ratio - r).abs())
         .fold(f64::INFINITY, f64::min)
-        / RATIO_TOLERANCE;
+        / (RATIO_TOLERANCE + ratio_slack);
     if ratio_err > 1.0 {
         return None;
     }
@@ -279,10 +353,27 @@ fn score_candidate(
             // Further than this from every design: a look-alike (or a beacon whose disc a spot
             // touches, which would only mislead the fusion), unless its centroids are too
             // noisy to tell (a far T, kept unnamed).
-            let named = residual <= METRIC_ID_TOLERANCE_M;
+            // Noisy centroids (a far T) may land within the tolerance of one design while
+            // fitting another as well: such a T is not named.
+            let noisy = members
+                .iter()
+                .any(|&i| blobs[i].sigma_px() > NAMING_CHECK_SIGMA_PX);
+            let named = residual <= METRIC_ID_TOLERANCE_M
+                && !(noisy && another_design_fits(members, blobs, points, registry, design, cam));
             if !named {
-                let sigma = plane_sigma_m(members, blobs, points, design, cam)?;
-                if residual > UNNAMED_T_SIGMAS * sigma || residual > MAX_UNNAMED_RESIDUAL_M {
+                // A design it fits within its noise (the worst arm may pick another than the
+                // one that fits), tried from the nearest by arms. The bound on the residual is
+                // applied once every reading of these discs is known (see
+                // `drop_ambiguous_far_tees`); twice that bound, no reading counts.
+                let fits = |d: &BeaconDesign| fits_within_noise(members, blobs, points, d, cam);
+                if residual > 2.0 * MAX_UNNAMED_RESIDUAL_M
+                    || !(fits(design)
+                        || registry
+                            .designs
+                            .iter()
+                            .filter(|d| !std::ptr::eq(*d, design))
+                            .any(fits))
+                {
                     return None;
                 }
             }
@@ -310,6 +401,35 @@ fn score_candidate(
     })
 }
 
+/// Whether a design other than `design` (and of another shape) fits the four discs within
+/// their noise.
+fn another_design_fits(
+    members: [usize; 4],
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    registry: &BeaconRegistry,
+    design: &BeaconDesign,
+    camera: &Camera,
+) -> bool {
+    registry
+        .designs
+        .iter()
+        .filter(|d| design_distance_m(d, design) > SAME_DESIGN_TOLERANCE_M)
+        .any(|d| fits_within_noise(members, blobs, points, d, camera))
+}
+
+/// Whether the four discs fit `design` within their noise: [`plane_chi2`] at most
+/// [`UNNAMED_T_MAX_CHI2`].
+fn fits_within_noise(
+    members: [usize; 4],
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    design: &BeaconDesign,
+    camera: &Camera,
+) -> bool {
+    plane_chi2(members, blobs, points, design, camera).is_some_and(|c| c <= UNNAMED_T_MAX_CHI2)
+}
+
 /// Whether each blob's size is that of the design's disc at its range.
 fn sizes_fit(
     members: [usize; 4],
@@ -332,40 +452,99 @@ fn sizes_fit(
     })
 }
 
-/// The standard deviation (m) that the noisiest of the four centroids gives a metric arm on
-/// `design`'s beacon plane: the centroid's covariance carried through the ray's intersection
-/// with the plane (its Jacobian by central differences of half a pixel), its largest
-/// eigenvalue, twice (an arm is the difference of two discs). `None` if a ray misses the plane.
-fn plane_sigma_m(
+/// Each centroid carried onto `design`'s beacon plane: its point there (x, y, m) and its
+/// covariance (m²), the centroid's covariance through the ray's intersection with the plane
+/// (its Jacobian by central differences of half a pixel), plus [`PLANE_MODEL_SIGMA_M`]² for
+/// what the camera file and the beacon's build leave. `None` if a ray misses the plane.
+fn on_plane_with_cov(
     members: [usize; 4],
     blobs: &[BlobStats],
     points: &[Point2<f64>],
     design: &BeaconDesign,
     camera: &Camera,
-) -> Option<f64> {
+) -> Option<[(Vector2<f64>, Matrix2<f64>); 4]> {
     let h = design.height_m();
     let on_plane = |p: Point2<f64>| -> Option<Vector2<f64>> {
         let ray = camera.pixel_to_ray(p).ok()?;
         let q = ray.origin + ray.direction.into_inner() * range_to_plane(&ray, h)?;
         Some(Vector2::new(q.x, q.y))
     };
-    let mut worst: f64 = 0.0;
-    for &i in &members {
+    let mut out = [(Vector2::zeros(), Matrix2::zeros()); 4];
+    for (k, &i) in members.iter().enumerate() {
         let p = points[i];
         let du = on_plane(p + Vector2::new(0.5, 0.0))? - on_plane(p - Vector2::new(0.5, 0.0))?;
         let dv = on_plane(p + Vector2::new(0.0, 0.5))? - on_plane(p - Vector2::new(0.0, 0.5))?;
-        let j = nalgebra::Matrix2::from_columns(&[du, dv]);
-        let cov = j * blobs[i].cov * j.transpose();
-        let (a, b, c) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
-        let largest = (a + c) / 2.0 + (((a - c) / 2.0).powi(2) + b * b).sqrt();
-        worst = worst.max(largest);
+        let j = Matrix2::from_columns(&[du, dv]);
+        let cov = j * blobs[i].cov * j.transpose()
+            + Matrix2::identity() * PLANE_MODEL_SIGMA_M * PLANE_MODEL_SIGMA_M;
+        out[k] = (on_plane(p)?, cov);
     }
-    Some((2.0 * worst).sqrt())
+    Some(out)
+}
+
+/// χ² of the four discs on the beacon plane against `design` placed where it fits them best
+/// (its position and heading, weighted by each disc's covariance there: 8 coordinates, 3
+/// unknowns, 5 degrees of freedom). Members in the order A, B, C, D with B on the left.
+/// `None` if a ray misses the plane or a covariance is singular.
+fn plane_chi2(
+    members: [usize; 4],
+    blobs: &[BlobStats],
+    points: &[Point2<f64>],
+    design: &BeaconDesign,
+    camera: &Camera,
+) -> Option<f64> {
+    let seen = on_plane_with_cov(members, blobs, points, design, camera)?;
+    let c = design.elements[2];
+    let q: [Vector2<f64>; 4] = design.elements.map(|e| Vector2::new(e.x - c.x, e.y - c.y));
+    let weights: Option<Vec<Matrix2<f64>>> = seen.iter().map(|(_, s)| s.try_inverse()).collect();
+    let weights = weights?;
+    // Start: the unweighted fit (centroid, then the rotation of the centred shapes).
+    let mean_p = seen.iter().map(|(p, _)| p).sum::<Vector2<f64>>() / 4.0;
+    let mean_q = q.iter().sum::<Vector2<f64>>() / 4.0;
+    let (mut sin, mut cos) = (0.0, 0.0);
+    for k in 0..4 {
+        let (a, b) = (q[k] - mean_q, seen[k].0 - mean_p);
+        cos += a.dot(&b);
+        sin += cross(a, b);
+    }
+    let mut theta = sin.atan2(cos);
+    let rot = |t: f64, v: Vector2<f64>| {
+        let (s, c) = t.sin_cos();
+        Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+    };
+    let mut t = mean_p - rot(theta, mean_q);
+    let chi2 = |t: Vector2<f64>, theta: f64| -> f64 {
+        (0..4)
+            .map(|k| {
+                let r = seen[k].0 - t - rot(theta, q[k]);
+                r.dot(&(weights[k] * r))
+            })
+            .sum()
+    };
+    // Gauss–Newton on (tx, ty, θ); the shapes are rigid, a few steps converge.
+    for _ in 0..4 {
+        let mut h = nalgebra::Matrix3::<f64>::zeros();
+        let mut g = nalgebra::Vector3::<f64>::zeros();
+        for k in 0..4 {
+            let r = seen[k].0 - t - rot(theta, q[k]);
+            let dq = rot(theta + std::f64::consts::FRAC_PI_2, q[k]);
+            // d r / d (tx, ty, θ) = −[I | dq]
+            let j = nalgebra::Matrix2x3::new(1.0, 0.0, dq.x, 0.0, 1.0, dq.y);
+            let jw = j.transpose() * weights[k];
+            h += jw * j;
+            g += jw * r;
+        }
+        let step = h.lu().solve(&g)?;
+        t += Vector2::new(step.x, step.y);
+        theta += step.z;
+    }
+    let value = chi2(t, theta);
+    value.is_finite().then_some(value)
 }
 
 /// How far along `ray` (m) it meets the horizontal plane at height `h_m`, `None` when it does
 /// not ahead of the camera.
-fn range_to_plane(ray: &Ray, h_m: f64) -> Option<f64> {
+pub(crate) fn range_to_plane(ray: &Ray, h_m: f64) -> Option<f64> {
     let s = (h_m - ray.origin.z) / ray.direction.z;
     (s.is_finite() && s > 0.0).then_some(s)
 }
@@ -489,10 +668,15 @@ mod tests {
     /// The T found among the discs of a T whose stem is `stem_m` seen 7 m away, each centroid
     /// of standard deviation `sigma_px`, with r1 (a 10 cm stem) the only design registered.
     fn found(stem_m: f64, sigma_px: f64) -> Vec<TeeMatch> {
-        let cam = camera();
         let registry = BeaconRegistry {
             designs: vec![t_design("r1", 0.10, 0.06, 0.30)],
         };
+        found_among(&registry, stem_m, sigma_px)
+    }
+
+    /// [`found`] with the designs of `registry`.
+    fn found_among(registry: &BeaconRegistry, stem_m: f64, sigma_px: f64) -> Vec<TeeMatch> {
+        let cam = camera();
         let seen = t_design("r1", stem_m, 0.06, 0.30);
         let points: Vec<Point2<f64>> = seen
             .discs_in_world(7.0, 0.4, 0.5)
@@ -500,7 +684,7 @@ mod tests {
             .map(|d| cam.project(d).unwrap())
             .collect();
         let blobs: Vec<BlobStats> = points.iter().map(|&p| blob(p, sigma_px)).collect();
-        group_tees(&blobs, &points, &registry, Some(&cam))
+        group_tees(&blobs, &points, registry, Some(&cam))
     }
 
     #[test]
@@ -517,7 +701,30 @@ mod tests {
         assert!(noisy[0].metric_residual_m.unwrap() > METRIC_ID_TOLERANCE_M);
         // The same T with centroids good to 0.01 px: its noise cannot explain 1 cm.
         assert!(found(0.11, 0.01).is_empty());
-        // 2 cm off: beyond what any noise is allowed to explain.
-        assert!(found(0.12, 0.5).is_empty());
+        // 4 cm off: beyond what any noise is allowed to explain, although centroids of σ
+        // 0.3 px would.
+        assert!(found(0.14, 0.3).is_empty());
+    }
+
+    #[test]
+    fn a_noisy_t_near_one_design_that_fits_another_as_well_is_not_named() {
+        // r1's stem is 10 cm, r2's 11.5 cm; the T seen, 7 m away, has a stem of 10.5 cm: within
+        // the naming tolerance of r1 (5 mm) and 10 mm from r2.
+        let registry = BeaconRegistry {
+            designs: vec![
+                t_design("r1", 0.10, 0.06, 0.30),
+                t_design("r2", 0.115, 0.06, 0.30),
+            ],
+        };
+        // Centroids good to 0.01 px: r2 does not fit, the T is r1's.
+        let sharp = found_among(&registry, 0.105, 0.01);
+        assert_eq!(sharp.len(), 1, "{sharp:?}");
+        assert_eq!(sharp[0].robot.as_deref(), Some("r1"));
+        // Centroids of σ 0.2 px (a centimetre along the floor): r2 fits as well, the T is
+        // reported unnamed.
+        let noisy = found_among(&registry, 0.105, 0.2);
+        assert_eq!(noisy.len(), 1, "{noisy:?}");
+        assert_eq!(noisy[0].robot, None);
+        assert!(noisy[0].metric_residual_m.unwrap() <= METRIC_ID_TOLERANCE_M);
     }
 }
