@@ -14,8 +14,14 @@
 //!    ([`ellipse`], eq. 7–13) and the algebraic-distance, eccentricity (eq. 14–17) and
 //!    perimeter-ratio (eq. 18–19) filters; grouping into T's and the T-geometry check, with the
 //!    metric match against the registry when a calibrated camera is given ([`tee`]; a far T
-//!    whose centroids' noise hides its design is reported unnamed).
-//! 3. **Centroid** (§3.4). [`CentroidMethod::Intensity`] (default: the most accurate on the
+//!    whose centroids' noise hides its design, its discs on the beacon plane within a χ² of
+//!    a design, is reported unnamed).
+//! 3. **Second look** ([`faint`]), with a calibrated camera: around each disc left out of
+//!    every T, and each single pixel over the threshold, where a design's disc is at most
+//!    3 px across, the frame is thresholded again at 4 noise deviations above the local
+//!    background and the T's are grouped again; a far T whose other discs did not cross the
+//!    frame's threshold is completed.
+//! 4. **Centroid** (§3.4). [`CentroidMethod::Intensity`] (default: the most accurate on the
 //!    accuracy benchmark, see BENCHMARKS.md), the ellipse centre, or the paper's bounding-box
 //!    centre.
 //!
@@ -24,6 +30,7 @@
 
 pub mod blobs;
 pub mod ellipse;
+pub mod faint;
 pub mod frame;
 pub mod paper;
 pub mod tee;
@@ -33,6 +40,8 @@ use nalgebra::{Matrix2, Point2};
 use schemas::beacon::BeaconRegistry;
 use schemas::camera::{Camera, CameraError};
 use schemas::messages::{self, Observation, PixelCov, PixelWindow, Scan};
+
+use blobs::Speck;
 
 pub use blobs::{
     Background, BlobConfig, BlobStats, ShapeFigures, Threshold, estimate_background, extract_blobs,
@@ -239,6 +248,19 @@ pub struct DetectedBeacon {
     pub metric_residual_m: Option<f64>,
 }
 
+impl DetectedBeacon {
+    /// The beacon of `m`, whose members index `elements` and `blobs`.
+    fn of(m: tee::TeeMatch, elements: &[ElementEstimate], blobs: &[BlobStats]) -> Self {
+        DetectedBeacon {
+            robot: m.robot,
+            score: m.score,
+            elements: m.members.map(|i| elements[i]),
+            blobs: m.members.map(|i| blobs[i].clone()),
+            metric_residual_m: m.metric_residual_m,
+        }
+    }
+}
+
 /// What one frame gave.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DetectionResult {
@@ -296,44 +318,79 @@ pub fn segment<T: Sample>(
     windows: &[PixelWindow],
     config: &DetectConfig,
 ) -> (Vec<BlobStats>, Scan) {
-    let (regions, scan) = if windows.is_empty() {
+    let (regions, scan) = regions_of(frame, windows);
+    let (blobs, _) = segment_regions(frame, &regions, config, false);
+    (blobs, scan)
+}
+
+/// What is scanned for `windows` (merged; the whole frame if there are none).
+fn regions_of<T: Sample>(
+    frame: &FrameView<'_, T>,
+    windows: &[PixelWindow],
+) -> (Vec<PixelWindow>, Scan) {
+    if windows.is_empty() {
         (vec![frame.full_window()], Scan::FullFrame)
     } else {
         let merged = frame::merge_windows(frame, windows);
         (merged.clone(), Scan::Windows(merged))
-    };
+    }
+}
+
+/// [`segment`] over `regions` (clipped and merged), and with `specks` the default method's
+/// one-pixel components.
+fn segment_regions<T: Sample>(
+    frame: &FrameView<'_, T>,
+    regions: &[PixelWindow],
+    config: &DetectConfig,
+    specks: bool,
+) -> (Vec<BlobStats>, Vec<Speck>) {
     let mut all = Vec::new();
-    for w in &regions {
+    let mut found = Vec::new();
+    for w in regions {
         let background = estimate_background(frame, w);
         match config.method {
             Method::Default => {
-                for b in extract_blobs_with(frame, w, &config.blobs, background) {
-                    // Discs merged by blur, or a disc standing on a bright patch: split at
-                    // half height. An elongated blob that passes as a disc may be two or
-                    // three discs of a foreshortened bar: it is replaced only by two or more.
-                    let edge = b.touches_frame_edge || b.touches_window_edge;
-                    let disc = config.is_disc(&b);
-                    if !edge && (!disc || b.moment_eccentricity > SPLIT_TRY_ECCENTRICITY) {
-                        let min_parts = if disc { 2 } else { 1 };
-                        // On the blob's own background (a ramp moves it across the frame).
-                        let local = Background {
-                            level: b.background,
-                            ..background
-                        };
-                        let parts =
-                            blobs::split_blob(frame, &b, w, local, &config.blobs, min_parts);
-                        if parts.len() >= min_parts {
-                            all.extend(parts);
-                            continue;
-                        }
-                    }
-                    all.push(b);
-                }
+                let into = specks.then_some(&mut found);
+                all.extend(segment_window(frame, w, background, config, into));
             }
             Method::Paper => all.extend(paper::paper_blobs(frame, w, &config.blobs, background)),
         }
     }
-    (all, scan)
+    (all, found)
+}
+
+/// The default method's blobs of one window on `background`, with blobs that are not discs
+/// (or elongated ones) split at half height where that gives discs.
+pub(crate) fn segment_window<T: Sample>(
+    frame: &FrameView<'_, T>,
+    w: &PixelWindow,
+    background: Background,
+    config: &DetectConfig,
+    specks: Option<&mut Vec<Speck>>,
+) -> Vec<BlobStats> {
+    let mut all = Vec::new();
+    for b in blobs::extract_blobs_and_specks(frame, w, &config.blobs, background, specks) {
+        // Discs merged by blur, or a disc standing on a bright patch: split at half height.
+        // An elongated blob that passes as a disc may be two or three discs of a
+        // foreshortened bar: it is replaced only by two or more.
+        let edge = b.touches_frame_edge || b.touches_window_edge;
+        let disc = config.is_disc(&b);
+        if !edge && (!disc || b.moment_eccentricity > SPLIT_TRY_ECCENTRICITY) {
+            let min_parts = if disc { 2 } else { 1 };
+            // On the blob's own background (a ramp moves it across the frame).
+            let local = Background {
+                level: b.background,
+                ..background
+            };
+            let parts = blobs::split_blob(frame, &b, w, local, &config.blobs, min_parts);
+            if parts.len() >= min_parts {
+                all.extend(parts);
+                continue;
+            }
+        }
+        all.push(b);
+    }
+    all
 }
 
 /// The paper's choice of the beacon's four objects in a window of interest (§3.3): the four
@@ -411,10 +468,12 @@ pub fn detect_beacons<T: Sample>(
             height: frame.height(),
         });
     }
-    let (blobs, scan) = segment(frame, windows, config);
     // Without the metric check (no camera pose) a T is told from a look-alike by the image
     // alone, and the smallest blobs make more look-alikes than T's.
     let metric = camera.is_some_and(|c| c.camera_from_world.is_some());
+    let second = metric && config.method == Method::Default;
+    let (regions, scan) = regions_of(frame, windows);
+    let (blobs, specks) = segment_regions(frame, &regions, config, second);
     let min_area = if metric {
         0
     } else {
@@ -435,16 +494,18 @@ pub fn detect_beacons<T: Sample>(
     let mut used = vec![false; discs.len()];
     let mut beacons = Vec::with_capacity(matches.len());
     for m in matches {
+        if far_and_blended(&m, &discs) {
+            continue;
+        }
         for &i in &m.members {
             used[i] = true;
         }
-        beacons.push(DetectedBeacon {
-            robot: m.robot,
-            score: m.score,
-            elements: m.members.map(|i| elements[i]),
-            blobs: m.members.map(|i| discs[i].clone()),
-            metric_residual_m: m.metric_residual_m,
-        });
+        beacons.push(DetectedBeacon::of(m, &elements, &discs));
+    }
+    if second && let Some(cam) = camera {
+        beacons.extend(second_look(
+            frame, &discs, &specks, &mut used, &regions, registry, cam, config,
+        ));
     }
     let blobs = discs
         .into_iter()
@@ -455,5 +516,74 @@ pub fn detect_beacons<T: Sample>(
         beacons,
         blobs,
         scan,
+    })
+}
+
+/// The T's that [`faint`]'s second look completes: the discs in no T (`used` false) with the
+/// fainter blobs found around them and around the one-pixel `specks`, grouped again. Only T's holding a faint blob are new; the
+/// discs they take are marked used.
+#[allow(clippy::too_many_arguments)]
+fn second_look<T: Sample>(
+    frame: &FrameView<'_, T>,
+    discs: &[BlobStats],
+    specks: &[Speck],
+    used: &mut [bool],
+    regions: &[PixelWindow],
+    registry: &BeaconRegistry,
+    camera: &Camera,
+    config: &DetectConfig,
+) -> Vec<DetectedBeacon> {
+    let left: Vec<usize> = (0..discs.len()).filter(|&i| !used[i]).collect();
+    let known: Vec<Point2<f64>> = discs.iter().map(|b| b.centroid).collect();
+    let seeds = faint::seeds(left.iter().map(|&i| &discs[i]), specks);
+    let faint = faint::faint_blobs(frame, &seeds, &known, regions, registry, camera, config);
+    if faint.is_empty() {
+        return Vec::new();
+    }
+    let candidates: Vec<BlobStats> = left
+        .iter()
+        .map(|&i| discs[i].clone())
+        .chain(faint)
+        .collect();
+    let elements: Vec<ElementEstimate> = candidates.iter().map(|b| config.element_of(b)).collect();
+    let points: Vec<Point2<f64>> = elements.iter().map(|e| e.centroid).collect();
+    let mut out = Vec::new();
+    for m in tee::group_tees(&candidates, &points, registry, Some(camera)) {
+        if m.members.iter().all(|&i| i < left.len()) || far_and_blended(&m, &candidates) {
+            continue;
+        }
+        for &i in &m.members {
+            if i < left.len() {
+                used[left[i]] = true;
+            }
+        }
+        out.push(DetectedBeacon::of(m, &elements, &candidates));
+    }
+    out
+}
+
+/// Two discs of a far T closer than this (px) between their edges (each the circle of its
+/// blob's area) are taken as blended.
+pub const MIN_FAR_GAP_PX: f64 = 1.0;
+
+/// Whether `m` is a far T (beyond [`tee::METRIC_ID_TOLERANCE_M`] of every design, reported
+/// unnamed, or with centroids noisier than [`tee::NAMING_CHECK_SIGMA_PX`]) two of whose discs
+/// nearly touch: the centroids of discs whose blur overlaps pull towards each other, and a
+/// far T's tolerance is wide enough for such discs to pass as another reading of the T (its
+/// stem and an arm traded, or another design), with a wrong heading or name.
+fn far_and_blended(m: &tee::TeeMatch, blobs: &[BlobStats]) -> bool {
+    let b = m.members.map(|i| &blobs[i]);
+    let far = m
+        .metric_residual_m
+        .is_some_and(|r| r > tee::METRIC_ID_TOLERANCE_M);
+    let noisy = b.iter().any(|x| x.sigma_px() > tee::NAMING_CHECK_SIGMA_PX);
+    if !far && !noisy {
+        return false;
+    }
+    (0..4).any(|i| {
+        (i + 1..4).any(|j| {
+            let reach = (b[i].equivalent_diameter_px() + b[j].equivalent_diameter_px()) / 2.0;
+            (b[i].centroid - b[j].centroid).norm() < reach + MIN_FAR_GAP_PX
+        })
     })
 }

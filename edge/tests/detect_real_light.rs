@@ -248,19 +248,18 @@ fn no_false_robot_and_every_separated_robot_found_in_ramps_vignetting_and_spots(
     );
     assert_eq!(empty.false_beacons + robots.false_beacons, 0);
     // Discs of 1.5 px and more across their minor axis: every separated T found. Smaller ones, a
-    // T seen at a grazing angle near the beacon's range: 93 %, one in eight unnamed (their
-    // centroids' noise is more than the designs' separation on the floor). Of the rest, some
-    // have four discs but a T further from its design than its noise (or 15 mm) allows, the
-    // others a disc with one pixel or none above the threshold. Held, not yet good enough.
+    // T seen at a grazing angle near the beacon's range: 99.2 %, one in six unnamed (their
+    // centroids' noise is more than the designs' separation on the floor), many completed by
+    // the second look around the discs that crossed the threshold. Most of the rest have no
+    // disc over the frame's threshold at all (peaks 4–7 noise deviations high).
     for i in 0..4 {
         assert!(
             robots.planted[i] > 300,
             "bin {i}: {} robots",
             robots.planted[i]
         );
-        let needed = if i == 0 { 90 } else { 99 };
         assert!(
-            robots.found[i] * 100 >= robots.planted[i] * needed,
+            robots.found[i] * 100 >= robots.planted[i] * 99,
             "discs under {} px: {}/{} found",
             SIZE_BINS[i],
             robots.found[i],

@@ -185,7 +185,7 @@ impl BlobStats {
 }
 
 /// Diameter of the disc of `area_px` pixels, px.
-fn equivalent_diameter_px(area_px: u32) -> f64 {
+pub(crate) fn equivalent_diameter_px(area_px: u32) -> f64 {
     2.0 * (area_px as f64 / std::f64::consts::PI).sqrt()
 }
 
@@ -307,6 +307,29 @@ pub fn extract_blobs_with<T: Sample>(
     config: &BlobConfig,
     background: Background,
 ) -> Vec<BlobStats> {
+    extract_blobs_and_specks(frame, window, config, background, None)
+}
+
+/// A component smaller than the smallest blob kept: one pixel above the threshold, not
+/// measured. A far disc whose light falls mostly on one pixel shows as one; see
+/// [`crate::detect::faint`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Speck {
+    pub u: u32,
+    pub v: u32,
+    /// The background level and noise of its tile.
+    pub background: Background,
+}
+
+/// [`extract_blobs_with`], and into `specks` (if given) the components below the smallest
+/// area kept.
+pub(crate) fn extract_blobs_and_specks<T: Sample>(
+    frame: &FrameView<'_, T>,
+    window: &PixelWindow,
+    config: &BlobConfig,
+    background: Background,
+    specks: Option<&mut Vec<Speck>>,
+) -> Vec<BlobStats> {
     let Some(w) = frame.clip(window) else {
         return Vec::new();
     };
@@ -325,6 +348,20 @@ pub fn extract_blobs_with<T: Sample>(
             level: levels.at(u, v),
         }
     };
+    if let Some(specks) = specks {
+        for c in &comps {
+            if let Some((bbox, area)) = extent(c)
+                && area < config.min_area_px
+            {
+                let ctx = local(c);
+                specks.push(Speck {
+                    u: bbox.u_min_px,
+                    v: bbox.v_min_px,
+                    background: ctx.background,
+                });
+            }
+        }
+    }
     let mut out = measure_components_on(frame, &comps, local, config);
     // A component too large to be a disc (a lit window, a lamp's glare) may hold discs in
     // front of it: they stand out above it at half the component's height.
