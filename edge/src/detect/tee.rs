@@ -32,9 +32,9 @@ pub const RATIO_TOLERANCE: f64 = 0.06;
 /// Largest ratio of area (or of light) between two discs of one beacon: identical LEDs at the
 /// same range; small discs' thresholded areas vary by up to ×2 with their sub-pixel phase.
 pub const MAX_SIZE_RATIO: f64 = 3.0;
-/// Two discs' areas are compared only if both have at least this many pixels: a far disc a
-/// few noise deviations above its background has 2 pixels above the threshold in one frame
-/// and 8 in the next, and its light says more.
+/// With a camera, two discs' areas are compared only if both have at least this many pixels:
+/// a far disc a few noise deviations above its background has 2 pixels above the threshold in
+/// one frame and 8 in the next, and its light says more.
 pub const MIN_AREA_COMPARED_PX: u32 = 6;
 /// An arm may be at most this many times the longest design arm in disc diameters, times the
 /// blob's equivalent diameter: slack for a dim disc whose thresholded area is smaller than the
@@ -76,9 +76,9 @@ pub const A_FOOT_SLACK_WITH_CAMERA: f64 = 1.0;
 /// disc seen at its back-projected range (f·d/range, px): blur and a low threshold widen a
 /// small disc up to ×2 (3 px disc, blur σ 1.5 px), a split at half height narrows it.
 pub const DISC_SIZE_FACTOR: f64 = 2.5;
-/// The image checks' tolerances (collinearity, bar ratio) widen by this many times what the
-/// centroids' own noise makes of them: a far disc's centroid is good to 0.2–0.4 px, a near
-/// one's to 0.02 px.
+/// With a camera, the image checks' tolerances (collinearity, bar ratio) widen by this many
+/// times what the centroids' own noise makes of them: a far disc's centroid is good to
+/// 0.2–0.4 px, a near one's to 0.02 px.
 pub const CENTROID_SIGMAS: f64 = 3.0;
 /// With a camera, A must stand at least this far (px) off the bar's line, whatever its
 /// centroid's noise.
@@ -146,6 +146,13 @@ pub fn group_tees(
         .iter()
         .map(BlobStats::equivalent_diameter_px)
         .collect();
+    // With the metric check to come, the image checks leave room for the centroids' noise and
+    // for the areas of small discs; in the image alone they stay tight.
+    let (sigmas, min_compared) = if camera.is_some() {
+        (CENTROID_SIGMAS, MIN_AREA_COMPARED_PX)
+    } else {
+        (0.0, 0)
+    };
     let sigma: Vec<f64> = blobs.iter().map(BlobStats::sigma_px).collect();
     let mut candidates = Vec::new();
     for c in 0..n {
@@ -153,7 +160,7 @@ pub fn group_tees(
         let mut nbrs: Vec<(f64, usize)> = (0..n)
             .filter(|&j| j != c)
             .map(|j| ((points[j] - points[c]).norm(), j))
-            .filter(|&(d, j)| d <= reach && alike(&blobs[c], &blobs[j]))
+            .filter(|&(d, j)| d <= reach && alike(&blobs[c], &blobs[j], min_compared))
             .collect();
         if nbrs.len() < 3 {
             continue;
@@ -163,7 +170,7 @@ pub fn group_tees(
         let pc = points[c];
         for (ix, &(_, x)) in nbrs.iter().enumerate() {
             for &(_, y) in &nbrs[ix + 1..] {
-                if !alike(&blobs[x], &blobs[y]) {
+                if !alike(&blobs[x], &blobs[y], min_compared) {
                     continue;
                 }
                 let (px, py) = (points[x], points[y]);
@@ -183,16 +190,16 @@ pub fn group_tees(
                 .sqrt();
                 let col_tol = COLLINEAR_TOLERANCE_PX
                     + COLLINEAR_TOLERANCE_FRACTION * bar_len
-                    + CENTROID_SIGMAS * noise;
+                    + sigmas * noise;
                 if off > col_tol || !(0.0..=1.0).contains(&along) {
                     continue;
                 }
-                let ratio_slack = CENTROID_SIGMAS * noise / bar_len;
+                let ratio_slack = sigmas * noise / bar_len;
                 for &(_, a) in &nbrs {
                     if a == x
                         || a == y
-                        || !alike(&blobs[a], &blobs[x])
-                        || !alike(&blobs[a], &blobs[y])
+                        || !alike(&blobs[a], &blobs[x], min_compared)
+                        || !alike(&blobs[a], &blobs[y], min_compared)
                     {
                         continue;
                     }
@@ -290,10 +297,10 @@ fn drop_ambiguous_far_tees(candidates: &mut Vec<TeeMatch>) {
 
 /// Two discs of one beacon: similar light, and similar area when both were cut at the same
 /// level (a disc split from its neighbours at half height has a smaller area than one
-/// thresholded just above the background).
-fn alike(a: &BlobStats, b: &BlobStats) -> bool {
+/// thresholded just above the background) and both have `min_compared_px` pixels or more.
+fn alike(a: &BlobStats, b: &BlobStats, min_compared_px: u32) -> bool {
     let ratio = |x: f64, y: f64| if x > y { x / y } else { y / x };
-    let comparable = a.level == b.level && a.area_px.min(b.area_px) >= MIN_AREA_COMPARED_PX;
+    let comparable = a.level == b.level && a.area_px.min(b.area_px) >= min_compared_px;
     (!comparable || ratio(a.area_px as f64, b.area_px as f64) <= MAX_SIZE_RATIO)
         && a.flux > 0.0
         && b.flux > 0.0
