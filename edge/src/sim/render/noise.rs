@@ -138,7 +138,7 @@ fn round_to_u8(x: f32) -> u8 {
 }
 
 /// Add shot and read noise to a signal, round to 8 bits and saturate (seeded; the frame
-/// [`SimCamera::render`] gives for the same signal and seed).
+/// [`crate::sim::render::SimCamera::render`] gives for the same signal and seed).
 pub fn quantise(signal: &Signal, settings: &RenderSettings, seed: u64) -> GrayImage {
     let noise = NoiseModel::new(settings);
     let stream = NoiseStream::new(seed, signal.data.len());
