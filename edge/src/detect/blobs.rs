@@ -349,15 +349,17 @@ pub(crate) fn extract_blobs_and_specks<T: Sample>(
         }
     };
     if let Some(specks) = specks {
-        for c in &comps {
-            if let Some((bbox, area)) = extent(c)
-                && area < config.min_area_px
-            {
-                let ctx = local(c);
+        // A component of fewer pixels than the smallest blob has fewer runs too.
+        let small = |c: &&Vec<Run>| {
+            c.len() < config.min_area_px as usize
+                && c.iter().map(|r| r.u1 - r.u0).sum::<u32>() < config.min_area_px
+        };
+        for c in comps.iter().filter(small) {
+            if let Some(first) = c.first() {
                 specks.push(Speck {
-                    u: bbox.u_min_px,
-                    v: bbox.v_min_px,
-                    background: ctx.background,
+                    u: first.u0,
+                    v: first.v,
+                    background: local(c).background,
                 });
             }
         }

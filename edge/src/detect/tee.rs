@@ -15,6 +15,8 @@
 //! the registry holds a single design. Overlapping candidates (two robots side by side offer
 //! mixed T's) are resolved greedily by score, each disc used once.
 
+use std::collections::{HashMap, HashSet};
+
 use nalgebra::{Matrix2, Point2, Point3, Vector2};
 use schemas::beacon::{BeaconDesign, BeaconRegistry, SAME_DESIGN_TOLERANCE_M, design_distance_m};
 use schemas::camera::{Camera, Ray};
@@ -270,28 +272,38 @@ pub fn group_tees(
 /// [`MAX_UNNAMED_RESIDUAL_M`] from every design (they count as readings above, so that the
 /// bound does not pick the reading). `candidates` sorted best first.
 fn drop_ambiguous_far_tees(candidates: &mut Vec<TeeMatch>) {
-    let key = |m: &TeeMatch| {
-        let mut k = m.members;
-        k.sort_unstable();
-        k
-    };
     let far = |m: &TeeMatch| {
         m.metric_residual_m
             .is_some_and(|r| r > METRIC_ID_TOLERANCE_M)
     };
-    let mut ambiguous = Vec::new();
-    for (i, m) in candidates.iter().enumerate() {
-        let k = key(m);
-        let first = candidates.iter().position(|o| key(o) == k);
-        // The best reading of these discs is the first; it is dropped if far and not alone.
-        if first != Some(i) && first.is_some_and(|f| far(&candidates[f])) {
-            ambiguous.push(k);
+    if !candidates.iter().any(far) {
+        return;
+    }
+    let keys: Vec<[usize; 4]> = candidates
+        .iter()
+        .map(|m| {
+            let mut k = m.members;
+            k.sort_unstable();
+            k
+        })
+        .collect();
+    // The best reading of a set of discs is its first; the set is dropped if that is far and
+    // not alone.
+    let mut best: HashMap<[usize; 4], usize> = HashMap::new();
+    let mut ambiguous: HashSet<[usize; 4]> = HashSet::new();
+    for (i, k) in keys.iter().enumerate() {
+        let first = *best.entry(*k).or_insert(i);
+        if first != i && far(&candidates[first]) {
+            ambiguous.insert(*k);
         }
     }
+    let mut i = 0;
     candidates.retain(|m| {
-        !ambiguous.contains(&key(m))
+        let keep = !ambiguous.contains(&keys[i])
             && m.metric_residual_m
-                .is_none_or(|r| r <= MAX_UNNAMED_RESIDUAL_M)
+                .is_none_or(|r| r <= MAX_UNNAMED_RESIDUAL_M);
+        i += 1;
+        keep
     });
 }
 
@@ -359,27 +371,31 @@ fn score_candidate(
             }
             // Further than this from every design: a look-alike (or a beacon whose disc a spot
             // touches, which would only mislead the fusion), unless its centroids are too
-            // noisy to tell (a far T, kept unnamed).
-            // Noisy centroids (a far T) may land within the tolerance of one design while
-            // fitting another as well: such a T is not named.
+            // noisy to tell (a far T, kept unnamed). Noisy centroids may also land within the
+            // tolerance of one design while fitting another as well: such a T is not named.
             let noisy = members
                 .iter()
                 .any(|&i| blobs[i].sigma_px() > NAMING_CHECK_SIGMA_PX);
+            let mut planes = OnPlanes::new(members, blobs, points, cam);
             let named = residual <= METRIC_ID_TOLERANCE_M
-                && !(noisy && another_design_fits(members, blobs, points, registry, design, cam));
+                && !(noisy
+                    && registry
+                        .designs
+                        .iter()
+                        .filter(|d| design_distance_m(d, design) > SAME_DESIGN_TOLERANCE_M)
+                        .any(|d| planes.fit(d)));
             if !named {
                 // A design it fits within its noise (the worst arm may pick another than the
                 // one that fits), tried from the nearest by arms. The bound on the residual is
                 // applied once every reading of these discs is known (see
                 // `drop_ambiguous_far_tees`); twice that bound, no reading counts.
-                let fits = |d: &BeaconDesign| fits_within_noise(members, blobs, points, d, cam);
                 if residual > 2.0 * MAX_UNNAMED_RESIDUAL_M
-                    || !(fits(design)
+                    || !(planes.fit(design)
                         || registry
                             .designs
                             .iter()
                             .filter(|d| !std::ptr::eq(*d, design))
-                            .any(fits))
+                            .any(|d| planes.fit(d)))
                 {
                     return None;
                 }
@@ -408,33 +424,51 @@ fn score_candidate(
     })
 }
 
-/// Whether a design other than `design` (and of another shape) fits the four discs within
-/// their noise.
-fn another_design_fits(
+/// Four discs on a beacon plane (x, y, m), each with its covariance (m²).
+type PlaneDiscs = [(Vector2<f64>, Matrix2<f64>); 4];
+
+/// A candidate's four discs carried onto the designs' beacon planes, once per plane height,
+/// and fitted there.
+struct OnPlanes<'a> {
     members: [usize; 4],
-    blobs: &[BlobStats],
-    points: &[Point2<f64>],
-    registry: &BeaconRegistry,
-    design: &BeaconDesign,
-    camera: &Camera,
-) -> bool {
-    registry
-        .designs
-        .iter()
-        .filter(|d| design_distance_m(d, design) > SAME_DESIGN_TOLERANCE_M)
-        .any(|d| fits_within_noise(members, blobs, points, d, camera))
+    blobs: &'a [BlobStats],
+    points: &'a [Point2<f64>],
+    camera: &'a Camera,
+    /// Per height (m): the discs there with their covariances.
+    seen: Vec<(f64, Option<PlaneDiscs>)>,
 }
 
-/// Whether the four discs fit `design` within their noise: [`plane_chi2`] at most
-/// [`UNNAMED_T_MAX_CHI2`].
-fn fits_within_noise(
-    members: [usize; 4],
-    blobs: &[BlobStats],
-    points: &[Point2<f64>],
-    design: &BeaconDesign,
-    camera: &Camera,
-) -> bool {
-    plane_chi2(members, blobs, points, design, camera).is_some_and(|c| c <= UNNAMED_T_MAX_CHI2)
+impl<'a> OnPlanes<'a> {
+    fn new(
+        members: [usize; 4],
+        blobs: &'a [BlobStats],
+        points: &'a [Point2<f64>],
+        camera: &'a Camera,
+    ) -> Self {
+        OnPlanes {
+            members,
+            blobs,
+            points,
+            camera,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Whether the discs fit `design` within their noise: [`plane_chi2`] at most
+    /// [`UNNAMED_T_MAX_CHI2`].
+    fn fit(&mut self, design: &BeaconDesign) -> bool {
+        let h = design.height_m();
+        let seen = match self.seen.iter().find(|(at, _)| *at == h) {
+            Some((_, seen)) => *seen,
+            None => {
+                let seen = on_plane_with_cov(self.members, self.blobs, self.points, h, self.camera);
+                self.seen.push((h, seen));
+                seen
+            }
+        };
+        seen.and_then(|s| plane_chi2(&s, design))
+            .is_some_and(|c| c <= UNNAMED_T_MAX_CHI2)
+    }
 }
 
 /// Whether each blob's size is that of the design's disc at its range.
@@ -459,18 +493,17 @@ fn sizes_fit(
     })
 }
 
-/// Each centroid carried onto `design`'s beacon plane: its point there (x, y, m) and its
-/// covariance (m²), the centroid's covariance through the ray's intersection with the plane
-/// (its Jacobian by central differences of half a pixel), plus [`PLANE_MODEL_SIGMA_M`]² for
-/// what the camera file and the beacon's build leave. `None` if a ray misses the plane.
+/// Each centroid carried onto the beacon plane at height `h` (m): its point there (x, y, m)
+/// and its covariance (m²), the centroid's covariance through the ray's intersection with the
+/// plane (its Jacobian by central differences of half a pixel), plus [`PLANE_MODEL_SIGMA_M`]²
+/// for what the camera file and the beacon's build leave. `None` if a ray misses the plane.
 fn on_plane_with_cov(
     members: [usize; 4],
     blobs: &[BlobStats],
     points: &[Point2<f64>],
-    design: &BeaconDesign,
+    h: f64,
     camera: &Camera,
-) -> Option<[(Vector2<f64>, Matrix2<f64>); 4]> {
-    let h = design.height_m();
+) -> Option<PlaneDiscs> {
     let on_plane = |p: Point2<f64>| -> Option<Vector2<f64>> {
         let ray = camera.pixel_to_ray(p).ok()?;
         let q = ray.origin + ray.direction.into_inner() * range_to_plane(&ray, h)?;
@@ -489,18 +522,11 @@ fn on_plane_with_cov(
     Some(out)
 }
 
-/// χ² of the four discs on the beacon plane against `design` placed where it fits them best
-/// (its position and heading, weighted by each disc's covariance there: 8 coordinates, 3
-/// unknowns, 5 degrees of freedom). Members in the order A, B, C, D with B on the left.
-/// `None` if a ray misses the plane or a covariance is singular.
-fn plane_chi2(
-    members: [usize; 4],
-    blobs: &[BlobStats],
-    points: &[Point2<f64>],
-    design: &BeaconDesign,
-    camera: &Camera,
-) -> Option<f64> {
-    let seen = on_plane_with_cov(members, blobs, points, design, camera)?;
+/// χ² of the four discs `seen` on the beacon plane (A, B, C, D with B on the left, each with
+/// its covariance) against `design` placed where it fits them best (its position and heading,
+/// weighted by each disc's covariance: 8 coordinates, 3 unknowns, 5 degrees of freedom).
+/// `None` if a covariance is singular.
+fn plane_chi2(seen: &PlaneDiscs, design: &BeaconDesign) -> Option<f64> {
     let c = design.elements[2];
     let q: [Vector2<f64>; 4] = design.elements.map(|e| Vector2::new(e.x - c.x, e.y - c.y));
     let weights: Option<Vec<Matrix2<f64>>> = seen.iter().map(|(_, s)| s.try_inverse()).collect();
