@@ -520,8 +520,8 @@ pub fn detect_beacons<T: Sample>(
 }
 
 /// The T's that [`faint`]'s second look completes: the discs in no T (`used` false) with the
-/// fainter blobs found around them and around the one-pixel `specks`, grouped again. Only T's holding a faint blob are new; the
-/// discs they take are marked used.
+/// fainter blobs found around them and around the one-pixel `specks`, grouped again. Only T's
+/// holding a faint blob are new; the discs they take are marked used.
 #[allow(clippy::too_many_arguments)]
 fn second_look<T: Sample>(
     frame: &FrameView<'_, T>,

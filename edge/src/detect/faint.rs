@@ -3,11 +3,12 @@
 //! Near the beacon's range, seen at a grazing angle, a disc is a streak under a pixel wide
 //! whose light stands only a few noise deviations above its background: one or two discs of
 //! such a T cross the frame's threshold (six deviations, chosen so that noise alone makes no
-//! blob in a whole frame), the others do not. Around each disc left over, within the reach of
-//! a T at the range its ray meets the beacon plane, the frame is thresholded again at
-//! [`FAINT_K_SIGMA`] deviations above the disc's own background: over so few pixels noise
-//! rarely crosses that, and what does must still make a T that passes the metric check with
-//! the discs already found.
+//! blob in a whole frame), the others do not. Around each disc left over, and each single
+//! pixel over the threshold, where a design's disc is at most [`MAX_FAINT_DISC_PX`] across at
+//! the range its ray meets the beacon plane, the frame is thresholded again within the reach
+//! of a T at [`FAINT_K_SIGMA`] deviations above the local background: over so few pixels
+//! noise rarely crosses that, and what does must still make a T that passes the metric check
+//! with the discs already found.
 
 use nalgebra::Point2;
 use schemas::beacon::BeaconRegistry;
@@ -43,8 +44,8 @@ pub const WINDOW_MARGIN_PX: f64 = 4.0;
 /// that disc.
 pub const SAME_DISC_PX: f64 = 1.5;
 
-/// The widest distance between two discs of any design (m), its disc diameter (m) and its
-/// height (m), per design.
+/// Per design: the widest distance between two of its discs (m), its disc diameter (m) and
+/// its height (m).
 fn spans(registry: &BeaconRegistry) -> Vec<(f64, f64, f64)> {
     registry
         .designs
