@@ -63,7 +63,8 @@ fn a_far_t_whose_discs_the_threshold_finds_only_in_part_is_completed() {
     let reg = three_designs();
     let noise = NoiseTable::new(7);
     let (w, h) = (cam.width, cam.height);
-    // Dim LEDs: the discs' peaks stand some 5–8 noise deviations above the background.
+    // Dim LEDs: the discs' peaks (without noise) stand 7–8 noise deviations above the
+    // background, and the frame's threshold 6: noise decides how many of their pixels cross it.
     let discs = far_discs(&cam, 75.0);
     let signal = signal_ss(w, h, &discs, LIGHT.blur_sigma, 4);
     let (mut partial, mut completed) = (0, 0);

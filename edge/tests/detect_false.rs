@@ -125,7 +125,8 @@ fn run(with_camera: bool, frames: u64) -> Tally {
             });
             if real {
                 t.found += 1;
-                t.unnamed += b.robot.is_none() as usize;
+                // (Without a camera no robot of three designs is named.)
+                t.unnamed += (with_camera && b.robot.is_none()) as usize;
                 t.clear_found += truth.as_ref().is_some_and(|t| t.2) as usize;
             } else {
                 t.false_beacons += 1;

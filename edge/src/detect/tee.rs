@@ -11,8 +11,12 @@
 //! With a calibrated camera the four centroids are back-projected onto each design's beacon
 //! plane (world z = the design's height, metres), and the metric T (stem, left and right arms,
 //! squareness) is matched against the registry: the best design within
-//! [`METRIC_ID_TOLERANCE_M`] names the robot. Without a camera the robot is known only when
-//! the registry holds a single design. Overlapping candidates (two robots side by side offer
+//! [`METRIC_ID_TOLERANCE_M`] names the robot, unless centroids noisier than
+//! [`NAMING_CHECK_SIGMA_PX`] fit another design as well. A far T beyond that tolerance is kept
+//! unnamed when a design fits its discs within their covariances carried to the plane
+//! ([`UNNAMED_T_MAX_CHI2`], [`MAX_UNNAMED_RESIDUAL_M`]) and its discs read as no other T. With
+//! a camera the image checks leave room for the centroids' noise ([`CENTROID_SIGMAS`]).
+//! Without a camera the robot is known only when the registry holds a single design. Overlapping candidates (two robots side by side offer
 //! mixed T's) are resolved greedily by score, each disc used once.
 
 use std::collections::{HashMap, HashSet};
@@ -65,7 +69,7 @@ pub const PLANE_MODEL_SIGMA_M: f64 = 0.0015;
 /// centroids: twice the designs' smallest separation, half the shortest arm of the paper's
 /// designs. Far T's of the real-light test set deviate by up to 37 mm at their worst arm;
 /// patterns of unrelated discs within this and within their noise of a design were none in its
-/// 50 000 frames.
+/// 70 000 frames (seven sets of seeds).
 pub const MAX_UNNAMED_RESIDUAL_M: f64 = 4.0 * METRIC_ID_TOLERANCE_M;
 /// A's perpendicular foot on the line B–D may fall this far (in bar lengths) beyond B or D:
 /// the stem is perpendicular to the bar at C on the floor, and an oblique view shears it.
