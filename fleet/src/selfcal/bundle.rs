@@ -300,8 +300,8 @@ impl Bundle {
             return None;
         }
         let k = &self.intrinsics[d.camera];
-        let px = k.normalized_to_pixel(Vector2::new(xc.x / xc.z, xc.y / xc.z));
         let (j_proj, n, dist) = k.camera_point_jacobian(&Point3::from(xc));
+        let px = k.distorted_to_pixel(dist);
         let j_proj = d.whiten * j_proj;
         let r = d.whiten * (px - d.pixel);
         // x_cam = R_wᵀ(X − c): ∂/∂δω = R_wᵀ[X − c]×, ∂/∂δc = −R_wᵀ.
@@ -541,13 +541,13 @@ impl Bundle {
                 if mask.is_some_and(|m| m[POSE_PARAMETERS..].iter().all(|e| !e)) {
                     return None;
                 }
-                let mut k = SMatrix::<f64, INTRINSIC_PARAMETERS, INTRINSIC_PARAMETERS>::zeros();
-                for i in 0..INTRINSIC_PARAMETERS {
-                    for j in 0..INTRINSIC_PARAMETERS {
-                        k[(i, j)] = cov[(POSE_PARAMETERS + i, POSE_PARAMETERS + j)];
-                    }
-                }
-                Some(k)
+                Some(
+                    cov.fixed_view::<INTRINSIC_PARAMETERS, INTRINSIC_PARAMETERS>(
+                        POSE_PARAMETERS,
+                        POSE_PARAMETERS,
+                    )
+                    .into_owned(),
+                )
             })
             .collect();
         Some(Solved {

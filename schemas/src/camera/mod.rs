@@ -156,7 +156,11 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// Normalized (undistorted) coordinates to raw pixels: distortion (eq. 1), then pinhole.
     pub fn normalized_to_pixel(&self, p: Vector2<f64>) -> Point2<f64> {
-        let d = self.distortion.distort(p);
+        self.distorted_to_pixel(self.distortion.distort(p))
+    }
+
+    /// Distorted normalized coordinates to raw pixels (the camera matrix alone).
+    pub fn distorted_to_pixel(&self, d: Vector2<f64>) -> Point2<f64> {
         Point2::new(self.fx * d.x + self.cx, self.fy * d.y + self.cy)
     }
 
