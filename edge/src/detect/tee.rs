@@ -366,12 +366,15 @@ fn score_candidate(
     let mut err2 = collinear_err.powi(2) + ratio_err.powi(2) + size_err.powi(2);
     let (robot, metric_residual_m) = match camera {
         Some(cam) => {
-            let (design, residual, swapped) = metric_match(members, points, registry, cam)?;
-            if !sizes_fit(members, blobs, points, design, cam) {
+            // Each centroid's ray, computed once for every check below.
+            let mut rays = [0, 1, 2, 3].map(|k| cam.pixel_to_ray(points[members[k]]).ok());
+            let (design, residual, swapped) = metric_match(&rays, registry)?;
+            if !sizes_fit(members, &rays, blobs, design, cam) {
                 return None;
             }
             if swapped {
                 members = [members[0], members[3], members[2], members[1]];
+                rays = [rays[0], rays[3], rays[2], rays[1]];
             }
             // Further than this from every design: a look-alike (or a beacon whose disc a spot
             // touches, which would only mislead the fusion), unless its centroids are too
@@ -380,7 +383,7 @@ fn score_candidate(
             let noisy = members
                 .iter()
                 .any(|&i| blobs[i].sigma_px() > NAMING_CHECK_SIGMA_PX);
-            let mut planes = OnPlanes::new(members, blobs, points, cam);
+            let mut planes = OnPlanes::new(members, &rays, blobs, points, cam);
             let named = residual <= METRIC_ID_TOLERANCE_M
                 && !(noisy
                     && registry
@@ -435,6 +438,8 @@ type PlaneDiscs = [(Vector2<f64>, Matrix2<f64>); 4];
 /// and fitted there.
 struct OnPlanes<'a> {
     members: [usize; 4],
+    /// The members' rays.
+    rays: &'a [Option<Ray>; 4],
     blobs: &'a [BlobStats],
     points: &'a [Point2<f64>],
     camera: &'a Camera,
@@ -445,12 +450,14 @@ struct OnPlanes<'a> {
 impl<'a> OnPlanes<'a> {
     fn new(
         members: [usize; 4],
+        rays: &'a [Option<Ray>; 4],
         blobs: &'a [BlobStats],
         points: &'a [Point2<f64>],
         camera: &'a Camera,
     ) -> Self {
         OnPlanes {
             members,
+            rays,
             blobs,
             points,
             camera,
@@ -465,7 +472,14 @@ impl<'a> OnPlanes<'a> {
         let seen = match self.seen.iter().find(|(at, _)| *at == h) {
             Some((_, seen)) => *seen,
             None => {
-                let seen = on_plane_with_cov(self.members, self.blobs, self.points, h, self.camera);
+                let seen = on_plane_with_cov(
+                    self.members,
+                    self.rays,
+                    self.blobs,
+                    self.points,
+                    h,
+                    self.camera,
+                );
                 self.seen.push((h, seen));
                 seen
             }
@@ -478,17 +492,17 @@ impl<'a> OnPlanes<'a> {
 /// Whether each blob's size is that of the design's disc at its range.
 fn sizes_fit(
     members: [usize; 4],
+    rays: &[Option<Ray>; 4],
     blobs: &[BlobStats],
-    points: &[Point2<f64>],
     design: &BeaconDesign,
     camera: &Camera,
 ) -> bool {
     let f = camera.intrinsics.fx.max(camera.intrinsics.fy);
-    members.iter().all(|&i| {
-        let Ok(ray) = camera.pixel_to_ray(points[i]) else {
+    members.iter().zip(rays).all(|(&i, ray)| {
+        let Some(ray) = ray else {
             return false;
         };
-        let Some(s) = range_to_plane(&ray, design.height_m()) else {
+        let Some(s) = range_to_plane(ray, design.height_m()) else {
             return false;
         };
         let expected = f * design.element_diameter_m / s;
@@ -503,16 +517,17 @@ fn sizes_fit(
 /// for what the camera file and the beacon's build leave. `None` if a ray misses the plane.
 fn on_plane_with_cov(
     members: [usize; 4],
+    rays: &[Option<Ray>; 4],
     blobs: &[BlobStats],
     points: &[Point2<f64>],
     h: f64,
     camera: &Camera,
 ) -> Option<PlaneDiscs> {
-    let on_plane = |p: Point2<f64>| -> Option<Vector2<f64>> {
-        let ray = camera.pixel_to_ray(p).ok()?;
-        let q = ray.origin + ray.direction.into_inner() * range_to_plane(&ray, h)?;
+    let meet = |ray: &Ray| -> Option<Vector2<f64>> {
+        let q = ray.origin + ray.direction.into_inner() * range_to_plane(ray, h)?;
         Some(Vector2::new(q.x, q.y))
     };
+    let on_plane = |p: Point2<f64>| meet(&camera.pixel_to_ray(p).ok()?);
     let mut out = [(Vector2::zeros(), Matrix2::zeros()); 4];
     for (k, &i) in members.iter().enumerate() {
         let p = points[i];
@@ -521,7 +536,7 @@ fn on_plane_with_cov(
         let j = Matrix2::from_columns(&[du, dv]);
         let cov = j * blobs[i].cov * j.transpose()
             + Matrix2::identity() * PLANE_MODEL_SIGMA_M * PLANE_MODEL_SIGMA_M;
-        out[k] = (on_plane(p)?, cov);
+        out[k] = (meet(rays[k].as_ref()?)?, cov);
     }
     Some(out)
 }
@@ -596,19 +611,17 @@ fn unique_robot(registry: &BeaconRegistry, design: &BeaconDesign) -> Option<Stri
     (sharing == 1).then(|| design.robot.clone())
 }
 
-/// Back-project the four centroids onto each design's plane and return the best design and its
-/// worst deviation (m): arms, C's distance from the bar line, A's offset from the
-/// perpendicular to the bar through C. `None` if a ray misses the plane.
+/// Back-project the four centroids (their `rays`) onto each design's plane and return the best
+/// design and its worst deviation (m): arms, C's distance from the bar line, A's offset from
+/// the perpendicular to the bar through C. `None` if a ray is missing or misses the plane.
 fn metric_match<'r>(
-    members: [usize; 4],
-    points: &[Point2<f64>],
+    rays: &[Option<Ray>; 4],
     registry: &'r BeaconRegistry,
-    camera: &Camera,
 ) -> Option<(&'r BeaconDesign, f64, bool)> {
-    let mut rays = Vec::with_capacity(4);
-    for &i in &members {
-        rays.push(camera.pixel_to_ray(points[i]).ok()?);
-    }
+    let [Some(a), Some(b), Some(c), Some(d)] = *rays else {
+        return None;
+    };
+    let rays = [a, b, c, d];
     let mut best: Option<(&BeaconDesign, f64, bool)> = None;
     for design in &registry.designs {
         let h = design.height_m();
