@@ -33,6 +33,7 @@ mod transition;
 
 use std::collections::VecDeque;
 
+use nalgebra::Vector3;
 use schemas::geometry::wrap_angle;
 use schemas::messages::LocalizationMode;
 
@@ -204,6 +205,79 @@ impl RobotEkf {
             mahalanobis_sq,
             replayed,
         })
+    }
+
+    /// Takes a vision pose in place of the one applied at `replaces_ns`: a fix made again when
+    /// more views of its instant came (docs/DESIGN.md, "Fusion"). Without one there (`None`, or
+    /// it left the history) this is [`RobotEkf::add_vision`].
+    pub fn replace_vision(
+        &mut self,
+        replaces_ns: Option<u64>,
+        meas: VisionPose,
+    ) -> Result<VisionOutcome, EkfError> {
+        meas.validate()?;
+        if let Some(old) = replaces_ns {
+            self.remove_vision(old);
+        }
+        self.add_vision(meas)
+    }
+
+    /// Removes the vision pose applied at `stamp_ns` and re-applies every event after it.
+    fn remove_vision(&mut self, stamp_ns: u64) -> bool {
+        let Some(idx) = self
+            .history
+            .iter()
+            .position(|e| matches!(e.event, Event::Vision(v) if v.stamp_ns == stamp_ns))
+        else {
+            return false;
+        };
+        self.history.remove(idx);
+        let mut state = if idx == 0 {
+            self.base
+        } else {
+            self.history[idx - 1].after
+        };
+        for i in idx..self.history.len() {
+            let ev = self.history[i].event;
+            apply(&self.config, &mut state, &ev);
+            self.history[i].after = state;
+        }
+        true
+    }
+
+    /// The state in force at `at_ns`: after the last event at or before it.
+    fn state_at(&self, at_ns: u64) -> &Snapshot {
+        let idx = self
+            .history
+            .partition_point(|e| e.event.stamp_ns() <= at_ns);
+        if idx == 0 {
+            &self.base
+        } else {
+            &self.history[idx - 1].after
+        }
+    }
+
+    /// The robot's motion between two instants as the filter's motion model has it (eq. 38–39
+    /// on the wheels, measured or carried at their speeds): its pose `[x, y, θ]` at `from_ns`,
+    /// and the pose the wheels take it to at `to_ns` (either may be the earlier). `None` while
+    /// uninitialized or without odometry, or when the wheels' counters jumped between them (a
+    /// rebased reading): no motion that can be trusted.
+    pub fn motion(&self, from_ns: u64, to_ns: u64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let from = self.state_at(from_ns);
+        let (pose, cov) = from.est?;
+        let own = from.wheels()?;
+        let start = from.wheels_at(from_ns)?;
+        let (pose_from, _) =
+            odometry_step(&pose, &cov, start.0 - own.0, start.1 - own.1, &self.config);
+        let end = self.state_at(to_ns).wheels_at(to_ns)?;
+        let (dl, dr) = (end.0 - start.0, end.1 - start.1);
+        let dt = (to_ns as f64 - from_ns as f64).abs() / NS_PER_S;
+        let limit = self.config.max_plausible_wheel_speed_mps * dt + 0.01;
+        if dl.abs() > limit || dr.abs() > limit {
+            return None;
+        }
+        let (pose_to, _) = odometry_step(&pose_from, &cov, dl, dr, &self.config);
+        Some((pose_from, pose_to))
     }
 
     /// Inserts an event at its place in time and (re)applies it and everything after it.

@@ -14,15 +14,18 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
-use schemas::messages::{LocalizationMode, MessageCounters, Observation, Odometry, Prediction};
+use schemas::messages::{
+    FixView, LocalizationMode, MessageCounters, Observation, Odometry, Prediction,
+};
 
 mod replies;
 
 pub use replies::add_counters;
 
 use crate::ekf::{EkfConfig, EkfError, OdometryReading, RobotEkf, VisionPose, VisionStatus};
+use crate::fusion::{LoggedView, Plan, ViewLog};
 use crate::grouping::{Group, Grouper};
-use crate::localize::{self, BeaconView, Centroid, MeasuredPose, Method};
+use crate::localize::{self, BeaconView, Centroid, Method};
 use crate::placement::{CameraWatch, KeptView};
 use crate::selfcal;
 use crate::stats::LatencyWindow;
@@ -46,7 +49,12 @@ pub struct EstimatorConfig {
     pub method: Method,
     /// The cameras' frame period: predictions are made for the next capture.
     pub frame_period_ns: u64,
+    /// Views whose capture stamps agree within this are of one instant ([`crate::fusion`]).
     pub group_tolerance_ns: u64,
+    /// How far back a fix borrows another camera's view ([`crate::fusion`]).
+    pub fusion_window_ns: u64,
+    /// How long the views of one instant wait for a camera being placed (off the estimates'
+    /// path: [`crate::placement`]).
     pub group_max_wait_ns: u64,
 }
 
@@ -55,7 +63,8 @@ impl Default for EstimatorConfig {
         EstimatorConfig {
             method: Method::Default,
             frame_period_ns: 33_333_333,
-            group_tolerance_ns: crate::grouping::DEFAULT_TOLERANCE_NS,
+            group_tolerance_ns: crate::fusion::DEFAULT_TOLERANCE_NS,
+            fusion_window_ns: crate::fusion::DEFAULT_WINDOW_NS,
             group_max_wait_ns: crate::grouping::DEFAULT_MAX_WAIT_NS,
         }
     }
@@ -93,6 +102,10 @@ struct Track {
     latency: LatencyWindow,
     counters: BTreeMap<String, MessageCounters>,
     last_update_ns: Option<u64>,
+    /// The robot's recent views and the fixes made of them.
+    views: ViewLog,
+    /// The views of the latest fix the filter took.
+    views_of_fix: Vec<FixView>,
     /// The capture instant of the last prediction published: one per instant, in order.
     predicted_ns: Option<u64>,
 }
@@ -103,14 +116,15 @@ impl Track {
     }
 }
 
-/// What processing a trigger group produced.
+/// What one observation changed.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct GroupOutcome {
+pub struct FixOutcome {
+    /// The observation's capture stamp.
     pub stamp_ns: u64,
-    /// The group came after one of the same instant was already processed.
-    pub late: bool,
-    /// Robots whose estimate the group updated.
+    /// Robots whose estimate a fix updated (once per fix).
     pub updated: Vec<String>,
+    /// The times of the fixes given to the filters, one per entry of `updated`.
+    pub fixes: Vec<u64>,
     /// Robots whose vision pose was rejected (shape misfit, gating), with the reason.
     pub rejected: Vec<(String, String)>,
     /// Predictions for the next capture, one per localized robot.
@@ -211,6 +225,8 @@ impl Estimator {
                 latency: LatencyWindow::default(),
                 counters: BTreeMap::new(),
                 last_update_ns: None,
+                views: ViewLog::new(self.config.group_tolerance_ns, self.config.fusion_window_ns),
+                views_of_fix: vec![],
                 predicted_ns: None,
             },
         );
@@ -264,11 +280,12 @@ impl Estimator {
         f(self.counters.entry(what.to_string()).or_default());
     }
 
-    /// Take one camera's observation. Returns the outcomes of the groups it completes.
-    pub fn on_observation(&mut self, obs: Observation, now: Now) -> Vec<GroupOutcome> {
+    /// Take one camera's observation: each robot's fixes it makes, or makes again with more views
+    /// ([`crate::fusion`]), at once. Returns what it changed.
+    pub fn on_observation(&mut self, mut obs: Observation, now: Now) -> FixOutcome {
         let Some(cam) = self.cameras.get_mut(&obs.camera) else {
             self.count("observations_unknown_camera", |c| c.dropped += 1);
-            return vec![];
+            return FixOutcome::default();
         };
         cam.last_stamp_ns = Some(
             cam.last_stamp_ns
@@ -278,31 +295,58 @@ impl Estimator {
         cam.first_arrival_ns.get_or_insert(now.wall_ns);
         cam.frames += 1;
         cam.robots = obs.beacons.iter().filter_map(|b| b.robot.clone()).collect();
-        self.refresh_expected(now.wall_ns);
-        let groups = self.grouper.push(obs, now.wall_ns);
-        groups
-            .into_iter()
-            .map(|g| self.process(g, now.clock_ns))
-            .collect()
+        let fused = cam.watch.is_fused();
+        self.name_unnamed(&mut obs);
+        let mut out = FixOutcome {
+            stamp_ns: obs.stamp_ns,
+            ..Default::default()
+        };
+        if fused {
+            for b in &obs.beacons {
+                let Some(robot) = b.robot.as_ref() else {
+                    continue;
+                };
+                let Some(track) = self.robots.get_mut(robot) else {
+                    continue;
+                };
+                let plans = track.views.insert(LoggedView {
+                    camera: obs.camera.clone(),
+                    stamp_ns: obs.stamp_ns,
+                    beacon: b.clone(),
+                });
+                for plan in plans {
+                    self.fix(robot, &plan, now.clock_ns, &mut out);
+                }
+            }
+        }
+        // Placing a camera takes the views of one instant of it and of the fused cameras.
+        if !self.cameras.values().all(|c| c.watch.is_fused()) {
+            self.refresh_expected(now.wall_ns);
+            for group in self.grouper.push(obs, now.wall_ns) {
+                self.keep_for_placement(&group);
+            }
+        }
+        if !out.updated.is_empty() {
+            let newest = out.fixes.iter().copied().max().unwrap_or(out.stamp_ns);
+            out.predictions = self.predictions(newest.saturating_add(self.config.frame_period_ns));
+        }
+        out
     }
 
-    /// Release and process the groups that waited long enough for missing cameras.
-    pub fn poll(&mut self, now: Now) -> Vec<GroupOutcome> {
+    /// Hand the instants waiting for a camera being placed to the placement, once they waited
+    /// long enough for its views (nothing on the estimates' path waits).
+    pub fn poll(&mut self, now: Now) {
         self.refresh_expected(now.wall_ns);
-        let groups = self.grouper.poll(now.wall_ns);
-        groups
-            .into_iter()
-            .map(|g| self.process(g, now.clock_ns))
-            .collect()
+        for group in self.grouper.poll(now.wall_ns) {
+            self.keep_for_placement(&group);
+        }
     }
 
-    /// Release and process everything pending (shutdown, tests).
-    pub fn flush(&mut self, now: Now) -> Vec<GroupOutcome> {
-        let groups = self.grouper.flush();
-        groups
-            .into_iter()
-            .map(|g| self.process(g, now.clock_ns))
-            .collect()
+    /// Hand everything waiting to the placement (shutdown, tests).
+    pub fn flush(&mut self) {
+        for group in self.grouper.flush() {
+            self.keep_for_placement(&group);
+        }
     }
 
     /// When [`Estimator::poll`] should next be called, on the wall clock of [`Now::wall_ns`].
@@ -353,161 +397,185 @@ impl Estimator {
 
     /// Name the T's the edges could not name in the fused cameras' views (a camera the fleet
     /// placed has no extrinsics at its edge): the robot whose predicted discs project nearest.
-    fn name_unnamed(&self, group: &mut Group) {
-        for o in &mut group.observations {
-            // A fused camera, or a moved one: its former pose is off by a few pixels, well
-            // within the naming distance, and names its T's for placing it again.
-            let Some(entry) = self.cameras.get(&o.camera).filter(|c| {
-                c.watch.is_fused() || c.watch.placement == schemas::messages::CameraPlacement::Moved
-            }) else {
-                continue;
-            };
-            if o.beacons.iter().all(|b| b.robot.is_some()) {
-                continue;
-            }
-            let predicted: Vec<(String, [nalgebra::Point3<f64>; 4])> =
-                self.robots
-                    .iter()
-                    .filter(|(id, _)| !o.beacons.iter().any(|b| b.robot.as_deref() == Some(id)))
-                    .filter_map(|(id, t)| {
-                        let e = t.ekf.predict(o.stamp_ns).or_else(|_| {
-                            t.ekf.estimate().ok_or(crate::ekf::EkfError::Uninitialized)
-                        });
-                        let p = e.ok()?.pose;
-                        Some((id.clone(), t.design.discs_in_world(p.x, p.y, p.z)))
-                    })
-                    .collect();
-            let mut names: Vec<(usize, String)> = Vec::new();
-            for (i, b) in o
-                .beacons
+    fn name_unnamed(&self, o: &mut Observation) {
+        // A fused camera, or a moved one: its former pose is off by a few pixels, well
+        // within the naming distance, and names its T's for placing it again.
+        let Some(entry) = self.cameras.get(&o.camera).filter(|c| {
+            c.watch.is_fused() || c.watch.placement == schemas::messages::CameraPlacement::Moved
+        }) else {
+            return;
+        };
+        if o.beacons.iter().all(|b| b.robot.is_some()) {
+            return;
+        }
+        let predicted: Vec<(String, [nalgebra::Point3<f64>; 4])> = self
+            .robots
+            .iter()
+            .filter(|(id, _)| !o.beacons.iter().any(|b| b.robot.as_deref() == Some(id)))
+            .filter_map(|(id, t)| {
+                let e = t
+                    .ekf
+                    .predict(o.stamp_ns)
+                    .or_else(|_| t.ekf.estimate().ok_or(crate::ekf::EkfError::Uninitialized));
+                let p = e.ok()?.pose;
+                Some((id.clone(), t.design.discs_in_world(p.x, p.y, p.z)))
+            })
+            .collect();
+        let mut names: Vec<(usize, String)> = Vec::new();
+        for (i, b) in o
+            .beacons
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.robot.is_none())
+        {
+            let pixels: Vec<_> = b
+                .elements
                 .iter()
-                .enumerate()
-                .filter(|(_, b)| b.robot.is_none())
-            {
-                let pixels: Vec<_> = b
-                    .elements
-                    .iter()
-                    .map(|e| nalgebra::Point2::new(e.u_px, e.v_px))
-                    .collect();
-                let scored: Vec<(f64, &String)> = predicted
-                    .iter()
-                    .filter_map(|(id, discs)| {
-                        selfcal::mean_distance_px(&entry.camera, discs, &pixels).map(|d| (d, id))
-                    })
-                    .collect();
-                if let Some(id) = selfcal::unique_nearest(scored, crate::placement::NAME_PX) {
-                    names.push((i, id.clone()));
-                }
+                .map(|e| nalgebra::Point2::new(e.u_px, e.v_px))
+                .collect();
+            let scored: Vec<(f64, &String)> = predicted
+                .iter()
+                .filter_map(|(id, discs)| {
+                    selfcal::mean_distance_px(&entry.camera, discs, &pixels).map(|d| (d, id))
+                })
+                .collect();
+            if let Some(id) = selfcal::unique_nearest(scored, crate::placement::NAME_PX) {
+                names.push((i, id.clone()));
             }
-            // A robot two T's are nearest to names neither (a look-alike beside it).
-            for (i, id) in &names {
-                if names.iter().filter(|(_, other)| other == id).count() == 1 {
-                    o.beacons[*i].robot = Some(id.clone());
-                }
+        }
+        // A robot two T's are nearest to names neither (a look-alike beside it).
+        for (i, id) in &names {
+            if names.iter().filter(|(_, other)| other == id).count() == 1 {
+                o.beacons[*i].robot = Some(id.clone());
             }
         }
     }
 
-    fn process(&mut self, mut group: Group, now_ns: u64) -> GroupOutcome {
-        self.name_unnamed(&mut group);
-        let mut out = GroupOutcome {
-            stamp_ns: group.stamp_ns,
-            late: group.late,
-            ..Default::default()
+    /// Make one fix of `robot` ([`crate::fusion::Plan`]): its views, the borrowed ones carried
+    /// to the fix's time along the robot's motion, located together and given to the filter in
+    /// place of the fix they make again.
+    fn fix(&mut self, robot: &str, plan: &Plan, now_ns: u64, out: &mut FixOutcome) {
+        let Some(track) = self.robots.get(robot) else {
+            return;
         };
-        let ids: Vec<String> = self.robots.keys().cloned().collect();
-        let mut located_now: Vec<(String, MeasuredPose)> = Vec::new();
-        let mut residual_updates: Vec<(String, f64)> = Vec::new();
-        for robot in ids {
-            let views: Vec<BeaconView> = group
-                .observations
-                .iter()
-                .filter_map(|o| {
-                    let cam = &self
-                        .cameras
-                        .get(&o.camera)
-                        .filter(|c| c.watch.is_fused())?
-                        .camera;
-                    let b = o
-                        .beacons
-                        .iter()
-                        .find(|b| b.robot.as_deref() == Some(robot.as_str()))?;
-                    Some(BeaconView::from_observation(cam, b))
-                })
-                .collect();
-            let Some(track) = self.robots.get_mut(&robot) else {
+        // Each view's camera, a borrowed view's moved with the robot from its stamp to the
+        // fix's (the camera that would have seen the robot's discs, as they are at the fix,
+        // where it saw them).
+        let mut cameras: Vec<Camera> = Vec::new();
+        let mut used: Vec<&LoggedView> = Vec::new();
+        for v in plan.views() {
+            let Some(entry) = self.cameras.get(&v.camera).filter(|c| c.watch.is_fused()) else {
                 continue;
             };
-            if views.is_empty() {
+            if v.stamp_ns.abs_diff(plan.stamp_ns) <= track.views.tolerance_ns {
+                cameras.push(entry.camera.clone());
+            } else if let Some(moved) = track
+                .ekf
+                .motion(v.stamp_ns, plan.stamp_ns)
+                .and_then(|(from, to)| carried(&entry.camera, &from, &to))
+            {
+                cameras.push(moved);
+            } else {
                 continue;
             }
-            let located = localize::locate(&track.design, &views, self.config.method);
-            if views.len() >= 2 {
-                residual_updates.extend(residuals(
-                    &track.design,
-                    &views,
-                    group.stamp_ns,
-                    &self.cameras,
+            used.push(v);
+        }
+        if used.is_empty() {
+            return;
+        }
+        // A borrowed view is in the fix of its own instant too, and in the next of each other
+        // camera: its information is shared between them (each view's covariance times the
+        // views of the fix), so that the filter counts every view about once.
+        let share = if used.len() > plan.own.len() {
+            used.len() as f64
+        } else {
+            1.0
+        };
+        let views: Vec<BeaconView> = used
+            .iter()
+            .zip(&cameras)
+            .map(|(v, cam)| {
+                let mut view = BeaconView::from_observation(cam, &v.beacon);
+                for e in &mut view.elements {
+                    e.cov_px2 *= share;
+                }
+                view
+            })
+            .collect();
+        let design = &track.design;
+        let located = localize::locate(design, &views, self.config.method);
+        let residual_updates = if views.len() >= 2 {
+            residuals(design, &views, plan.stamp_ns, &self.cameras)
+        } else {
+            Vec::new()
+        };
+        let Some(track) = self.robots.get_mut(robot) else {
+            return;
+        };
+        track.views.made(plan);
+        let pose = match located {
+            Ok(p) => {
+                // Each camera's view of the robot, and the ones the T did not fit with.
+                track.count("vision views", |c| {
+                    c.received += views.len() as u64;
+                    c.dropped += p.dropped.len() as u64;
+                });
+                for d in &p.dropped {
+                    tracing::debug!(robot, camera = d.camera, "view left out: {}", d.reason);
+                }
+                p
+            }
+            Err(e) => {
+                track.count("vision", |c| {
+                    c.received += 1;
+                    c.dropped += 1;
+                });
+                out.rejected.push((robot.to_string(), e.to_string()));
+                return;
+            }
+        };
+        let meas = VisionPose {
+            stamp_ns: plan.stamp_ns,
+            pose: Vector3::new(pose.position_m.x, pose.position_m.y, pose.yaw_rad),
+            cov: pose.covariance,
+        };
+        match track.ekf.replace_vision(plan.replaces_ns, meas) {
+            Ok(o) if o.status == VisionStatus::Rejected => {
+                track.count("vision", |c| {
+                    c.received += 1;
+                    c.dropped += 1;
+                });
+                out.rejected.push((
+                    robot.to_string(),
+                    format!("gated as an outlier (d² = {:?})", o.mahalanobis_sq),
                 ));
             }
-            let pose = match located {
-                Ok(p) => {
-                    // Each camera's view of the robot, and the ones the T did not fit with.
-                    track.count("vision views", |c| {
-                        c.received += views.len() as u64;
-                        c.dropped += p.dropped.len() as u64;
-                    });
-                    for d in &p.dropped {
-                        tracing::debug!(robot, camera = d.camera, "view left out: {}", d.reason);
-                    }
-                    p
-                }
-                Err(e) => {
-                    track.count("vision", |c| {
-                        c.received += 1;
-                        c.dropped += 1;
-                    });
-                    out.rejected.push((robot.clone(), e.to_string()));
-                    continue;
-                }
-            };
-            let meas = VisionPose {
-                stamp_ns: group.stamp_ns,
-                pose: Vector3::new(pose.position_m.x, pose.position_m.y, pose.yaw_rad),
-                cov: pose.covariance,
-            };
-            match track.ekf.add_vision(meas) {
-                Ok(o) if o.status == VisionStatus::Rejected => {
-                    track.count("vision", |c| {
-                        c.received += 1;
-                        c.dropped += 1;
-                    });
-                    out.rejected.push((
-                        robot.clone(),
-                        format!("gated as an outlier (d² = {:?})", o.mahalanobis_sq),
-                    ));
-                }
-                Ok(_) => {
-                    track.count("vision", |c| c.received += 1);
-                    track.cameras = pose.cameras.clone();
-                    track.cameras.sort();
-                    track.last_update_ns = Some(now_ns);
-                    let latency = now_ns.saturating_sub(group.stamp_ns);
-                    track.latency.record(latency);
-                    self.latency.record(latency);
-                    out.updated.push(robot.clone());
-                }
-                Err(e) => {
-                    track.count("vision", |c| {
-                        c.received += 1;
-                        c.dropped += 1;
-                    });
-                    out.rejected.push((robot.clone(), e.to_string()));
-                }
+            Ok(_) => {
+                track.count("vision", |c| c.received += 1);
+                track.cameras = pose.cameras.clone();
+                track.cameras.sort();
+                track.views_of_fix = used
+                    .iter()
+                    .filter(|v| !pose.dropped.iter().any(|d| d.camera == v.camera))
+                    .map(|v| FixView {
+                        camera: v.camera.clone(),
+                        stamp_ns: v.stamp_ns,
+                    })
+                    .collect();
+                track.last_update_ns = Some(now_ns);
+                let latency = now_ns.saturating_sub(plan.stamp_ns);
+                track.latency.record(latency);
+                self.latency.record(latency);
+                out.updated.push(robot.to_string());
+                out.fixes.push(plan.stamp_ns);
             }
-            // The fused cameras located it, whatever the filter made of it: evidence for the
-            // cameras being placed.
-            located_now.push((robot, pose));
+            Err(e) => {
+                track.count("vision", |c| {
+                    c.received += 1;
+                    c.dropped += 1;
+                });
+                out.rejected.push((robot.to_string(), e.to_string()));
+            }
         }
         // A residual is measured against the other cameras' views: when one camera is knocked,
         // the cameras it shares robots with see high residuals too. Of those found moved at one
@@ -516,7 +584,7 @@ impl Estimator {
         let mut worst: Option<(String, f64)> = None;
         for (camera, px) in residual_updates {
             if let Some(c) = self.cameras.get_mut(&camera)
-                && let Some(median) = c.watch.record_residual(px, group.stamp_ns)
+                && let Some(median) = c.watch.record_residual(px, plan.stamp_ns)
                 && worst.as_ref().is_none_or(|(_, m)| median > *m)
             {
                 worst = Some((camera, median));
@@ -536,15 +604,31 @@ impl Estimator {
                 "camera moved: its views no longer fit the other cameras'; placing it again"
             );
         }
-        self.keep_for_placement(&group, &located_now);
-        let next = group.stamp_ns.saturating_add(self.config.frame_period_ns);
-        out.predictions = self.predictions(next);
-        out
     }
 
     /// Keep the group's views for each camera being placed that saw T's while the fused
-    /// cameras located robots, and adjust the cameras that are due.
-    fn keep_for_placement(&mut self, group: &Group, located: &[(String, MeasuredPose)]) {
+    /// cameras located robots (their fix of the instant took those views), and adjust the
+    /// cameras that are due.
+    fn keep_for_placement(&mut self, group: &Group) {
+        let tol = self.config.group_tolerance_ns;
+        let located: Vec<(String, Vec<String>)> = self
+            .robots
+            .iter()
+            .filter(|(_, t)| {
+                t.views_of_fix
+                    .iter()
+                    .any(|v| v.stamp_ns.abs_diff(group.stamp_ns) <= tol)
+            })
+            .map(|(id, t)| {
+                let cameras = t
+                    .views_of_fix
+                    .iter()
+                    .filter(|v| v.stamp_ns.abs_diff(group.stamp_ns) <= tol)
+                    .map(|v| v.camera.clone())
+                    .collect();
+                (id.clone(), cameras)
+            })
+            .collect();
         if located.is_empty() || self.cameras.values().all(|c| c.watch.is_fused()) {
             return;
         }
@@ -575,8 +659,8 @@ impl Estimator {
             {
                 continue;
             }
-            for (robot, pose) in located {
-                if !pose.cameras.contains(&o.camera) {
+            for (robot, cameras) in &located {
+                if !cameras.contains(&o.camera) {
                     continue;
                 }
                 if let Some(b) = o.beacons.iter().find(|b| b.robot.as_deref() == Some(robot)) {
@@ -662,6 +746,24 @@ impl Estimator {
             })
             .collect()
     }
+}
+
+/// `camera` as it would have been to see, where it saw the robot at `from` (`[x, y, θ]`), the
+/// robot's discs where they are at `to`: the camera carried by the robot's motion (a rotation
+/// by the change of heading about the robot's place, then its displacement). `None` without
+/// extrinsics.
+fn carried(camera: &Camera, from: &Vector3<f64>, to: &Vector3<f64>) -> Option<Camera> {
+    use nalgebra::{Rotation3, Translation3};
+    let pose = camera.camera_from_world?;
+    let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), to.z - from.z);
+    let centre = Vector3::new(from.x, from.y, 0.0);
+    let moved = Vector3::new(to.x, to.y, 0.0);
+    // World points of the robot at `from` go to `to` by m(p) = R (p − c) + c'; the camera that
+    // sees m(p) where it saw p is pose ∘ m⁻¹.
+    let m = nalgebra::IsometryMatrix3::from_parts(Translation3::from(moved - turn * centre), turn);
+    let mut c = camera.clone();
+    c.camera_from_world = Some(pose * m.inverse());
+    Some(c)
 }
 
 /// For each fused camera of `views` whose residual is due: the robot's pose from the other

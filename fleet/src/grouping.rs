@@ -1,9 +1,10 @@
-//! Grouping the observations of one trigger instant from every camera (docs/DESIGN.md,
-//! "Pipeline" step 2).
+//! Grouping the observations of one instant from every camera, for placing a camera from the
+//! robots (docs/DESIGN.md, "Cameras placed and watched live"): its views are kept with the fused
+//! cameras' views of the same capture. Off the estimates' path: fixes are made at once
+//! ([`crate::fusion`]).
 //!
-//! All cameras capture on one trigger (the paper syncs them with a master camera), so the
-//! observations of one instant carry the same capture stamp (within [`Grouper::tolerance_ns`]);
-//! the group's stamp is the mean of theirs.
+//! Cameras on one trigger capture an instant with one stamp (within
+//! [`Grouper::tolerance_ns`]); the group's stamp is the mean of theirs.
 //! A group is released as soon as every camera expected has reported, or when it has waited
 //! [`Grouper::max_wait_ns`] since its first observation arrived: a dead or slow camera never
 //! blocks the others. An observation that arrives after its group was released forms a late
@@ -17,10 +18,9 @@ use std::collections::BTreeSet;
 use schemas::messages::Observation;
 
 /// Default: capture stamps of one trigger agree to well under a frame period (33 ms at 30 Hz).
-pub const DEFAULT_TOLERANCE_NS: u64 = 1_000_000;
-/// Default bounded wait for the other cameras of a trigger: a few milliseconds on a LAN keeps
-/// the capture-to-estimate latency target (p99 ≤ 5 ms) for healthy cameras, and bounds the
-/// cost of a dead one.
+pub const DEFAULT_TOLERANCE_NS: u64 = crate::fusion::DEFAULT_TOLERANCE_NS;
+/// Default bounded wait for the other cameras of an instant, for the placement: a few
+/// milliseconds on a LAN, the cost of a dead camera bounded.
 pub const DEFAULT_MAX_WAIT_NS: u64 = 4_000_000;
 
 /// The mean of the observations' stamps (no overflow): each camera's clock is set against the

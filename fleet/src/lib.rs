@@ -9,6 +9,7 @@ pub mod clocks;
 pub mod config;
 pub mod ekf;
 pub mod estimator;
+pub mod fusion;
 pub mod grouping;
 pub mod keep;
 pub mod localize;

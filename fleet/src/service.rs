@@ -28,7 +28,7 @@ use schemas::messages::{
 };
 use schemas::net;
 
-use crate::estimator::{Estimator, EstimatorConfig, EstimatorError, GroupOutcome, Now};
+use crate::estimator::{Estimator, EstimatorConfig, EstimatorError, FixOutcome, Now};
 use crate::missions::{MissionControl, MissionOptions};
 use crate::read_model::ReadModel;
 
@@ -224,12 +224,11 @@ impl FleetService {
                     self.refuse("observations", &why);
                     return vec![];
                 }
-                let groups = self.estimator.on_observation(obs, now);
-                predictions(groups)
+                predictions(self.estimator.on_observation(obs, now))
             }
             Input::Poll => {
-                let groups = self.estimator.poll(now);
-                predictions(groups)
+                self.estimator.poll(now);
+                vec![]
             }
             Input::Odometry(odo) => {
                 if let Err(why) = stamp_in_reach(odo.stamp_ns, now) {
@@ -552,17 +551,17 @@ pub fn stamp_in_reach(stamp_ns: u64, now: Now) -> Result<(), String> {
     Ok(())
 }
 
-/// The predictions of the groups an input completed (the rejected vision poses are counted in
+/// The predictions of the fixes an observation made (the rejected vision poses are counted in
 /// the robots' counters).
-fn predictions(groups: Vec<GroupOutcome>) -> Vec<Output> {
-    let mut out = vec![];
-    for g in groups {
-        for (robot, why) in &g.rejected {
-            tracing::debug!(robot, "vision pose at {} not used: {why}", g.stamp_ns);
-        }
-        out.extend(g.predictions.into_iter().map(Output::Prediction));
+fn predictions(fixed: FixOutcome) -> Vec<Output> {
+    for (robot, why) in &fixed.rejected {
+        tracing::debug!(robot, "vision pose at {} not used: {why}", fixed.stamp_ns);
     }
-    out
+    fixed
+        .predictions
+        .into_iter()
+        .map(Output::Prediction)
+        .collect()
 }
 
 #[cfg(test)]

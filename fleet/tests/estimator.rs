@@ -1,5 +1,6 @@
-//! The fleet's estimator on synthetic observations: fusion of two cameras, a late observation,
-//! a camera going quiet, a camera without extrinsics.
+//! The fleet's estimator on synthetic observations: fusion of two cameras on one trigger and
+//! free-running, a late observation, arrival order, a camera going quiet, a camera without
+//! extrinsics.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -7,7 +8,7 @@ mod common;
 use std::collections::BTreeMap;
 
 use common::synthetic::{camera, observation};
-use fleet::estimator::{Estimator, EstimatorConfig, GroupOutcome, Now};
+use fleet::estimator::{Estimator, EstimatorConfig, FixOutcome, Now};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use schemas::beacon::{BeaconDesign, t_design};
@@ -37,7 +38,7 @@ fn feed(
     k: u64,
     pose: [f64; 3],
     rng: &mut ChaCha8Rng,
-) -> Vec<GroupOutcome> {
+) -> Vec<FixOutcome> {
     let stamp = 1_000_000_000 + k * PERIOD_NS;
     let mut out = vec![];
     for c in cams {
@@ -46,7 +47,7 @@ fn feed(
             clock_ns: stamp + 2_000_000,
             wall_ns: stamp + 2_000_000,
         };
-        out.extend(t.on_observation(obs, now));
+        out.push(t.on_observation(obs, now));
     }
     out
 }
@@ -59,24 +60,42 @@ fn fuses_two_cameras_into_an_estimate_and_predicts_the_next_capture() {
     for k in 0..10 {
         outcomes.extend(feed(&mut t, &cams, &d, k, [1.0, -1.0, 0.3], &mut rng));
     }
-    // The first trigger is released as soon as the first camera reports (no camera was
-    // online before it); from then on, one group per trigger.
-    assert_eq!(outcomes.len(), 11);
+    // Each view makes its fix at once: the first camera's of a capture with the other's view of
+    // the capture before, carried to it; the second's makes that fix again with both views of
+    // the capture.
+    assert_eq!(outcomes.len(), 20);
+    assert!(outcomes.iter().all(|o| o.updated == ["r1"]), "{outcomes:?}");
     assert!(
-        outcomes[2..].iter().all(|o| o.updated == ["r1"]),
-        "{outcomes:?}"
+        outcomes
+            .chunks(2)
+            .all(|pair| pair[0].fixes == pair[1].fixes && pair[0].fixes == [pair[0].stamp_ns]),
+        "one fix a capture, made again: {outcomes:?}"
     );
-    assert!(outcomes[1].late, "the second camera's first report is late");
     let e = t.estimate("r1").unwrap();
     assert!(
         (e.pose.x - 1.0).abs() < 1e-3 && (e.pose.y + 1.0).abs() < 1e-3,
         "{e:?}"
     );
-    let p = &outcomes.last().unwrap().predictions[0];
+    // One prediction a capture, for the next: the fix made again predicts nothing twice.
+    assert!(
+        outcomes
+            .iter()
+            .skip(1)
+            .step_by(2)
+            .all(|o| o.predictions.is_empty())
+    );
+    let p = &outcomes[18].predictions[0];
     assert_eq!(p.estimate.stamp_ns, 1_000_000_000 + 10 * PERIOD_NS);
     let s = t.robot_state("r1", p.estimate.stamp_ns).unwrap();
     assert_eq!(s.mode, LocalizationMode::Vision);
     assert_eq!(s.cameras, ["c1", "c2"]);
+    let last = 1_000_000_000 + 9 * PERIOD_NS;
+    let views: Vec<(&str, u64)> = s
+        .views
+        .iter()
+        .map(|v| (v.camera.as_str(), v.stamp_ns))
+        .collect();
+    assert_eq!(views, [("c1", last), ("c2", last)]);
 }
 
 /// What happens to camera c2's observation of one capture in [`drive_straight`].
@@ -90,8 +109,8 @@ enum C2AtCapture {
 }
 
 /// Twenty captures of r1 driving straight along +x seen by both cameras, with odometry; returns
-/// the final estimate and the outcomes of the groups c2's late observation (if any) completed.
-fn drive_straight(c2: C2AtCapture) -> (fleet::ekf::EkfEstimate, Vec<GroupOutcome>) {
+/// the final estimate and the outcome of c2's late observation (if any).
+fn drive_straight(c2: C2AtCapture) -> (fleet::ekf::EkfEstimate, Vec<FixOutcome>) {
     let pose_at = |k: u64| [0.5 + 0.01 * k as f64, -1.0, 0.0];
     let (mut t, cams, d) = estimator();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -124,10 +143,6 @@ fn drive_straight(c2: C2AtCapture) -> (fleet::ekf::EkfEstimate, Vec<GroupOutcome
                 }
             }
         }
-        t.poll(Now {
-            clock_ns: stamp + 10_000_000,
-            wall_ns: stamp + 10_000_000,
-        });
         if let C2AtCapture::Late(dk) = c2
             && k == dk + 6
         {
@@ -136,12 +151,8 @@ fn drive_straight(c2: C2AtCapture) -> (fleet::ekf::EkfEstimate, Vec<GroupOutcome
                     clock_ns: stamp + 2_000_000,
                     wall_ns: stamp + 2_000_000,
                 };
-                late_outcomes.extend(t.on_observation(obs, now));
+                late_outcomes.push(t.on_observation(obs, now));
             }
-            late_outcomes.extend(t.flush(Now {
-                clock_ns: stamp + 3_000_000,
-                wall_ns: stamp + 3_000_000,
-            }));
         }
     }
     (t.estimate("r1").unwrap(), late_outcomes)
@@ -156,12 +167,12 @@ fn a_late_observation_is_fused_and_gives_the_on_time_estimate_within_a_millimetr
     assert!(none.is_empty());
     let (late, outcomes) = drive_straight(C2AtCapture::Late(8));
     let (lost, _) = drive_straight(C2AtCapture::Lost(8));
-    // The late observation makes a late group of its own capture that updates r1...
+    // The late observation makes the fix of its own capture again, with both views...
     let stamp_8 = 1_000_000_000 + 8 * PERIOD_NS;
     assert!(
         outcomes
             .iter()
-            .any(|o| o.late && o.stamp_ns == stamp_8 && o.updated == ["r1"]),
+            .any(|o| o.fixes == [stamp_8] && o.updated == ["r1"]),
         "{outcomes:?}"
     );
     // ...and brings the estimate back to the on-time one, which losing it does not.
@@ -191,10 +202,6 @@ fn keeps_tracking_with_one_camera_when_the_other_goes_quiet() {
         };
         let obs = observation(&cams[0], stamp, &[(&d, [1.0, -1.0, 0.0])], 0.05, &mut rng);
         t.on_observation(obs, now);
-        t.poll(Now {
-            clock_ns: stamp + 20_000_000,
-            wall_ns: stamp + 20_000_000,
-        });
     }
     let now = 1_000_000_000 + 40 * PERIOD_NS;
     let s = t.robot_state("r1", now).unwrap();
@@ -223,42 +230,171 @@ fn a_camera_without_extrinsics_is_taken_but_not_fused_while_it_is_placed() {
     assert_eq!(c9.centre_m, None);
 }
 
-#[test]
-fn a_camera_that_always_misses_the_wait_still_gives_one_prediction_per_capture() {
-    let (mut t, cams, d) = estimator();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let at = |ns: u64| Now {
-        clock_ns: ns,
-        wall_ns: ns,
-    };
-    let mut outcomes = vec![];
-    for k in 0..12 {
-        let stamp = 1_000_000_000 + k * PERIOD_NS;
-        let [c1, c2] =
-            [0, 1].map(|i| observation(&cams[i], stamp, &[(&d, [1.0, -1.0, 0.3])], 0.05, &mut rng));
-        outcomes.extend(t.on_observation(c1, at(stamp + 1_000_000)));
-        // c2 reports after the wait: its group is released without it, and it comes late.
-        outcomes.extend(t.poll(at(stamp + 10_000_000)));
-        outcomes.extend(t.on_observation(c2, at(stamp + 12_000_000)));
-        outcomes.extend(t.poll(at(stamp + 20_000_000)));
+/// r1 driving along +x at 1 m/s for 0.6 s, seen by both cameras, with odometry at 50 Hz whose
+/// wheels read 2 % long (slip); each camera captures at `rate_hz` from `phase_s`. Returns every
+/// observation in capture order, the odometry, and the truth at a time.
+#[allow(clippy::type_complexity)]
+fn drive_fast(
+    rates_hz: [f64; 2],
+    phases_s: [f64; 2],
+    seed: u64,
+) -> (Vec<schemas::messages::Observation>, Vec<Odometry>) {
+    let (_, cams, d) = estimator();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut obs = vec![];
+    for (i, c) in cams.iter().enumerate() {
+        let mut k = 0u64;
+        loop {
+            let t = phases_s[i] + k as f64 / rates_hz[i];
+            if t > 0.6 {
+                break;
+            }
+            let stamp = T0 + (t * 1e9) as u64;
+            let o = observation(c, stamp, &[(&d, truth(stamp))], 0.1, &mut rng);
+            assert_eq!(o.beacons.len(), 1, "{} sees r1 at {t}", c.name);
+            obs.push(o);
+            k += 1;
+        }
     }
-    assert!(
-        outcomes.iter().filter(|o| o.late).count() >= 10,
-        "{outcomes:?}"
-    );
-    // The late groups corrected the filter...
-    assert!(
-        outcomes
-            .iter()
-            .filter(|o| o.late && o.updated == ["r1"])
-            .count()
-            >= 10
-    );
-    // ...and every capture was predicted once, in order.
+    obs.sort_by_key(|o| o.stamp_ns);
+    let odometry = (0..=30)
+        .map(|k| {
+            let stamp = T0 + k * 20_000_000;
+            let travelled = 1.02 * (truth(stamp)[0] - truth(T0)[0]);
+            Odometry {
+                robot: "r1".into(),
+                seq: k + 1,
+                stamp_ns: stamp,
+                left_m: travelled,
+                right_m: travelled,
+            }
+        })
+        .collect();
+    (obs, odometry)
+}
+
+const T0: u64 = 1_000_000_000;
+
+fn truth(stamp_ns: u64) -> [f64; 3] {
+    [0.5 + (stamp_ns - T0) as f64 * 1e-9, -1.0, 0.0]
+}
+
+/// Feeds odometry and observations as they would arrive (each observation `delay_ns(i)` after
+/// its capture, odometry at once); returns the estimator, the outcomes in arrival order, and
+/// the position error of the estimate after each fix, m.
+fn run(
+    obs: &[schemas::messages::Observation],
+    odometry: &[Odometry],
+    delay_ns: impl Fn(usize) -> u64,
+) -> (Estimator, Vec<FixOutcome>, Vec<f64>) {
+    let (mut t, _, _) = estimator();
+    let mut events: Vec<(u64, Option<usize>, Option<&Odometry>)> = obs
+        .iter()
+        .enumerate()
+        .map(|(i, o)| (o.stamp_ns + delay_ns(i), Some(i), None))
+        .collect();
+    events.extend(odometry.iter().map(|o| (o.stamp_ns, None, Some(o))));
+    events.sort_by_key(|e| (e.0, e.1.is_some()));
+    let mut outcomes = vec![];
+    let mut errors = vec![];
+    for (at, i, odo) in events {
+        let now = Now {
+            clock_ns: at,
+            wall_ns: at,
+        };
+        if let Some(o) = odo {
+            t.on_odometry(o, at).unwrap();
+        }
+        if let Some(i) = i {
+            let out = t.on_observation(obs[i].clone(), now);
+            if !out.updated.is_empty() {
+                let e = t.estimate("r1").unwrap();
+                let p = truth(e.stamp_ns);
+                errors.push(((e.pose.x - p[0]).powi(2) + (e.pose.y - p[1]).powi(2)).sqrt());
+            }
+            outcomes.push(out);
+        }
+    }
+    (t, outcomes, errors)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn free_running_cameras_fuse_two_views_in_every_fix_at_once() {
+    let (obs, odometry) = drive_fast([25.0, 30.0], [0.003, 0.021], 5);
+    let (t, outcomes, _) = run(&obs, &odometry, |_| 2_000_000);
+    // Every view gives its fix at once (no wait, nothing to poll): the fix of its own capture.
+    assert_eq!(outcomes.len(), obs.len());
+    for (o, view) in outcomes.iter().zip(&obs) {
+        assert_eq!(o.fixes, [view.stamp_ns], "{o:?}");
+    }
+    // After the first view, each fix took both cameras: the other's latest view carried along
+    // the robot's motion to the fix's time.
+    let s = t.robot_state("r1", T0 + 700_000_000).unwrap();
+    assert_eq!(s.cameras, ["c1", "c2"]);
+    assert_eq!(s.views.len(), 2);
+    assert!(s.views[0].stamp_ns != s.views[1].stamp_ns, "{:?}", s.views);
+    let counters = &s.counters["vision views"];
+    assert_eq!(counters.received, 2 * obs.len() as u64 - 1, "{counters:?}");
+    // ...and the predictions for the edges go forward in time, one per fix.
     let stamps: Vec<u64> = outcomes
         .iter()
         .flat_map(|o| o.predictions.iter().map(|p| p.estimate.stamp_ns))
         .collect();
-    let wanted: Vec<u64> = (1..=12).map(|k| 1_000_000_000 + k * PERIOD_NS).collect();
-    assert_eq!(stamps, wanted);
+    assert!(stamps.windows(2).all(|w| w[0] < w[1]), "{stamps:?}");
+}
+
+#[test]
+fn free_running_cameras_at_one_metre_a_second_are_as_accurate_as_a_shared_trigger() {
+    // Seeds and phases not tuned on: the mean error of the estimate after each fix, free
+    // against shared, within 10 %.
+    for (seed, phases) in [
+        (11, [0.003, 0.021]),
+        (12, [0.017, 0.002]),
+        (13, [0.0, 0.035]),
+    ] {
+        let (free, odo) = drive_fast([25.0, 30.0], phases, seed);
+        let (shared, _) = drive_fast([30.0, 30.0], [0.0, 0.0], seed);
+        let (_, _, e_free) = run(&free, &odo, |_| 2_000_000);
+        let (_, _, e_shared) = run(&shared, &odo, |_| 2_000_000);
+        // Skip the start, while the filter settles.
+        let (m_free, m_shared) = (mean(&e_free[10..]), mean(&e_shared[10..]));
+        eprintln!(
+            "seed {seed}: mean error free {:.3} mm ({} fixes), shared {:.3} mm ({} fixes)",
+            m_free * 1e3,
+            e_free.len(),
+            m_shared * 1e3,
+            e_shared.len()
+        );
+        assert!(
+            m_free <= 1.1 * m_shared,
+            "seed {seed}: free {:.2} mm, shared {:.2} mm",
+            m_free * 1e3,
+            m_shared * 1e3
+        );
+    }
+}
+
+#[test]
+fn the_arrival_order_of_free_cameras_views_does_not_change_the_estimate() {
+    let (obs, odometry) = drive_fast([25.0, 30.0], [0.003, 0.021], 9);
+    let (in_order, _, _) = run(&obs, &odometry, |_| 2_000_000);
+    // Each view delayed by 1–60 ms, so that views overtake each other (c2's before c1's).
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let delays: Vec<u64> = (0..obs.len())
+        .map(|_| rand::Rng::random_range(&mut rng, 1_000_000..60_000_000u64))
+        .collect();
+    let (shuffled, _, _) = run(&obs, &odometry, |i| delays[i]);
+    let (a, b) = (
+        in_order.estimate("r1").unwrap(),
+        shuffled.estimate("r1").unwrap(),
+    );
+    assert_eq!(a.stamp_ns, b.stamp_ns);
+    assert!(
+        (a.pose - b.pose).norm() < 1e-9 && (a.cov - b.cov).norm() < 1e-12,
+        "in order {a:?}, overtaken {b:?}"
+    );
 }

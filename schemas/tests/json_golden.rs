@@ -100,6 +100,7 @@ fn robot_state_json_reads_as_documented() {
         }),
         mode: LocalizationMode::OdometryOnly,
         cameras: vec!["c1".into()],
+        views: vec![],
         last_vision_stamp_ns: Some(3),
         last_update_age_ns: Some(2),
         mission: MissionProgress {

@@ -315,6 +315,7 @@ fn robot_state() -> impl Strategy<Value = RobotState> {
                 estimate,
                 mode,
                 cameras,
+                views: vec![],
                 last_vision_stamp_ns,
                 last_update_age_ns,
                 mission,

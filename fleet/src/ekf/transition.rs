@@ -57,6 +57,20 @@ pub(super) struct Snapshot {
 }
 
 impl Snapshot {
+    /// The wheel counters (left, right) at `at_ns`: the last ones carried at the wheels' speeds
+    /// (the motion model's extrapolation). `None` before the first odometry reading.
+    pub(super) fn wheels_at(&self, at_ns: u64) -> Option<(f64, f64)> {
+        let w = self.wheels?;
+        let dt = (at_ns as f64 - w.stamp_ns as f64) / NS_PER_S;
+        let (vl, vr) = self.wheel_speed_mps.unwrap_or((0.0, 0.0));
+        Some((w.left_m + vl * dt, w.right_m + vr * dt))
+    }
+
+    /// The wheel counters (left, right) the pose is at.
+    pub(super) fn wheels(&self) -> Option<(f64, f64)> {
+        self.wheels.map(|w| (w.left_m, w.right_m))
+    }
+
     pub(super) const EMPTY: Self = Self {
         est: None,
         stamp_ns: 0,

@@ -17,16 +17,17 @@ impl Estimator {
         let t = self.robots.get(robot)?;
         let mode = t.ekf.mode(now_ns);
         let estimate = t.ekf.estimate().map(|e| e.to_wire());
-        let cameras = if mode == LocalizationMode::Vision {
-            t.cameras.clone()
+        let (cameras, views) = if mode == LocalizationMode::Vision {
+            (t.cameras.clone(), t.views_of_fix.clone())
         } else {
-            vec![]
+            (vec![], vec![])
         };
         Some(RobotState {
             robot: robot.to_string(),
             estimate,
             mode,
             cameras,
+            views,
             last_vision_stamp_ns: t.ekf.last_vision_ns(),
             last_update_age_ns: t.last_update_ns.map(|u| now_ns.saturating_sub(u)),
             mission: MissionProgress::idle(),

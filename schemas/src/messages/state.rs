@@ -201,6 +201,15 @@ impl MissionAnswer {
     }
 }
 
+/// One view of a vision update ([`RobotState::views`]).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FixView {
+    /// Camera id.
+    pub camera: String,
+    /// Its capture stamp, ns of the fleet's clock.
+    pub stamp_ns: u64,
+}
+
 /// `lps/robots/{id}/state` (queryable reply): everything the fleet knows about one robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RobotState {
@@ -214,6 +223,10 @@ pub struct RobotState {
     /// Cameras whose observations went into the latest vision update.
     #[serde(default)]
     pub cameras: Vec<String>,
+    /// The views that made the latest vision update: each camera with its capture stamp (a
+    /// view of another instant carried to the update's along the robot's motion).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub views: Vec<FixView>,
     /// Capture time of the latest vision update, ns.
     #[serde(default)]
     pub last_vision_stamp_ns: Option<u64>,
@@ -257,6 +270,9 @@ impl RobotState {
             }
         }
         ids("cameras", &self.cameras)?;
+        for (i, v) in self.views.iter().enumerate() {
+            id(&format!("views[{i}].camera"), &v.camera)?;
+        }
         for (i, p) in self.path.iter().enumerate() {
             point2(&format!("path[{i}]"), p)?;
         }
@@ -426,6 +442,7 @@ mod tests {
             estimate: None,
             mode: LocalizationMode::Uninitialized,
             cameras: Vec::new(),
+            views: vec![],
             last_vision_stamp_ns: None,
             last_update_age_ns: None,
             mission: MissionProgress::idle(),

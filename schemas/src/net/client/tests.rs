@@ -27,6 +27,7 @@ fn robot(id: &str) -> RobotState {
         estimate: None,
         mode: LocalizationMode::Uninitialized,
         cameras: vec![],
+        views: vec![],
         last_vision_stamp_ns: None,
         last_update_age_ns: None,
         mission: MissionProgress::idle(),
