@@ -13,7 +13,7 @@ use schemas::clock::Clock;
 use schemas::messages::DEFAULT_WHEEL_BASE_M;
 use schemas::net::NetOptions;
 use schemas::ros2::rmw::HashMode;
-use schemas::scenario::Scenario;
+use schemas::scenario::{CameraTiming, Scenario};
 use schemas::timesync::RoleTime;
 
 use crate::agent::DEFAULT_FULL_SCAN_EVERY;
@@ -25,11 +25,14 @@ use crate::source::{ScenarioCamera, SimFrameRenderer, SourceError};
 /// Where an edge's frames come from.
 #[derive(Debug)]
 pub enum SourceSpec {
-    /// The simulated camera, capturing every `frame_period_ns` of the clock on the common
-    /// trigger (frame k at k·period), rendered from the truth on `lps/sim/truth/*`.
+    /// The simulated camera, capturing as its `timing` says (on the shared trigger, frame k at
+    /// k·period, or free-running at its own rate and phase; its driver's stamp latency and
+    /// jitter, its dropped frames drawn from `seed`), rendered from the truth on
+    /// `lps/sim/truth/*`.
     Sim {
         renderer: Box<dyn SimFrameRenderer>,
-        frame_period_ns: u64,
+        timing: CameraTiming,
+        seed: u64,
         /// Wheel base used to extrapolate a robot's truth a few ms ahead when needed.
         wheel_base_m: f64,
     },
@@ -37,7 +40,8 @@ pub enum SourceSpec {
     /// the truth with the detector's noise ([`crate::sim::projected`]), on the same trigger.
     Projected {
         camera: Box<ProjectedCamera>,
-        frame_period_ns: u64,
+        timing: CameraTiming,
+        seed: u64,
         wheel_base_m: f64,
     },
     /// The images of a directory, one every `1/rate_hz` seconds of the clock.
@@ -117,7 +121,8 @@ impl Config {
         let renderer = ScenarioCamera::new(world.clone(), &camera.name)?;
         let source = SourceSpec::Sim {
             renderer: Box::new(renderer),
-            frame_period_ns: scenario.frame_period_ns(),
+            timing: scenario.timing(&camera.name),
+            seed: scenario.seed_of(&format!("{}/stamps", camera.name)),
             wheel_base_m: first_wheel_base(scenario),
         };
         Ok(Config::of_scenario(
@@ -139,7 +144,8 @@ impl Config {
         let projected = ProjectedCamera::new(world.clone(), &camera.name, seed)?;
         let source = SourceSpec::Projected {
             camera: Box::new(projected),
-            frame_period_ns: scenario.frame_period_ns(),
+            timing: scenario.timing(&camera.name),
+            seed: scenario.seed_of(&format!("{}/stamps", camera.name)),
             wheel_base_m: first_wheel_base(scenario),
         };
         Ok(Config::of_scenario(
@@ -256,11 +262,11 @@ mod tests {
         assert_eq!(c.detect.blobs.shot_noise_gain, sc.sensor.shot_noise_gain);
         match c.source {
             SourceSpec::Sim {
-                frame_period_ns,
+                timing,
                 wheel_base_m,
                 ..
             } => {
-                assert_eq!(frame_period_ns, sc.frame_period_ns());
+                assert_eq!(timing, sc.timing(&sc.cameras[0].name));
                 assert_eq!(wheel_base_m, sc.robots[0].wheel_base_m);
             }
             other => panic!("not a simulated source: {other:?}"),

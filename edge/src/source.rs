@@ -394,7 +394,7 @@ impl SimFrameRenderer for ScenarioCamera {
                 Err(e) => tracing::debug!("not rendered: {e}"),
             }
         }
-        let seq = self.world.frame_at(stamp_ns);
+        let seq = self.world.timing(self.index).frame_at(stamp_ns);
         self.world
             .render(self.index, seq, &robots)
             .map_err(|e| SourceError::Render(e.to_string()))

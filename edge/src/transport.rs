@@ -29,6 +29,7 @@ use schemas::net::ros2::{RosNode, RosSubscription};
 use schemas::net::{self, Intake, NetError, Urgency};
 use schemas::ros2::msg::Image;
 use schemas::ros2::rmw;
+use schemas::scenario::CameraTiming;
 use schemas::timesync::RoleTime;
 use tokio::sync::Notify;
 
@@ -370,11 +371,13 @@ enum Frames {
     Sim {
         renderer: Box<dyn SimFrameRenderer>,
         trigger: Trigger,
+        driver: SimDriver,
         wheel_base_m: f64,
     },
     Projected {
         camera: Box<ProjectedCamera>,
         trigger: Trigger,
+        driver: SimDriver,
         wheel_base_m: f64,
     },
     Dir {
@@ -396,19 +399,33 @@ enum Capture {
     End,
 }
 
-/// The common trigger: frame k is captured at k·period on the clock.
+/// A camera's trigger: frame k is captured at phase + k·period on the clock (a shared trigger
+/// has phase 0 and the scenario's period).
 struct Trigger {
     period_ns: u64,
+    phase_ns: u64,
+    /// How long after its capture a frame is delivered (the driver's transfer), ns.
+    delivery_ns: u64,
     k: u64,
 }
 
 impl Trigger {
-    /// The trigger of `period_ns`, its first frame the first one after `now_ns`.
-    fn new(period_ns: u64, now_ns: u64) -> Trigger {
+    /// The trigger of `period_ns` from `phase_ns`, its first frame the first one after `now_ns`.
+    fn new(period_ns: u64, phase_ns: u64, now_ns: u64) -> Trigger {
         let period_ns = period_ns.max(1);
         Trigger {
             period_ns,
-            k: now_ns / period_ns + 1,
+            phase_ns,
+            delivery_ns: 0,
+            k: now_ns.saturating_sub(phase_ns) / period_ns + 1,
+        }
+    }
+
+    /// A simulated camera's trigger: its frames delivered at the end of the transfer.
+    fn of(timing: &CameraTiming, now_ns: u64) -> Trigger {
+        Trigger {
+            delivery_ns: (timing.stamp_latency_s * 1e9).round() as u64,
+            ..Trigger::new(timing.period_ns(), timing.phase_ns(), now_ns)
         }
     }
 
@@ -420,10 +437,11 @@ impl Trigger {
         shutdown: &mut Pin<&mut impl Future<Output = ()>>,
     ) -> Option<u64> {
         loop {
-            let stamp = self.k * self.period_ns;
+            let stamp = self.phase_ns + self.k * self.period_ns;
             let now = clock.now_ns();
-            if now < stamp {
-                let left = clock.wall_duration(stamp - now);
+            let delivered = stamp + self.delivery_ns;
+            if now < delivered {
+                let left = clock.wall_duration(delivered - now);
                 if left > PRECISE_WAKE {
                     tokio::select! {
                         _ = shutdown.as_mut() => return None,
@@ -435,13 +453,65 @@ impl Trigger {
                 continue;
             }
             self.k += 1;
-            let latest = clock.now_ns() / self.period_ns;
+            let latest = clock.now_ns().saturating_sub(self.phase_ns) / self.period_ns;
             if latest > self.k + 1 {
                 tracing::debug!("{} frames skipped", latest - self.k);
                 self.k = latest;
             }
             return Some(stamp);
         }
+    }
+}
+
+/// A simulated camera's driver: the frames it drops and the stamps it gives, as the scenario's
+/// timing says, drawn from the frame's capture time and the camera's seed (a run is
+/// reproducible); and the edge's correction of its stamps by the camera file's stamp latency.
+struct SimDriver {
+    timing: CameraTiming,
+    seed: u64,
+    /// What the camera file says the driver adds, ns.
+    file_latency_ns: i64,
+}
+
+impl SimDriver {
+    fn new(timing: CameraTiming, seed: u64, camera: &Camera) -> SimDriver {
+        SimDriver {
+            timing,
+            seed,
+            file_latency_ns: (camera.stamp_latency_s * 1e9).round() as i64,
+        }
+    }
+
+    /// A uniform draw in [0, 1) for the frame captured at `t_ns` (SplitMix64).
+    fn uniform(&self, t_ns: u64, stream: u64) -> f64 {
+        let mut z = self
+            .seed
+            .wrapping_add(t_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+            .wrapping_add(stream.wrapping_mul(0xD1B5_4A32_D192_ED03));
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Whether the camera drops the frame captured at `t_ns`.
+    fn drops(&self, t_ns: u64) -> bool {
+        self.timing.drop_rate > 0.0 && self.uniform(t_ns, 1) < self.timing.drop_rate
+    }
+
+    /// The stamp the edge gives the frame captured at `t_ns`: the driver's (the capture plus
+    /// its latency and a Gaussian jitter), less the latency its camera file states.
+    fn stamp(&self, t_ns: u64) -> u64 {
+        let t = &self.timing;
+        let jitter = if t.stamp_jitter_s > 0.0 {
+            // Box–Muller.
+            let (u1, u2) = (self.uniform(t_ns, 2).max(1e-300), self.uniform(t_ns, 3));
+            t.stamp_jitter_s * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        } else {
+            0.0
+        };
+        let driver = t_ns as i64 + ((t.stamp_latency_s + jitter) * 1e9).round() as i64;
+        (driver - self.file_latency_ns).max(0) as u64
     }
 }
 
@@ -507,20 +577,24 @@ impl Frames {
         Ok(match spec {
             SourceSpec::Sim {
                 renderer,
-                frame_period_ns,
+                timing,
+                seed,
                 wheel_base_m,
             } => Frames::Sim {
                 renderer,
-                trigger: Trigger::new(frame_period_ns, now_ns),
+                trigger: Trigger::of(&timing, now_ns),
+                driver: SimDriver::new(timing, seed, camera),
                 wheel_base_m,
             },
             SourceSpec::Projected {
-                camera,
-                frame_period_ns,
+                camera: projected,
+                timing,
+                seed,
                 wheel_base_m,
             } => Frames::Projected {
-                camera,
-                trigger: Trigger::new(frame_period_ns, now_ns),
+                camera: projected,
+                trigger: Trigger::of(&timing, now_ns),
+                driver: SimDriver::new(timing, seed, camera),
                 wheel_base_m,
             },
             SourceSpec::Dir {
@@ -537,7 +611,7 @@ impl Frames {
                 };
                 Frames::Dir {
                     source,
-                    trigger: Trigger::new(period_ns, now_ns),
+                    trigger: Trigger::new(period_ns, 0, now_ns),
                 }
             }
             SourceSpec::Ros2 {
@@ -596,10 +670,16 @@ impl Frames {
             Frames::Sim {
                 renderer,
                 trigger,
+                driver,
                 wheel_base_m,
             } => {
-                let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
-                    return Capture::End;
+                let stamp_ns = loop {
+                    let Some(t) = trigger.wait(clock, shutdown).await else {
+                        return Capture::End;
+                    };
+                    if !driver.drops(t) {
+                        break t;
+                    }
                 };
                 let Some(truth) = wait_for_truth(shared, stamp_ns, *wheel_base_m, shutdown).await
                 else {
@@ -608,17 +688,23 @@ impl Frames {
                 // Rendering is CPU work: hand this worker's other tasks to the runtime's other
                 // threads while it runs.
                 match tokio::task::block_in_place(|| renderer.render(stamp_ns, &truth)) {
-                    Ok(img) => Capture::Frame(time.stamp(stamp_ns), img),
+                    Ok(img) => Capture::Frame(time.stamp(driver.stamp(stamp_ns)), img),
                     Err(e) => Capture::Skip(format!("frame at {stamp_ns} not rendered: {e}")),
                 }
             }
             Frames::Projected {
                 camera,
                 trigger,
+                driver,
                 wheel_base_m,
             } => {
-                let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
-                    return Capture::End;
+                let stamp_ns = loop {
+                    let Some(t) = trigger.wait(clock, shutdown).await else {
+                        return Capture::End;
+                    };
+                    if !driver.drops(t) {
+                        break t;
+                    }
                 };
                 // The truth as it is now, each robot carried along its arc from its latest
                 // sample: the projected camera does not wait for the next one.
@@ -626,7 +712,7 @@ impl Frames {
                     .lock()
                     .map(|sh| sh.truth.truth_at(stamp_ns, *wheel_base_m))
                     .unwrap_or_default();
-                Capture::Observed(camera.observe(0, time.stamp(stamp_ns), &truth))
+                Capture::Observed(camera.observe(0, time.stamp(driver.stamp(stamp_ns)), &truth))
             }
             Frames::Dir { source, trigger } => {
                 let Some(stamp_ns) = trigger.wait(clock, shutdown).await else {
@@ -689,6 +775,68 @@ async fn wait_for_truth(
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    fn driver(latency_s: f64, jitter_s: f64, drop_rate: f64, file_latency_s: f64) -> SimDriver {
+        let timing = CameraTiming {
+            trigger: schemas::scenario::Trigger::Free,
+            frame_rate_hz: 30.0,
+            phase_s: 0.011,
+            stamp_latency_s: latency_s,
+            stamp_jitter_s: jitter_s,
+            drop_rate,
+        };
+        let mut camera = Camera::new(
+            "c1",
+            640,
+            480,
+            schemas::camera::Intrinsics {
+                fx: 600.0,
+                fy: 600.0,
+                cx: 320.0,
+                cy: 240.0,
+                distortion: Default::default(),
+            },
+        );
+        camera.stamp_latency_s = file_latency_s;
+        SimDriver::new(timing, 42, &camera)
+    }
+
+    #[test]
+    fn a_free_trigger_captures_from_its_phase_and_delivers_after_the_transfer() {
+        let timing = driver(0.004, 0.0, 0.0, 0.0).timing;
+        let t = Trigger::of(&timing, 100_000_000);
+        // Frames at 11 ms + k·33.3 ms: the first after 100 ms is k = 3.
+        assert_eq!(t.phase_ns + t.k * t.period_ns, 11_000_000 + 3 * 33_333_333);
+        assert_eq!(t.delivery_ns, 4_000_000);
+    }
+
+    #[test]
+    fn the_edge_takes_the_camera_files_latency_off_the_drivers_stamps() {
+        let t = 5_000_000_000;
+        assert_eq!(driver(0.004, 0.0, 0.0, 0.004).stamp(t), t);
+        assert_eq!(driver(0.004, 0.0, 0.0, 0.0).stamp(t), t + 4_000_000);
+        // Jitter: zero-mean, of the stated deviation, the same for the same frame.
+        let d = driver(0.004, 0.0005, 0.0, 0.004);
+        let errs: Vec<f64> = (0..4000u64)
+            .map(|k| d.stamp(t + k * 33_333_333) as f64 - (t + k * 33_333_333) as f64)
+            .collect();
+        let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+        let sd = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / errs.len() as f64).sqrt();
+        assert!(mean.abs() < 30_000.0, "mean {mean} ns");
+        assert!((sd / 500_000.0 - 1.0).abs() < 0.05, "sd {sd} ns");
+        assert_eq!(d.stamp(t), d.stamp(t));
+    }
+
+    #[test]
+    fn the_driver_drops_its_share_of_frames() {
+        let d = driver(0.0, 0.0, 0.05, 0.0);
+        let dropped = (0..20_000u64).filter(|k| d.drops(k * 33_333_333)).count();
+        assert!(
+            (dropped as f64 / 20_000.0 - 0.05).abs() < 0.006,
+            "{dropped}"
+        );
+        assert!(!(0..1000u64).any(|k| driver(0.0, 0.0, 0.0, 0.0).drops(k * 33_333_333)));
+    }
 
     fn image(sec: i32) -> Image {
         let mut img = Image::default();

@@ -480,6 +480,7 @@ impl Estimator {
             }
             used.push(v);
         }
+        tracing::trace!(robot, ?plan.stamp_ns, views = used.len(), "fix");
         if used.is_empty() {
             return;
         }

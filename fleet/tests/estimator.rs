@@ -339,6 +339,10 @@ fn free_running_cameras_fuse_two_views_in_every_fix_at_once() {
     assert!(s.views[0].stamp_ns != s.views[1].stamp_ns, "{:?}", s.views);
     let counters = &s.counters["vision views"];
     assert_eq!(counters.received, 2 * obs.len() as u64 - 1, "{counters:?}");
+    assert_eq!(
+        counters.dropped, 0,
+        "a carried view did not fit: {counters:?}"
+    );
     // ...and the predictions for the edges go forward in time, one per fix.
     let stamps: Vec<u64> = outcomes
         .iter()

@@ -119,7 +119,16 @@ pub struct ModeFraction {
     pub cameras_2plus: f64,
     pub camera_1: f64,
     pub odometry_only: f64,
+    /// Of the estimates made where the floor's coverage says two or more cameras see the
+    /// robot (its true place at the beacon's height, as the floor picture draws it), the share
+    /// that fused two or more views; `None` when it was never there.
+    pub fused_where_two_see: Option<f64>,
+    /// How many estimates were made there.
+    pub estimates_where_two_see: usize,
 }
+
+/// A point is seen by a camera of the floor picture when it projects this far inside its image.
+pub const COVERAGE_MARGIN_PX: f64 = 8.0;
 
 /// One robot's report.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -219,8 +228,8 @@ fn status_name(s: Option<MissionStatus>) -> String {
 }
 
 impl RobotRecording {
-    /// The robot's report.
-    pub fn report(&self, robot: &str) -> RobotReport {
+    /// The robot's report; `scenario` says where two cameras see it.
+    pub fn report(&self, robot: &str, scenario: &Scenario) -> RobotReport {
         let path: Vec<[f64; 2]> = self.truth.iter().map(|(_, p)| [p[0], p[1]]).collect();
         let waypoints = waypoint_readings(&path, &self.waypoints);
         let errors: Vec<f64> = self.estimate_errors().map(|(_, d)| d).collect();
@@ -234,6 +243,23 @@ impl RobotRecording {
             localized.iter().filter(|e| f(e)).count() as f64 / n
         };
         let vision = |e: &EstimateSample| e.mode == LocalizationMode::Vision;
+        let height_m = scenario.robot(robot).map_or(0.0, |r| r.beacon.height_m());
+        let where_two_see: Vec<&&EstimateSample> = localized
+            .iter()
+            .filter(|e| {
+                self.truth_at(e.stamp_ns).is_some_and(|t| {
+                    let p = nalgebra::Point3::new(t[0], t[1], height_m);
+                    scenario.cameras_seeing(&p, COVERAGE_MARGIN_PX).len() >= 2
+                })
+            })
+            .collect();
+        let fused_where_two_see = (!where_two_see.is_empty()).then(|| {
+            where_two_see
+                .iter()
+                .filter(|e| vision(e) && e.cameras >= 2)
+                .count() as f64
+                / where_two_see.len() as f64
+        });
         RobotReport {
             robot: robot.to_string(),
             mission: status_name(self.mission),
@@ -243,6 +269,8 @@ impl RobotRecording {
                 cameras_2plus: count(&|e| vision(e) && e.cameras >= 2),
                 camera_1: count(&|e| vision(e) && e.cameras <= 1),
                 odometry_only: count(&|e| e.mode == LocalizationMode::OdometryOnly),
+                fused_where_two_see,
+                estimates_where_two_see: where_two_see.len(),
             },
         }
     }
@@ -265,7 +293,11 @@ impl Recording {
         Report {
             scenario: scenario.name.clone(),
             duration_s: self.end_ns.saturating_sub(self.start_ns) as f64 * 1e-9,
-            robots: self.robots.iter().map(|(id, r)| r.report(id)).collect(),
+            robots: self
+                .robots
+                .iter()
+                .map(|(id, r)| r.report(id, scenario))
+                .collect(),
         }
     }
 
@@ -332,6 +364,13 @@ impl Report {
                 100.0 * m.camera_1,
                 100.0 * m.odometry_only
             );
+            if let Some(f) = m.fused_where_two_see {
+                s += &format!(
+                    "  where two or more cameras see it: {:.1} % of {} estimates fused two or more views\n",
+                    100.0 * f,
+                    m.estimates_where_two_see
+                );
+            }
         }
         s
     }

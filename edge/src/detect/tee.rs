@@ -174,6 +174,9 @@ pub fn group_tees(
         (0.0, 0)
     };
     let sigma: Vec<f64> = blobs.iter().map(BlobStats::sigma_px).collect();
+    // Each centroid's ray, computed the first time a candidate needs it (undistorting is most
+    // of a candidate's cost, and one disc is in many candidates).
+    let rays: Vec<std::cell::OnceCell<Option<Ray>>> = (0..n).map(|_| Default::default()).collect();
     let mut candidates = Vec::new();
     for c in 0..n {
         let reach = shapes.max_arm_diameters * ARM_LENGTH_SLACK * diam[c];
@@ -257,6 +260,7 @@ pub fn group_tees(
                         off / col_tol,
                         blobs,
                         points,
+                        &rays,
                         registry,
                         &shapes,
                         camera,
@@ -363,6 +367,7 @@ fn score_candidate(
     collinear_err: f64,
     blobs: &[BlobStats],
     points: &[Point2<f64>],
+    rays: &[std::cell::OnceCell<Option<Ray>>],
     registry: &BeaconRegistry,
     shapes: &DesignShapes,
     camera: Option<&Camera>,
@@ -381,7 +386,9 @@ fn score_candidate(
     let (robot, metric_residual_m) = match camera {
         Some(cam) => {
             // Each centroid's ray, computed once for every check below.
-            let mut rays = [0, 1, 2, 3].map(|k| cam.pixel_to_ray(points[members[k]]).ok());
+            let mut rays = [0, 1, 2, 3].map(|k| {
+                *rays[members[k]].get_or_init(|| cam.pixel_to_ray(points[members[k]]).ok())
+            });
             let (design, residual, swapped) = metric_match(&rays, registry)?;
             if !sizes_fit(members, &rays, blobs, design, cam) {
                 return None;

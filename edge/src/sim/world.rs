@@ -168,6 +168,15 @@ impl SimWorld {
         t_ns / self.frame_period_ns()
     }
 
+    /// When camera `index` captures (the shared trigger, or its own rate and phase).
+    pub fn timing(&self, index: usize) -> schemas::scenario::CameraTiming {
+        self.scenario
+            .timings
+            .get(index)
+            .copied()
+            .unwrap_or_else(|| schemas::scenario::CameraTiming::shared(&self.scenario.sim))
+    }
+
     /// Every robot standing at its start pose.
     pub fn start_views(&self) -> Vec<(String, RobotView)> {
         self.scenario
@@ -242,7 +251,7 @@ impl SimWorld {
         Ok(discs)
     }
 
-    /// The frame camera `index` captures on trigger `seq` of the robots.
+    /// The frame camera `index` captures on its trigger's `seq` of the robots.
     pub fn render(
         &self,
         index: usize,
@@ -251,7 +260,7 @@ impl SimWorld {
     ) -> Result<GrayImage, WorldError> {
         let discs = self.visible_discs(index, robots)?;
         let camera = self
-            .camera_at(index, self.trigger_time_ns(seq))
+            .camera_at(index, self.timing(index).capture_ns(seq))
             .ok_or_else(|| WorldError::UnknownCamera(format!("#{index}")))?;
         Ok(camera.render(&discs, self.frame_seed(index, seq))?)
     }

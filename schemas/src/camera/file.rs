@@ -122,7 +122,21 @@ impl Camera {
             }
         };
 
+        let stamp_latency_s = match f.get("stamp_latency_s") {
+            None => 0.0,
+            Some(v) => match v.as_f64() {
+                Some(x) if x.is_finite() && (0.0..1.0).contains(&x) => x,
+                _ => {
+                    return Err(f.invalid(
+                        "stamp_latency_s",
+                        format!("must be a number of seconds in [0, 1), not {v}"),
+                    ));
+                }
+            },
+        };
+
         let known = [
+            "stamp_latency_s",
             "camera_name",
             "image_width",
             "image_height",
@@ -150,6 +164,7 @@ impl Camera {
                 distortion,
             },
             camera_from_world,
+            stamp_latency_s,
             extra,
         })
     }
@@ -172,6 +187,9 @@ impl Camera {
         );
         if let Some(pose) = &self.camera_from_world {
             m.insert("extrinsics".into(), pose_to_value(pose));
+        }
+        if self.stamp_latency_s != 0.0 {
+            m.insert("stamp_latency_s".into(), json!(self.stamp_latency_s));
         }
         for (k, v) in &self.extra {
             m.insert(k.clone(), v.clone());

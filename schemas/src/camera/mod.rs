@@ -233,6 +233,9 @@ pub struct Camera {
     pub intrinsics: Intrinsics,
     /// World to camera (eq. 4's R and T): `x_cam = camera_from_world * x_world`.
     pub camera_from_world: Option<IsometryMatrix3<f64>>,
+    /// How long after the middle of its exposure the camera's driver stamps a frame (the end of
+    /// the transfer), seconds: an edge takes it off every capture stamp. 0 when not given.
+    pub stamp_latency_s: f64,
     /// Keys of the file this camera came from that the model does not use (ROS's
     /// `rectification_matrix`, a `calibration` report...): written back unchanged on save.
     pub extra: Map<String, Value>,
@@ -247,6 +250,7 @@ impl Camera {
             height,
             intrinsics,
             camera_from_world: None,
+            stamp_latency_s: 0.0,
             extra: Map::new(),
         }
     }

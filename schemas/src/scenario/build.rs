@@ -31,8 +31,23 @@ pub(super) fn scenario(src: &ScenarioText, raw: RawScenario) -> Result<Scenario,
     let sensor = sensor(src, &raw.sensor)?;
     let lighting = lighting(src, &raw.lighting)?;
     let map = map(src, &raw.map)?;
-    let cameras = cameras(src, &raw.cameras)?;
+    let mut cameras = cameras(src, &raw.cameras)?;
     let (unsurveyed, knocks) = camera_events(src, &raw.cameras)?;
+    let timings = raw
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let seed = sim.seed ^ super::name_hash(&format!("{}/phase", c.name));
+            super::timing::timing(src, i, c, &sim, seed)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    // The camera files say how each driver stamps, as a user measures it.
+    for (c, t) in cameras.iter_mut().zip(&timings) {
+        if t.stamp_latency_s > 0.0 {
+            c.stamp_latency_s = t.stamp_latency_s;
+        }
+    }
     let robots = robots(src, &raw.robots, &map)?;
     let missions = missions(src, &raw.missions, &robots, &map)?;
     Ok(Scenario {
@@ -45,6 +60,7 @@ pub(super) fn scenario(src: &ScenarioText, raw: RawScenario) -> Result<Scenario,
         cameras,
         unsurveyed,
         knocks,
+        timings,
         robots,
         missions,
     })
@@ -94,6 +110,7 @@ fn sim(src: &ScenarioText, s: &RawSim) -> Result<SimSettings, ScenarioError> {
             None => None,
         },
         max_range_m: finite_pos(src, "sim.max_range_m", s.max_range_m)?,
+        trigger: s.trigger,
     };
     if sim.physics_rate_hz < MIN_PHYSICS_RATE_HZ {
         return Err(src.invalid(

@@ -26,12 +26,14 @@ mod raw;
 mod robots;
 mod settings;
 mod source;
+mod timing;
 mod visibility;
 
 pub use cameras::pose_from_angles;
 pub use map::{Map, Obstacle, Region};
 pub use robots::{MissionSpec, OdometryErrorModel, RobotSpec};
 pub use settings::{LightSpot, Lighting, SensorSettings, SimSettings, SpotKind};
+pub use timing::{CameraTiming, Trigger};
 pub use visibility::camera_sees;
 
 /// The paper's limit on the camera-to-beacon distance for the four-element T (§2.1: "the
@@ -122,6 +124,8 @@ pub struct Scenario {
     pub unsurveyed: Vec<String>,
     /// Cameras the simulation turns during the run (`knock`), which the system is not told.
     pub knocks: Vec<CameraKnock>,
+    /// When each camera captures and how it stamps, in the order of `cameras`.
+    pub timings: Vec<CameraTiming>,
     pub robots: Vec<RobotSpec>,
     pub missions: Vec<MissionSpec>,
 }
@@ -160,7 +164,17 @@ impl Scenario {
         }
     }
 
-    /// The camera trigger period, nanoseconds.
+    /// When camera `name` captures and how it stamps (the shared trigger for a camera the
+    /// scenario does not have).
+    pub fn timing(&self, name: &str) -> CameraTiming {
+        self.cameras
+            .iter()
+            .position(|c| c.name.eq_ignore_ascii_case(name))
+            .and_then(|i| self.timings.get(i).copied())
+            .unwrap_or_else(|| CameraTiming::shared(&self.sim))
+    }
+
+    /// The shared trigger's period, nanoseconds.
     pub fn frame_period_ns(&self) -> u64 {
         (1e9 / self.sim.frame_rate_hz).round() as u64
     }

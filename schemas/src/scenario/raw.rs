@@ -38,6 +38,7 @@ pub(super) struct RawSim {
     pub(super) odometry_rate_hz: f64,
     pub(super) duration_s: Option<f64>,
     pub(super) max_range_m: f64,
+    pub(super) trigger: super::Trigger,
 }
 
 impl Default for RawSim {
@@ -53,6 +54,7 @@ impl Default for RawSim {
             odometry_rate_hz: 50.0,
             duration_s: None,
             max_range_m: PAPER_MAX_RANGE_M,
+            trigger: super::Trigger::Shared,
         }
     }
 }
@@ -169,6 +171,15 @@ pub(super) struct RawCamera {
     pub(super) surveyed: Option<bool>,
     /// The camera turns about its optical centre during the run.
     pub(super) knock: Option<RawKnock>,
+    /// On the shared trigger or free-running (`sim.trigger` when not given).
+    pub(super) trigger: Option<super::Trigger>,
+    /// A free camera's rate and phase.
+    pub(super) frame_rate_hz: Option<f64>,
+    pub(super) phase_s: Option<f64>,
+    /// How the driver stamps, and the frames it drops.
+    pub(super) stamp_latency_s: Option<f64>,
+    pub(super) stamp_jitter_s: Option<f64>,
+    pub(super) drop_rate: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

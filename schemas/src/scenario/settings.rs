@@ -6,8 +6,10 @@ use serde::Deserialize;
 /// Simulation timing and seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSettings {
-    /// Camera frame rate (all cameras on one trigger), Hz.
+    /// Rate of the shared trigger, Hz (and a free camera's when it gives none).
     pub frame_rate_hz: f64,
+    /// Whether the cameras are on the shared trigger or free-running, unless a camera says.
+    pub trigger: super::Trigger,
     /// Camera exposure, seconds (centred on the trigger time).
     pub exposure_s: f64,
     /// Seed of every random process (noise, slip); a run is reproducible from it.

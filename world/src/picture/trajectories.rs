@@ -14,11 +14,11 @@ use super::{Area, Canvas, FONT, PictureError, TITLE_BAND_PX, text_style, titled}
 use crate::report::Recording;
 use offline::floor::{FloorCoverage, FloorGrid};
 
+use crate::report::COVERAGE_MARGIN_PX;
+
 /// Scale of the map, pixels per metre, and the floor shown beyond the map's bounds, metres.
 const PX_PER_M: f64 = 50.0;
 const PAD_M: f64 = 0.5;
-/// Margin inside the image for a camera to count as seeing a floor point, pixels.
-const COVERAGE_MARGIN_PX: f64 = 8.0;
 /// Height of the tinted plane when the scenario has no robot, metres.
 const DEFAULT_BEACON_HEIGHT_M: f64 = 0.3;
 /// The picture is at least this wide, so the legend and the error panel fit beside each other.
