@@ -37,6 +37,23 @@ pub use target::detect_target;
 
 use schemas::camera::CameraError;
 
+/// The focal lengths and their σ, for [`CalibError::FocalUnconstrained`].
+fn focal_evidence(fx: f64, fy: f64, sigma_fx: Option<f64>, sigma_fy: Option<f64>) -> String {
+    let one = |name: &str, f: f64, sigma: Option<f64>| match sigma {
+        Some(sd) => format!(
+            "{name} = {f:.1} ± {sd:.1} px (σ/f = {:.1} %)",
+            100.0 * sd / f.abs()
+        ),
+        None => format!("{name} = {f:.1} px with no σ (the normal matrix is singular)"),
+    };
+    format!(
+        "{}, {} (a fit is refused above σ/f = {:.0} %)",
+        one("fx", fx, sigma_fx),
+        one("fy", fy, sigma_fy),
+        100.0 * intrinsics::MAX_RELATIVE_SIGMA_F
+    )
+}
+
 /// Why a calibration could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibError {
@@ -52,6 +69,24 @@ pub enum CalibError {
     NotFinite { view: usize },
     #[error("degenerate configuration: {what}")]
     Degenerate { what: String },
+    #[error(
+        "degenerate configuration: the views do not constrain the focal length: the target's \
+         tilts from the optical axis are min {:.1}°, median {:.1}°, max {:.1}° (refused when none \
+         exceeds {:.0}°), and {}",
+        tilts_deg.min, tilts_deg.median, tilts_deg.max, intrinsics::MIN_TILT_DEG,
+        focal_evidence(*fx, *fy, *sigma_fx, *sigma_fy)
+    )]
+    FocalUnconstrained {
+        /// The spread of the views' tilts (angle between the target's normal and the optical
+        /// axis), degrees.
+        tilts_deg: intrinsics::TiltSpread,
+        /// The fit's focal lengths, pixels.
+        fx: f64,
+        fy: f64,
+        /// Their σ from the fit's covariance, pixels; `None` when the normal matrix is singular.
+        sigma_fx: Option<f64>,
+        sigma_fy: Option<f64>,
+    },
     #[error("the optimisation failed: {what}")]
     NotConverged { what: String },
     #[error("camera model: {0}")]

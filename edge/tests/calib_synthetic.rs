@@ -9,11 +9,11 @@ use calib_common::{lab_pattern, lab_poses, site_pattern, standing_target, truth}
 use edge::calib::{
     self, IntrinsicsOptions, calibrate_intrinsics, chain_camera, place_camera, relative_pose,
 };
-use nalgebra::{IsometryMatrix3, Point2, Point3, Vector3};
-use rand::SeedableRng;
+use nalgebra::{IsometryMatrix3, Point2, Point3, Rotation3, Translation3, Vector3};
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use schemas::camera::{Camera, look_at};
+use schemas::camera::{Camera, Distortion, Intrinsics, look_at};
 use schemas::target::Pattern;
 
 const NOISE_PX: f64 = 0.1;
@@ -156,6 +156,134 @@ fn refuses_too_few_views_and_wrong_point_counts() {
         calibrate_intrinsics(&pattern, &views, 768, 576, &IntrinsicsOptions::default()),
         Err(calib::CalibError::WrongPointCount { view: 2, .. })
     ));
+}
+
+/// A 1920 × 1080 camera (f 1400 px, principal point 20 px off centre, k1 `k1`) and 40 views of
+/// an 11 × 4 grid, each tilted by a random angle below `max_tilt_rad` about a random axis, moved
+/// around the image, with 0.3 px of noise.
+fn hd_views(max_tilt_rad: f64, k1: f64, seed: u64) -> (Pattern, Vec<Vec<Point2<f64>>>) {
+    let pattern = Pattern {
+        rows: 11,
+        cols: 4,
+        spacing_m: 0.02,
+        dot_diameter_m: 0.01,
+    };
+    let f = 1400.0;
+    let k = Intrinsics {
+        fx: f,
+        fy: f * 1.001,
+        cx: 979.5,
+        cy: 529.5,
+        distortion: Distortion {
+            k1,
+            ..Distortion::default()
+        },
+    };
+    let cam = Camera::new("hd", 1920, 1080, k);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, 0.3).unwrap();
+    let middle = Vector3::new(3.5 * 0.02, 5.0 * 0.02, 0.0);
+    let mut views = vec![];
+    while views.len() < 40 {
+        let axis: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+        let tilt: f64 = rng.random_range(0.0..max_tilt_rad);
+        let spin = rng.random_range(-0.3..0.3);
+        let r = Rotation3::new(Vector3::new(axis.cos() * tilt, axis.sin() * tilt, spin));
+        let z = rng.random_range(0.25..0.6);
+        let t = Vector3::new(
+            rng.random_range(-0.15..0.15) * z,
+            rng.random_range(-0.08..0.08) * z,
+            z,
+        ) - r * middle;
+        let pose = IsometryMatrix3::from_parts(Translation3::from(t), r);
+        // A view with a dot off the image is drawn again.
+        let pixels: Option<Vec<Point2<f64>>> = pattern
+            .points()
+            .iter()
+            .map(|p| {
+                let px = cam.project_camera_point(&(pose * p)).ok()?;
+                cam.contains_pixel(&px).then(|| {
+                    Point2::new(px.x + noise.sample(&mut rng), px.y + noise.sample(&mut rng))
+                })
+            })
+            .collect();
+        views.extend(pixels);
+    }
+    (pattern, views)
+}
+
+#[test]
+fn fits_slightly_tilted_views_that_the_closed_form_start_alone_refused() {
+    // Tilts below 5.7°, strong barrel distortion: both closed-form starts go unphysical on
+    // these two seeds (the former check refused them: "all fronto-parallel?"), while the fit
+    // pins the focal length to 2 %.
+    for seed in [6, 16] {
+        let (pattern, views) = hd_views(0.1, -0.3, seed);
+        let c = calibrate_intrinsics(&pattern, &views, 1920, 1080, &IntrinsicsOptions::default())
+            .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+        let sd = c.std_dev[0].unwrap();
+        assert!(sd < 0.03 * c.intrinsics.fx, "seed {seed}: σ {sd}");
+        assert!(
+            (c.intrinsics.fx - 1400.0).abs() < 3.0 * sd,
+            "seed {seed}: fx {} ± {sd}",
+            c.intrinsics.fx
+        );
+        assert!(c.rms_px < 0.45, "seed {seed}: {} px", c.rms_px);
+        let tilt_max = c.tilts_deg.iter().copied().fold(0.0, f64::max);
+        assert!((2.0..6.0).contains(&tilt_max), "{:?}", c.tilts_deg);
+    }
+}
+
+#[test]
+fn refuses_fronto_parallel_views_with_their_tilts_and_the_focal_sigma() {
+    let (pattern, views) = hd_views(1e-9, -0.1, 0);
+    let e = calibrate_intrinsics(&pattern, &views, 1920, 1080, &IntrinsicsOptions::default())
+        .unwrap_err();
+    assert!(
+        matches!(e, calib::CalibError::FocalUnconstrained { .. }),
+        "{e:?}"
+    );
+    let said = e.to_string();
+    for part in [
+        "the views do not constrain the focal length",
+        "tilts from the optical axis are min ",
+        "median ",
+        "max ",
+        "fx = ",
+        "σ/f = ",
+    ] {
+        assert!(said.contains(part), "{said}");
+    }
+    // The lab camera, noise-free and square on: the tilts alone say it.
+    let cam = truth();
+    let pattern = lab_pattern();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let square_on: Vec<Vec<Point2<f64>>> =
+        [(0.0, 0.0, 0.4), (0.05, -0.03, 0.5), (-0.04, 0.02, 0.45)]
+            .iter()
+            .map(|&(x, y, z)| {
+                let pose = IsometryMatrix3::from_parts(
+                    Translation3::new(x, y, z)
+                        * Translation3::from(-calib_common::middle(&pattern).coords),
+                    Rotation3::identity(),
+                );
+                project(&cam, &pose, &pattern, &mut rng, 0.0)
+            })
+            .collect();
+    let e = calibrate_intrinsics(
+        &pattern,
+        &square_on,
+        768,
+        576,
+        &IntrinsicsOptions::default(),
+    )
+    .unwrap_err();
+    match e {
+        calib::CalibError::FocalUnconstrained { tilts_deg, .. } => {
+            assert!(tilts_deg.max < 2.0, "{tilts_deg:?}")
+        }
+        other => panic!("{other}"),
+    }
 }
 
 /// A wall camera 4 m from the target, in the direction of `from`, looking at it.

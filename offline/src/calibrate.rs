@@ -367,10 +367,12 @@ pub fn describe_intrinsics(r: &Intrinsics, out: &Path) -> String {
     let c = &r.calibration;
     let k = &c.intrinsics;
     let sd = |i: usize| c.std_dev[i].unwrap_or(0.0);
+    let tilts = edge::calib::intrinsics::TiltSpread::of(&c.tilts_deg);
     let mut s = format!(
         "camera {}: {}×{} px from {} images, RMS {:.4} px\n\
          fx = {:.3} ± {:.3}, fy = {:.3} ± {:.3}, u0 = {:.3} ± {:.3}, v0 = {:.3} ± {:.3} px\n\
-         k1 = {:.6}, k2 = {:.6}, p1 = {:.6}, p2 = {:.6}, k3 = {:.6}\n",
+         k1 = {:.6}, k2 = {:.6}, p1 = {:.6}, p2 = {:.6}, k3 = {:.6}\n\
+         target tilts from the optical axis: min {:.1}°, median {:.1}°, max {:.1}°\n",
         r.camera.name,
         r.camera.width,
         r.camera.height,
@@ -388,7 +390,10 @@ pub fn describe_intrinsics(r: &Intrinsics, out: &Path) -> String {
         k.distortion.k2,
         k.distortion.p1,
         k.distortion.p2,
-        k.distortion.k3
+        k.distortion.k3,
+        tilts.min,
+        tilts.median,
+        tilts.max
     );
     for (path, rms) in r.used.iter().zip(&c.per_view_rms_px) {
         let flag = if r.outliers.contains(path) {

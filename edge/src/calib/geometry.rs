@@ -18,6 +18,11 @@ use super::CalibError;
 /// names, re-exported for the calibration's modules and reports.
 pub use schemas::camera::{CX, CY, FX, FY, INTRINSIC_NAMES, K1, K2, K3, N_INTRINSICS, P1, P2};
 
+/// The starting focal length when neither closed form gives a physical one, in units of the
+/// image's larger side: 1 is a 53° field of view across it, a middle guess between long and wide
+/// lenses that the fit moves wherever the views constrain the focal length.
+pub const DEFAULT_FOCAL_PER_SIZE: f64 = 1.0;
+
 /// The cross-product matrix: `skew(a) * b = a × b`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
@@ -138,14 +143,15 @@ fn zhang_row(h: &Matrix3<f64>, i: usize, j: usize) -> [f64; 6] {
 }
 
 /// Closed-form focal lengths and principal point from plane homographies (Zhang 2000, §3.1),
-/// with zero skew imposed. Homographies map target (x, y) in metres to raw pixels. Falls back to
-/// OpenCV's initialisation (principal point at the image centre, focal lengths by least squares)
-/// when the closed form is not physical (fewer than three views, or noise).
-pub fn zhang_intrinsics(
-    homographies: &[Matrix3<f64>],
-    width: u32,
-    height: u32,
-) -> Result<Intrinsics, CalibError> {
+/// with zero skew imposed: the starting point of the fit, which alone judges whether the views
+/// constrain the focal length (`intrinsics::calibrate_intrinsics`). Homographies map target
+/// (x, y) in metres to raw pixels. Falls back to OpenCV's initialisation (principal point at the
+/// image centre, focal lengths by least squares, |1/f²| as OpenCV takes it) when the closed form
+/// is not physical (fewer than three views, noise, distortion), and to
+/// [`DEFAULT_FOCAL_PER_SIZE`] × the image's larger side when that is not physical either:
+/// nearly fronto-parallel views or strong distortion leave both closed forms to noise, while
+/// the fit from a rough start still converges.
+pub fn zhang_intrinsics(homographies: &[Matrix3<f64>], width: u32, height: u32) -> Intrinsics {
     // Condition the pixel side: centre the image, scale by its size.
     let s = f64::from(width.max(height));
     let (c0x, c0y) = (
@@ -211,7 +217,7 @@ pub fn zhang_intrinsics(
             distortion: Distortion::default(),
         };
         if plausible(&k) {
-            return Ok(k);
+            return k;
         }
     }
     // OpenCV's initIntrinsicParams2D: principal point at the centre, then for a = 1/fx²,
@@ -238,30 +244,20 @@ pub fn zhang_intrinsics(
             atb += a * y;
         }
     }
-    let ab = ata.try_inverse().map(|m| m * atb);
-    let k = match ab {
-        Some(ab) if ab.x > 0.0 && ab.y > 0.0 => Intrinsics {
-            fx: s / ab.x.sqrt(),
-            fy: s / ab.y.sqrt(),
-            cx: c0x,
-            cy: c0y,
-            distortion: Distortion::default(),
-        },
-        _ => {
-            return Err(CalibError::Degenerate {
-                what: "the views do not constrain the focal length (all fronto-parallel?)".into(),
-            });
-        }
+    let centred = |fx: f64, fy: f64| Intrinsics {
+        fx,
+        fy,
+        cx: c0x,
+        cy: c0y,
+        distortion: Distortion::default(),
     };
-    if plausible(&k) {
-        Ok(k)
-    } else {
-        Err(CalibError::Degenerate {
-            what: format!(
-                "initial focal lengths are implausible (fx = {:.1}, fy = {:.1} px)",
-                k.fx, k.fy
-            ),
-        })
+    let k = ata
+        .try_inverse()
+        .map(|m| m * atb)
+        .map(|ab| centred(s / ab.x.abs().sqrt(), s / ab.y.abs().sqrt()));
+    match k {
+        Some(k) if plausible(&k) => k,
+        _ => centred(DEFAULT_FOCAL_PER_SIZE * s, DEFAULT_FOCAL_PER_SIZE * s),
     }
 }
 

@@ -5,7 +5,7 @@
 //! fx, fy, u0, v0, k1, k2, p1, p2 (k3 optional) and all poses together, minimising the
 //! reprojection error in raw pixels. Units: pixels; target points in metres.
 
-use nalgebra::{IsometryMatrix3, Point2};
+use nalgebra::{IsometryMatrix3, Point2, Vector3};
 use schemas::camera::Intrinsics;
 use schemas::target::Pattern;
 
@@ -26,6 +26,17 @@ pub const MIN_VIEWS: usize = 3;
 pub const OUTLIER_RATIO: f64 = 3.0;
 /// ...and exceeds this absolute floor (pixels): below it, a view is good whatever the ratio.
 pub const OUTLIER_FLOOR_PX: f64 = 0.1;
+/// A fit is refused when no view tilts the target more than this from the optical axis, degrees.
+/// Fronto-parallel views leave the focal length and the target's distance trading off exactly
+/// (with k1 ∝ f², k2 ∝ f⁴, p ∝ f compensating the distortion); the focal length comes from the
+/// target's foreshortening alone. Measured (40 views of an 11 × 4 grid, 1920 × 1080, f 1400 px,
+/// 0.3 px noise, `calib_synthetic`): tilts up to 1.7° leave σ/f at 16–26 %, up to 2.9° at
+/// 4.5–9 %, up to 5.7° at 1.3–2 %.
+pub const MIN_TILT_DEG: f64 = 2.0;
+/// ...or when a focal length's σ from the fit's covariance exceeds this fraction of it: beyond
+/// 10 % the focal length is the noise's, not the views' (the measurements above: views under 2°
+/// land above it, views up to 3° below).
+pub const MAX_RELATIVE_SIGMA_F: f64 = 0.1;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntrinsicsOptions {
@@ -59,7 +70,37 @@ pub struct IntrinsicsCalibration {
     pub camera_from_target: Vec<IsometryMatrix3<f64>>,
     /// Views whose RMS is far above the others' (see [`OUTLIER_RATIO`]).
     pub outlier_views: Vec<usize>,
+    /// Each view's tilt: the angle between the target's normal and the optical axis, degrees.
+    pub tilts_deg: Vec<f64>,
     pub iterations: usize,
+}
+
+/// The smallest, median and largest of the views' tilts, degrees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltSpread {
+    pub min: f64,
+    pub median: f64,
+    pub max: f64,
+}
+
+impl TiltSpread {
+    pub fn of(tilts_deg: &[f64]) -> TiltSpread {
+        let mut sorted = tilts_deg.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let at = |i: usize| sorted.get(i).copied().unwrap_or(f64::NAN);
+        TiltSpread {
+            min: at(0),
+            median: at(sorted.len() / 2),
+            max: at(sorted.len().saturating_sub(1)),
+        }
+    }
+}
+
+/// The angle between the target's normal and the camera's optical axis, degrees (0 for a
+/// fronto-parallel view, whichever side of the target faces the camera).
+pub fn tilt_deg(camera_from_target: &IsometryMatrix3<f64>) -> f64 {
+    let normal = camera_from_target.rotation * Vector3::z();
+    normal.z.abs().min(1.0).acos().to_degrees()
 }
 
 fn check_views(pattern: &Pattern, views: &[Vec<Point2<f64>>]) -> Result<(), CalibError> {
@@ -100,7 +141,7 @@ pub fn calibrate_intrinsics(
         .iter()
         .map(|pixels| homography(&plane, pixels))
         .collect::<Result<Vec<_>, _>>()?;
-    let k0 = zhang_intrinsics(&homographies, width, height)?;
+    let k0 = zhang_intrinsics(&homographies, width, height);
     let k_inv = k0
         .matrix()
         .try_inverse()
@@ -137,12 +178,36 @@ pub fn calibrate_intrinsics(
         fixed: vec![],
         observations,
     };
-    let solution = bundle.solve(options.max_iterations)?;
-    let covariance = covariance(&solution)?;
+    let initial_tilts: Vec<f64> = bundle.poses.iter().map(tilt_deg).collect();
+    let solution = match bundle.solve(options.max_iterations) {
+        Ok(s) => s,
+        // A fit from views that cannot constrain it may wander off (behind the camera, a
+        // non-finite cost): say why, with the evidence there is.
+        Err(_) if TiltSpread::of(&initial_tilts).max < MIN_TILT_DEG => {
+            return Err(CalibError::FocalUnconstrained {
+                tilts_deg: TiltSpread::of(&initial_tilts),
+                fx: k0.fx,
+                fy: k0.fy,
+                sigma_fx: None,
+                sigma_fy: None,
+            });
+        }
+        Err(e) => return Err(e),
+    };
     let b = &solution.problem;
     let intrinsics = *b.cameras.first().ok_or_else(|| CalibError::NotConverged {
         what: "no camera".into(),
     })?;
+    let tilts_deg: Vec<f64> = b.poses.iter().map(tilt_deg).collect();
+    // A singular normal matrix leaves the σ unknown: the conditioning check refuses the fit.
+    let covariance = covariance(&solution).ok();
+    let mut std_dev = [None; N_INTRINSICS];
+    if let Some(cov) = &covariance {
+        for (i, &param) in active.iter().enumerate() {
+            std_dev[param] = Some(cov[(i, i)].max(0.0).sqrt()).filter(|sd| sd.is_finite());
+        }
+    }
+    check_conditioning(&intrinsics, &std_dev, &tilts_deg)?;
     if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0) {
         return Err(CalibError::NotConverged {
             what: format!(
@@ -150,10 +215,6 @@ pub fn calibrate_intrinsics(
                 intrinsics.fx, intrinsics.fy
             ),
         });
-    }
-    let mut std_dev = [None; N_INTRINSICS];
-    for (i, &param) in active.iter().enumerate() {
-        std_dev[param] = Some(covariance[(i, i)].max(0.0).sqrt());
     }
     let (rms_px, per_view_rms_px) = b.rms_px(views.len());
     let outlier_views = flag_outliers(&per_view_rms_px);
@@ -164,9 +225,31 @@ pub fn calibrate_intrinsics(
         sigma_px: sigma_px(&solution),
         camera_from_target: b.poses.clone(),
         outlier_views,
+        tilts_deg,
         iterations: solution.iterations,
         per_view_rms_px,
     })
+}
+
+/// Refuse a fit whose focal length the views do not constrain: no view tilted more than
+/// [`MIN_TILT_DEG`], or a focal length's σ unknown or above [`MAX_RELATIVE_SIGMA_F`] of it.
+fn check_conditioning(
+    k: &Intrinsics,
+    std_dev: &[Option<f64>; N_INTRINSICS],
+    tilts_deg: &[f64],
+) -> Result<(), CalibError> {
+    let tilts = TiltSpread::of(tilts_deg);
+    let loose = |f: f64, sd: Option<f64>| sd.is_none_or(|sd| sd > MAX_RELATIVE_SIGMA_F * f.abs());
+    if tilts.max < MIN_TILT_DEG || loose(k.fx, std_dev[FX]) || loose(k.fy, std_dev[FY]) {
+        return Err(CalibError::FocalUnconstrained {
+            tilts_deg: tilts,
+            fx: k.fx,
+            fy: k.fy,
+            sigma_fx: std_dev[FX],
+            sigma_fy: std_dev[FY],
+        });
+    }
+    Ok(())
 }
 
 /// Views whose RMS exceeds [`OUTLIER_RATIO`] × the median view's RMS and [`OUTLIER_FLOOR_PX`].
