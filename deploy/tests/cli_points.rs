@@ -91,6 +91,50 @@ fn intrinsics_from_an_opencv_point_file_reach_opencv_s_rms() {
     assert_eq!(frames[0], "frame_00");
 }
 
+#[test]
+fn intrinsics_from_opencv_s_chessboard_sample_views_match_calibrate_camera() {
+    // Real images: OpenCV's left01…left14.jpg, their corners found by OpenCV and written as
+    // LPS's own point file (tools/calib_fixture.py), beside cv2.calibrateCamera's result.
+    let points = data("opencv_left.json");
+    let file: Value = serde_json::from_str(&std::fs::read_to_string(&points).unwrap()).unwrap();
+    let reference: Value =
+        serde_json::from_str(&std::fs::read_to_string(data("opencv_left_reference.json")).unwrap())
+            .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let pattern = pattern_file(dir.path(), &file);
+    let out = dir.path().join("left.json");
+    let (ok, stdout, err) = lps(&intrinsics_args(&pattern, &points, &out));
+    assert!(ok, "{err}");
+    assert!(err.contains("13 frames"), "{err}");
+    assert!(
+        stdout.contains("from 13 images")
+            && stdout.contains("target tilts from the optical axis: min ")
+            && stdout.contains("left02.jpg: 1.0865 px  OUTLIER"),
+        "{stdout}"
+    );
+    let cam = Camera::load(&out).unwrap();
+    let report = &cam.extra["calibration"];
+    let ours = f(&report["rms_px"]);
+    let cv = &reference["opencv"];
+    println!(
+        "RMS: ours {ours:.5} px, OpenCV {:.5} px\n{stdout}",
+        f(&cv["rms_px"])
+    );
+    assert!(
+        ours <= f(&cv["rms_px"]) * 1.05 + 1e-6,
+        "{ours} vs {}",
+        cv["rms_px"]
+    );
+    let k = &cam.intrinsics;
+    for (name, ours) in [("fx", k.fx), ("fy", k.fy), ("cx", k.cx), ("cy", k.cy)] {
+        let (theirs, sd) = (f(&cv[name]), f(&report["std_dev"][name]));
+        assert!(
+            (ours - theirs).abs() < (3.0 * sd).min(2.0),
+            "{name}: ours {ours} ± {sd}, OpenCV {theirs}"
+        );
+    }
+}
+
 /// A camera of the stereo fixture: its true intrinsics, placed at `pose` when given.
 fn stereo_camera(g: &Value, name: &str, pose: Option<IsometryMatrix3<f64>>) -> Camera {
     let k = &g["stereo"]["intrinsics"];
