@@ -23,9 +23,9 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::messages::{
-    AgentCounters, BeaconAdvert, CameraFrame, ClockQuery, ClockReply, FleetState, Invalid,
-    JSON_VERSION, Mission, MissionAnswer, MissionRequest, Observation, Odometry, Prediction,
-    RobotState, Setpoint, SimClock, SimTruth, WIRE_VERSION,
+    AgentCounters, BeaconAdvert, CameraFrame, CameraSource, ClockQuery, ClockReply, FleetState,
+    Invalid, JSON_VERSION, Mission, MissionAnswer, MissionRequest, Observation, Odometry,
+    Prediction, RobotState, Setpoint, SimClock, SimTruth, WIRE_VERSION,
 };
 
 /// Zenoh encoding to set on postcard puts (`Encoding::from(POSTCARD_ENCODING)`), with the
@@ -64,7 +64,7 @@ macro_rules! message {
 }
 
 message!(WireMessage: Observation, Prediction, Odometry, Setpoint, SimTruth, SimClock, CameraFrame, ClockQuery, ClockReply);
-message!(JsonMessage: Mission, MissionRequest, MissionAnswer, RobotState, FleetState, BeaconAdvert, AgentCounters);
+message!(JsonMessage: Mission, MissionRequest, MissionAnswer, RobotState, FleetState, BeaconAdvert, AgentCounters, CameraSource);
 
 /// Which part of a postcard payload was being read when it ended or broke.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

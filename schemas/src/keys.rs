@@ -8,6 +8,7 @@
 //! | --- | --- |
 //! | `lps/cameras/{cam}/observations` | [`observations`], wildcard [`all_observations`] |
 //! | `lps/cameras/{cam}/info` | [`camera_info`], wildcard [`all_camera_info`] |
+//! | `lps/cameras/{cam}/source` | [`camera_source`], wildcard [`all_camera_sources`] |
 //! | `lps/robots/{id}/prediction` | [`prediction`], wildcard [`all_predictions`] |
 //! | `lps/robots/{id}/odometry` | [`odometry`], wildcard [`all_odometry`] |
 //! | `lps/robots/{id}/setpoint` | [`setpoint`], wildcard [`all_setpoints`] |
@@ -164,6 +165,12 @@ pub fn camera_info(cam: &str) -> String {
     camera_key(cam, "info")
 }
 
+/// `lps/cameras/{cam}/source`: whether the edge's frame source gives frames, and why not
+/// (queryable, JSON [`crate::messages::CameraSource`]).
+pub fn camera_source(cam: &str) -> String {
+    camera_key(cam, "source")
+}
+
 /// `lps/cameras/{cam}/counters`: the edge's own message counters (queryable, JSON).
 pub fn camera_counters(cam: &str) -> String {
     camera_key(cam, "counters")
@@ -242,6 +249,11 @@ pub fn all_camera_info() -> &'static str {
     "lps/cameras/*/info"
 }
 
+/// `lps/cameras/*/source`.
+pub fn all_camera_sources() -> &'static str {
+    "lps/cameras/*/source"
+}
+
 /// `lps/robots/*/prediction`.
 pub fn all_predictions() -> &'static str {
     "lps/robots/*/prediction"
@@ -302,6 +314,11 @@ pub enum Key<'a> {
     },
     /// `lps/cameras/{camera}/image`
     Image {
+        /// Camera id.
+        camera: &'a str,
+    },
+    /// `lps/cameras/{camera}/source`
+    CameraSource {
         /// Camera id.
         camera: &'a str,
     },
@@ -377,9 +394,10 @@ impl<'a> Key<'a> {
     /// The camera id this key is about, if any.
     pub fn camera(&self) -> Option<&'a str> {
         match *self {
-            Key::Observations { camera } | Key::CameraInfo { camera } | Key::Image { camera } => {
-                Some(camera)
-            }
+            Key::Observations { camera }
+            | Key::CameraInfo { camera }
+            | Key::Image { camera }
+            | Key::CameraSource { camera } => Some(camera),
             Key::Alive {
                 role: Role::Edge,
                 id,
@@ -407,6 +425,7 @@ pub fn parse_key(key: &str) -> Option<Key<'_>> {
         [ROOT, "cameras", camera, "observations"] => Key::Observations { camera },
         [ROOT, "cameras", camera, "info"] => Key::CameraInfo { camera },
         [ROOT, "cameras", camera, "image"] => Key::Image { camera },
+        [ROOT, "cameras", camera, "source"] => Key::CameraSource { camera },
         [ROOT, "robots", robot, "prediction"] => Key::Prediction { robot },
         [ROOT, "robots", robot, "odometry"] => Key::Odometry { robot },
         [ROOT, "robots", robot, "setpoint"] => Key::Setpoint { robot },
@@ -513,6 +532,8 @@ mod tests {
         assert_eq!(all_robot_states(), "lps/robots/*/state");
         assert_eq!(all_beacons(), "lps/robots/*/beacon");
         assert_eq!(all_camera_info(), "lps/cameras/*/info");
+        assert_eq!(all_camera_sources(), "lps/cameras/*/source");
+        assert_eq!(camera_source("c1"), "lps/cameras/c1/source");
         assert_eq!(all_sim_truth(), "lps/sim/truth/*");
         assert_eq!(all_alive(), "lps/alive/**");
         assert_eq!(alive_of_role(Role::Robot), "lps/alive/robot/*");
@@ -577,6 +598,7 @@ mod tests {
             (observations("c1"), Key::Observations { camera: "c1" }),
             (camera_info("c2"), Key::CameraInfo { camera: "c2" }),
             (image("c3"), Key::Image { camera: "c3" }),
+            (camera_source("c3"), Key::CameraSource { camera: "c3" }),
             (prediction("r1"), Key::Prediction { robot: "r1" }),
             (odometry("r1"), Key::Odometry { robot: "r1" }),
             (setpoint("r1"), Key::Setpoint { robot: "r1" }),

@@ -212,3 +212,25 @@ fn json_garbage_never_panics() {
         }
     }
 }
+
+#[test]
+fn camera_source_json_is_pinned() {
+    let s = CameraSource {
+        camera: "c1".into(),
+        source: "gst:v4l2src".into(),
+        online: false,
+        reason: Some("pipeline reached end of stream".into()),
+        retry_in_s: Some(0.5),
+    };
+    let json = String::from_utf8(encode_json(&s).unwrap()).unwrap();
+    assert_eq!(
+        json,
+        r#"{"wire_version":1,"camera":"c1","source":"gst:v4l2src","online":false,"reason":"pipeline reached end of stream","retry_in_s":0.5}"#
+    );
+    assert_eq!(decode_json::<CameraSource>(json.as_bytes()).unwrap(), s);
+    // A negative delay, or a camera id that is no key chunk, is refused.
+    let bad = br#"{"camera": "c1", "source": "sim", "online": false, "retry_in_s": -1}"#;
+    assert!(decode_json::<CameraSource>(bad).is_err());
+    let bad = br#"{"camera": "c/1", "source": "sim", "online": true}"#;
+    assert!(decode_json::<CameraSource>(bad).is_err());
+}

@@ -45,8 +45,8 @@ pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};
 pub use state::{
-    AgentCounters, CameraPlacement, CameraStatus, FleetState, LatencyStats, LocalizationMode,
-    MessageCounters, MissionAnswer, MissionProgress, MissionStatus, RobotState,
+    AgentCounters, CameraPlacement, CameraSource, CameraStatus, FleetState, LatencyStats,
+    LocalizationMode, MessageCounters, MissionAnswer, MissionProgress, MissionStatus, RobotState,
     SHOWN_PATH_SPACING_M,
 };
 pub use validate::{Invalid, InvalidReason, Readable};

@@ -162,6 +162,37 @@ impl AgentCounters {
     }
 }
 
+/// `lps/cameras/{cam}/source` (JSON, queryable): whether an edge's frame source gives frames
+/// and, when it does not, why (a GStreamer pipeline that stalled, ended or failed to start, and
+/// when it is tried again). What the fleet's `online` cannot say: the fleet sees only that
+/// observations stopped.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct CameraSource {
+    /// The camera's id.
+    pub camera: String,
+    /// The source as `lps edge --source` names it.
+    pub source: String,
+    /// Whether it gives frames: since its latest frame, until a fault.
+    pub online: bool,
+    /// Why not, when it does not (`no frame yet` before the first).
+    #[serde(default)]
+    pub reason: Option<String>,
+    /// While offline, how long until the source is tried again, s.
+    #[serde(default)]
+    pub retry_in_s: Option<f64>,
+}
+
+impl CameraSource {
+    /// A valid camera id, a finite non-negative retry delay.
+    pub fn validate(&self) -> Check {
+        id("camera", &self.camera)?;
+        if let Some(t) = self.retry_in_s {
+            at_least("retry_in_s", t, 0.0)?;
+        }
+        Ok(())
+    }
+}
+
 /// The fleet's answer to the latest request put on a robot's mission key (a mission or a
 /// cancel, or bytes that are neither): a client that put one finds out here whether it was
 /// taken, even when the robot's [`MissionProgress`] still shows the mission under way (a refused

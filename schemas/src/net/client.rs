@@ -25,8 +25,8 @@ use crate::camera::Camera;
 use crate::codec::{JSON_ENCODING, JsonMessage, POSTCARD_ENCODING, decode_json, encode_json};
 use crate::keys::{self, KeyError};
 use crate::messages::{
-    ClockQuery, ClockReply, FleetState, Mission, MissionAnswer, MissionCancel, MissionProgress,
-    MissionRequest, MissionStatus, RobotState,
+    CameraSource, ClockQuery, ClockReply, FleetState, Mission, MissionAnswer, MissionCancel,
+    MissionProgress, MissionRequest, MissionStatus, RobotState,
 };
 
 /// How long one query waits unless [`FleetClient::with_timeout`] says otherwise: the fleet
@@ -380,6 +380,25 @@ impl FleetClient {
             }
         })
         .await?;
+        Ok(found)
+    }
+
+    /// What the edges say of their frame sources on `lps/cameras/*/source` (none when no edge
+    /// answers): whether each gives frames and why not. A reply that does not decode, or names
+    /// another camera than its key, is logged and left out.
+    pub async fn camera_sources(&self) -> Result<Vec<CameraSource>, ClientError> {
+        let mut found = Vec::new();
+        self.get_each(keys::all_camera_sources(), |key, bytes| {
+            match decode_json::<CameraSource>(bytes) {
+                Ok(s) if keys::check_owner(key, keys::Owner::Camera(&s.camera)).is_ok() => {
+                    found.push(s)
+                }
+                Ok(s) => tracing::warn!("{key} answered for camera {}", s.camera),
+                Err(e) => tracing::warn!("camera source on {key}: {e}"),
+            }
+        })
+        .await?;
+        found.sort_by(|a, b| a.camera.cmp(&b.camera));
         Ok(found)
     }
 

@@ -35,5 +35,5 @@ pub use options::{
 };
 pub use wire::{
     Urgency, get_each, publish, publisher, put, queryable, reply_error, reply_json, serve_counters,
-    serve_json, subscribe, subscribe_json, subscribe_owned, token, watched,
+    serve_json, serve_json_of, subscribe, subscribe_json, subscribe_owned, token, watched,
 };

@@ -151,6 +151,24 @@ pub async fn serve_counters(
         .map_err(|e| NetError::declare("queryable", &key, e))
 }
 
+/// Declare a queryable on `key` answering each query with the message `now` gives then, JSON
+/// (an edge's frame source's state). `now` runs in Zenoh's callback: it only reads memory.
+pub async fn serve_json_of<T: JsonMessage>(
+    session: &Session,
+    key: String,
+    now: impl Fn() -> T + Send + Sync + 'static,
+) -> Result<Queryable<()>, NetError> {
+    let reply_key = key.clone();
+    session
+        .declare_queryable(key.clone())
+        .callback(move |q| match crate::codec::encode_json(&now()) {
+            Ok(bytes) => reply_json_now(&q, &reply_key, bytes),
+            Err(e) => reply_error(&q, &e.to_string()),
+        })
+        .await
+        .map_err(|e| NetError::declare("queryable", &key, e))
+}
+
 /// Declare a queryable on `key_expr` that hands each query to `handle` (which must not make
 /// network calls: queue the query instead).
 pub async fn queryable(
