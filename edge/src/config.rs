@@ -1,7 +1,8 @@
 //! How to start an edge agent: [`Config`] (one camera, its frame source, its detector, its
 //! network and clocks), built for a scenario's simulated camera ([`Config::simulated`]), its
 //! projected camera ([`Config::projected`]), a directory of images ([`Config::directory`]) or a
-//! ROS 2 camera ([`Config::ros2`]), or field by field; handed to [`crate::run`] (one camera) or
+//! ROS 2 camera ([`Config::ros2`]) or a GStreamer pipeline ([`Config::gstreamer`]), or field by
+//! field; handed to [`crate::run`] (one camera) or
 //! [`crate::run_many`] (the cameras of one host on one session).
 
 use std::path::PathBuf;
@@ -53,7 +54,33 @@ pub enum SourceSpec {
         domain: u32,
         mode: HashMode,
     },
+    /// A GStreamer pipeline (`v4l2src device=/dev/video0 ! ...`), ended by the edge's own
+    /// `videoconvert ! appsink` (feature `gstreamer`; without it the edge refuses to start),
+    /// each frame stamped from its buffer's PTS less `stamp_latency_s`.
+    Gst {
+        pipeline: String,
+        /// How long before its PTS a frame was exposed, s: the camera file's stamp latency
+        /// once the camera file has one; [`DEFAULT_STAMP_LATENCY_S`] until then.
+        stamp_latency_s: f64,
+    },
 }
+
+impl SourceSpec {
+    /// The source as `lps edge --source` names it.
+    pub fn name(&self) -> String {
+        match self {
+            SourceSpec::Sim { .. } => "sim".into(),
+            SourceSpec::Projected { .. } => "projected".into(),
+            SourceSpec::Dir { dir, .. } => dir.display().to_string(),
+            SourceSpec::Ros2 { topic, .. } => format!("ros2:{topic}"),
+            SourceSpec::Gst { pipeline, .. } => format!("gst:{pipeline}"),
+        }
+    }
+}
+
+/// A GStreamer camera's stamp latency unless told otherwise: none (its PTS is taken as the
+/// exposure). The hook for the camera file's stamp latency.
+pub const DEFAULT_STAMP_LATENCY_S: f64 = 0.0;
 
 /// How to run one edge agent.
 #[derive(Debug)]
@@ -180,6 +207,21 @@ impl Config {
             topic,
             domain,
             mode,
+        };
+        Config::new(camera, source, net, clock, time)
+    }
+
+    /// A camera through the GStreamer pipeline `pipeline` (the user's part, without the sink).
+    pub fn gstreamer(
+        camera: Camera,
+        pipeline: String,
+        net: NetOptions,
+        clock: Arc<dyn Clock>,
+        time: Arc<RoleTime>,
+    ) -> Config {
+        let source = SourceSpec::Gst {
+            pipeline,
+            stamp_latency_s: DEFAULT_STAMP_LATENCY_S,
         };
         Config::new(camera, source, net, clock, time)
     }

@@ -1,6 +1,6 @@
 //! A camera host as a user describes it (`lps edge`): its cameras by file or by a scenario's
-//! camera name, where their frames come from by name (`sim`, `projected`, `ros2:TOPIC`, a
-//! directory of images), the beacon registry to start with; turned into one [`Config`] per
+//! camera name, where their frames come from by name (`sim`, `projected`, `ros2:TOPIC`,
+//! `gst:PIPELINE`, a directory of images), the beacon registry to start with; turned into one [`Config`] per
 //! camera for [`crate::run_many`]. A simulated host's cameras share one world.
 
 use std::path::{Path, PathBuf};
@@ -16,6 +16,7 @@ use schemas::timesync::RoleTime;
 
 use crate::config::{Config, ConfigError, scenario_camera};
 use crate::sim::world::SimWorld;
+use crate::source::SourceError;
 
 /// Where a host's frames come from, by the name a user gives.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -28,6 +29,8 @@ pub enum SourceName {
     Ros2(String),
     /// The images of a directory.
     Directory(PathBuf),
+    /// A GStreamer pipeline (the user's part: the edge ends it in its own appsink).
+    Gst(String),
 }
 
 impl std::fmt::Display for SourceName {
@@ -38,14 +41,19 @@ impl std::fmt::Display for SourceName {
             SourceName::Projected => f.write_str("projected"),
             SourceName::Ros2(topic) => write!(f, "ros2:{topic}"),
             SourceName::Directory(dir) => write!(f, "{}", dir.display()),
+            SourceName::Gst(pipeline) => write!(f, "gst:{pipeline}"),
         }
     }
 }
 
 impl SourceName {
-    /// `sim`, `projected`, `ros2:TOPIC` (a relative topic is taken in the root namespace) or a
-    /// directory of images.
+    /// `sim`, `projected`, `ros2:TOPIC` (a relative topic is taken in the root namespace),
+    /// `gst:PIPELINE` (refused with GStreamer's message when it does not parse, and in a build
+    /// without GStreamer) or a directory of images.
     pub fn parse(text: &str) -> Result<SourceName, HostError> {
+        if let Some(pipeline) = text.strip_prefix("gst:") {
+            return gst_source(text, pipeline.trim());
+        }
         match text {
             "sim" => Ok(SourceName::Sim),
             "projected" => Ok(SourceName::Projected),
@@ -65,11 +73,35 @@ impl SourceName {
     }
 }
 
+/// A `gst:` source, its pipeline checked by GStreamer's parser.
+#[cfg(feature = "gstreamer")]
+fn gst_source(text: &str, pipeline: &str) -> Result<SourceName, HostError> {
+    if pipeline.is_empty() {
+        return Err(HostError::NoPipeline(text.to_string()));
+    }
+    crate::source::gst::check_pipeline(pipeline)?;
+    Ok(SourceName::Gst(pipeline.to_string()))
+}
+
+/// A `gst:` source in a build without GStreamer: refused, saying how to get it.
+#[cfg(not(feature = "gstreamer"))]
+fn gst_source(text: &str, _pipeline: &str) -> Result<SourceName, HostError> {
+    Err(SourceError::NoGstreamer(text.to_string()).into())
+}
+
 /// A camera host that cannot be set up, naming what was wrong.
 #[derive(Debug, thiserror::Error)]
 pub enum HostError {
-    #[error("source {0:?}: neither `sim`, `projected`, `ros2:TOPIC` nor a directory of images")]
+    #[error(
+        "source {0:?}: neither `sim`, `projected`, `ros2:TOPIC`, `gst:PIPELINE` nor a directory of images"
+    )]
     Source(String),
+    #[error(
+        "source {0:?}: no pipeline after `gst:` (e.g. `gst:v4l2src ! video/x-raw,format=GRAY8`)"
+    )]
+    NoPipeline(String),
+    #[error(transparent)]
+    FrameSource(#[from] SourceError),
     #[error("source {0:?}: {1}")]
     Topic(String, RmwError),
     #[error(
@@ -145,6 +177,9 @@ impl HostSpec {
                     let (domain, mode) = self.ros2;
                     Config::ros2(camera, topic.clone(), domain, mode, net, clock, time)
                 }
+                (SourceName::Gst(pipeline), _) => {
+                    Config::gstreamer(camera, pipeline.clone(), net, clock, time)
+                }
                 (SourceName::Directory(dir), _) => {
                     let (rate, looping) = (self.rate_hz, self.looping);
                     Config::directory(camera, dir.clone(), rate, looping, net, clock, time)
@@ -207,5 +242,33 @@ mod tests {
         assert!(e.starts_with("source \"ros2:\": no ROS 2 topic"), "{e}");
         let e = SourceName::parse("/no/such/dir").unwrap_err().to_string();
         assert!(e.contains("neither `sim`"), "{e}");
+    }
+
+    #[cfg(not(feature = "gstreamer"))]
+    #[test]
+    fn a_gstreamer_source_in_a_build_without_it_says_how_to_get_it() {
+        let e = SourceName::parse("gst:videotestsrc")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("built without GStreamer: rebuild with --features gstreamer"),
+            "{e}"
+        );
+    }
+
+    #[cfg(feature = "gstreamer")]
+    #[test]
+    fn a_gstreamer_source_is_its_pipeline_checked_by_gstreamer() {
+        assert_eq!(
+            SourceName::parse("gst: videotestsrc ! video/x-raw,format=GRAY8").unwrap(),
+            SourceName::Gst("videotestsrc ! video/x-raw,format=GRAY8".into())
+        );
+        let e = SourceName::parse("gst:").unwrap_err().to_string();
+        assert!(e.contains("no pipeline after `gst:`"), "{e}");
+        // GStreamer's own words.
+        let e = SourceName::parse("gst:nosuchelement ! fakesink")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no element \"nosuchelement\""), "{e}");
     }
 }

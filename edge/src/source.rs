@@ -9,9 +9,15 @@
 //!   [`load_gray8`] scales 16-bit files) and stamped with their header's capture time
 //!   ([`ros_image_stamp_ns`], ns since the epoch on the camera host's clock).
 //!
+//! - A GStreamer pipeline (feature `gstreamer`, [`gst`]): any camera GStreamer reaches
+//!   (`v4l2src`, `libcamerasrc`, `rtspsrc`, a file), stamped from its buffers' PTS.
+//!
 //! A camera on another interface is one more source beside these.
 
 use std::path::{Path, PathBuf};
+
+#[cfg(feature = "gstreamer")]
+pub mod gst;
 
 use image::{DynamicImage, GrayImage};
 use schemas::messages::SimTruth;
@@ -75,6 +81,12 @@ pub enum SourceError {
         "ROS 2 image stamp {sec} s {nanosec} ns is not a capture time (before or at the epoch)"
     )]
     RosStamp { sec: i32, nanosec: u32 },
+    #[error("GStreamer pipeline {pipeline:?} refused: {message}")]
+    GstParse { pipeline: String, message: String },
+    #[error("GStreamer: {0}")]
+    GstInit(String),
+    #[error("source {0:?}: built without GStreamer: rebuild with --features gstreamer")]
+    NoGstreamer(String),
 }
 
 /// Load one image file as 8-bit grey (16-bit scaled to 8 bits, colour to luma).

@@ -1,11 +1,14 @@
 //! The edge agent on the wire: the one module of `edge` that knows Zenoh.
 //!
 //! Captures frames (the simulated camera on the common trigger, a directory replayed at a
-//! rate, or a ROS 2 camera's `sensor_msgs/msg/Image` topic as its frames come), detects with
+//! rate, a ROS 2 camera's `sensor_msgs/msg/Image` topic or a GStreamer pipeline as their frames
+//! come), detects with
 //! windows of interest driven by `lps/robots/*/prediction`, publishes each frame's observation
 //! on `lps/cameras/{cam}/observations` stamped with its capture time, answers
 //! `lps/cameras/{cam}/info` with the camera file, learns robots' beacon designs from
-//! `lps/robots/*/beacon`, and holds the liveliness token `lps/alive/edge/{cam}`.
+//! `lps/robots/*/beacon`, answers `lps/cameras/{cam}/source` with whether its source gives
+//! frames (and why not: a GStreamer pipeline that stalled, ended or failed, retried with
+//! back-off), and holds the liveliness token `lps/alive/edge/{cam}`.
 //!
 //! A ROS 2 camera's images are decoded in the subscription's callback and queued (at most
 //! [`ROS2_QUEUE_DEPTH`]: when the edge falls behind the oldest is dropped for the newest, and
@@ -24,7 +27,7 @@ use schemas::beacon::BeaconDesign;
 use schemas::camera::Camera;
 use schemas::clock::Clock;
 use schemas::keys::{self, Role};
-use schemas::messages::{BeaconAdvert, Observation, Prediction, SimTruth};
+use schemas::messages::{BeaconAdvert, CameraSource, Observation, Prediction, SimTruth};
 use schemas::net::ros2::{RosNode, RosSubscription};
 use schemas::net::{self, Intake, NetError, Urgency};
 use schemas::ros2::msg::Image;
@@ -187,6 +190,20 @@ async fn serve(
         intake.clone(),
     )
     .await?;
+    let source_state = Arc::new(Mutex::new(CameraSource {
+        camera: cam_name.clone(),
+        source: source.name(),
+        online: false,
+        reason: Some("no frame yet".into()),
+        retry_in_s: None,
+    }));
+    let _source_q = {
+        let state = source_state.clone();
+        net::serve_json_of(session, keys::camera_source(&cam_name), move || {
+            state.lock().map(|s| s.clone()).unwrap_or_default()
+        })
+        .await?
+    };
     let _token = net::token(session, Role::Edge, &cam_name).await?;
     let publisher =
         net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;
@@ -204,7 +221,7 @@ async fn serve(
     });
 
     let mut core = EdgeCore::new(camera, registry, detect).with_full_scan_every(full_scan_every);
-    let mut frames = Frames::open(source, core.camera(), session, &intake, clock.now_ns()).await?;
+    let mut frames = Frames::open(source, core.camera(), session, &intake, &clock).await?;
     tokio::pin!(shutdown);
     let mut seq: u64 = 0;
     loop {
@@ -228,8 +245,28 @@ async fn serve(
                 tracing::warn!(camera = cam_name, "{why}");
                 continue;
             }
+            Capture::Offline { reason, retry_in } => {
+                tracing::warn!(
+                    camera = cam_name,
+                    "camera offline: {reason}; trying again in {:.1} s",
+                    retry_in.as_secs_f64()
+                );
+                if let Ok(mut s) = source_state.lock() {
+                    s.online = false;
+                    s.reason = Some(reason);
+                    s.retry_in_s = Some(retry_in.as_secs_f64());
+                }
+                continue;
+            }
             Capture::End => break,
         };
+        if let Ok(mut s) = source_state.lock()
+            && !s.online
+        {
+            s.online = true;
+            s.reason = None;
+            s.retry_in_s = None;
+        }
         take_gathered(&shared, &mut core);
         if !time.ready() {
             // No fleet time yet (no fleet has answered): a stamp would be a guess.
@@ -382,6 +419,8 @@ enum Frames {
         trigger: Trigger,
     },
     Ros2(Ros2Frames),
+    #[cfg(feature = "gstreamer")]
+    Gst(crate::source::gst::GstCamera),
 }
 
 /// What one capture gave.
@@ -392,6 +431,10 @@ enum Capture {
     Observed(Observation),
     /// No frame this time: why (a render or file error).
     Skip(String),
+    /// The source stopped giving frames: why, and when it is tried again (only a GStreamer
+    /// camera says so today).
+    #[cfg_attr(not(feature = "gstreamer"), allow(dead_code))]
+    Offline { reason: String, retry_in: Duration },
     /// The source ran out, or shut down while waiting.
     End,
 }
@@ -502,8 +545,9 @@ impl Frames {
         camera: &Camera,
         session: &zenoh::Session,
         intake: &Arc<Intake>,
-        now_ns: u64,
+        clock: &Arc<dyn Clock>,
     ) -> Result<Frames, EdgeError> {
+        let now_ns = clock.now_ns();
         Ok(match spec {
             SourceSpec::Sim {
                 renderer,
@@ -579,6 +623,10 @@ impl Frames {
                     _node: node,
                 })
             }
+            SourceSpec::Gst {
+                pipeline,
+                stamp_latency_s,
+            } => open_gst(&pipeline, stamp_latency_s, camera, clock)?,
         })
     }
 
@@ -655,8 +703,60 @@ impl Frames {
                     Err(e) => intake.refuse(ROS2_IMAGE_STREAM, &key, &e.to_string()),
                 }
             },
+            #[cfg(feature = "gstreamer")]
+            Frames::Gst(gst) => loop {
+                use crate::source::gst::GstEvent;
+                let event = tokio::select! {
+                    _ = shutdown.as_mut() => return Capture::End,
+                    event = gst.next() => event,
+                };
+                match event {
+                    // Stamped on the host's clock: to fleet time as the trigger's stamps go.
+                    Some(GstEvent::Frame(f)) => {
+                        return Capture::Frame(time.stamp(f.stamp_ns), f.image);
+                    }
+                    Some(GstEvent::Online) => tracing::info!("GStreamer camera gives frames"),
+                    Some(GstEvent::Offline { reason, retry_in }) => {
+                        return Capture::Offline { reason, retry_in };
+                    }
+                    None => return Capture::End,
+                }
+            },
         }
     }
+}
+
+/// A GStreamer camera's pipeline started (its string refused with GStreamer's message).
+#[cfg(feature = "gstreamer")]
+fn open_gst(
+    pipeline: &str,
+    stamp_latency_s: f64,
+    camera: &Camera,
+    clock: &Arc<dyn Clock>,
+) -> Result<Frames, EdgeError> {
+    let latency_s = if stamp_latency_s.is_finite() {
+        stamp_latency_s.max(0.0)
+    } else {
+        0.0
+    };
+    let settings = crate::source::gst::GstSettings {
+        width: camera.width,
+        height: camera.height,
+        stamp_latency_ns: (latency_s * 1e9) as u64,
+    };
+    let gst = crate::source::gst::GstCamera::open(pipeline, settings, clock.clone())?;
+    Ok(Frames::Gst(gst))
+}
+
+/// A GStreamer source in a build without GStreamer: refused, saying how to get it.
+#[cfg(not(feature = "gstreamer"))]
+fn open_gst(
+    pipeline: &str,
+    _stamp_latency_s: f64,
+    _camera: &Camera,
+    _clock: &Arc<dyn Clock>,
+) -> Result<Frames, EdgeError> {
+    Err(crate::source::SourceError::NoGstreamer(format!("gst:{pipeline}")).into())
 }
 
 /// Every known robot's truth at `stamp_ns`, waiting (bounded by [`TRUTH_WAIT`]) only while the
