@@ -1,6 +1,8 @@
 //! `lps camera check FILE`: validate a camera file and say what it describes.
 //! `lps camera noise IMAGE...`: the sensor's read noise and shot-noise gain from pairs of flat
 //! fields (photon transfer). Both in `offline::camera`.
+//! `lps camera list`: the cameras GStreamer's device monitor finds, with their formats (a build
+//! with the `gstreamer` feature).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -32,6 +34,9 @@ pub enum CameraCommand {
         #[arg(required = true)]
         images: Vec<PathBuf>,
     },
+    /// The cameras GStreamer's device monitor finds (Video/Source: V4L2, libcamera, ...), with
+    /// the formats each gives: what `lps edge --source gst:...` can open.
+    List,
 }
 
 pub fn run(cmd: CameraCommand) -> Result<ExitCode> {
@@ -45,7 +50,47 @@ pub fn run(cmd: CameraCommand) -> Result<ExitCode> {
             json,
             images,
         } => noise(&images, black_level, json),
+        CameraCommand::List => list(),
     }
+}
+
+#[cfg(feature = "gstreamer")]
+fn list() -> Result<ExitCode> {
+    let found = edge::source::gst::list_cameras()?;
+    print!("{}", describe_cameras(&found));
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "gstreamer"))]
+fn list() -> Result<ExitCode> {
+    anyhow::bail!("lps camera list: built without GStreamer: rebuild with --features gstreamer")
+}
+
+/// The cameras found, each with its properties and formats; or that there are none.
+#[cfg(feature = "gstreamer")]
+fn describe_cameras(found: &[edge::source::gst::FoundCamera]) -> String {
+    if found.is_empty() {
+        return "no camera found by GStreamer's device monitor (Video/Source)\n".into();
+    }
+    let mut s = String::new();
+    for c in found {
+        s += &format!("{} ({})\n", c.name, c.class);
+        if let Some(src) = &c.source {
+            s += &format!("  source element: {src}\n");
+        }
+        for p in &c.properties {
+            s += &format!("  {p}\n");
+        }
+        if c.formats.is_empty() {
+            s += "  formats: none given\n";
+        } else {
+            s += "  formats:\n";
+            for f in &c.formats {
+                s += &format!("    {f}\n");
+            }
+        }
+    }
+    s
 }
 
 fn noise(images: &[PathBuf], black_level: f64, as_json: bool) -> Result<ExitCode> {

@@ -164,9 +164,13 @@ pub struct EdgeArgs {
     pub cameras: Vec<PathBuf>,
     /// `sim` (render from the simulator's truth; needs --scenario), `projected` (what the
     /// detector would report, projected from the truth with its noise, no frames: for scale;
-    /// needs --scenario), a directory of images, or
+    /// needs --scenario), a directory of images,
     /// `ros2:TOPIC`: a ROS 2 camera's sensor_msgs/msg/Image (mono8 or mono16, the camera file's
-    /// size), each frame stamped with its header stamp, e.g. `ros2:/camera/image_raw`.
+    /// size), each frame stamped with its header stamp, e.g. `ros2:/camera/image_raw`, or
+    /// `gst:PIPELINE`: any GStreamer pipeline, ended by the edge's own appsink (GRAY8 and
+    /// GRAY16_LE as they are, other formats through videoconvert), each frame stamped from its
+    /// buffer's PTS, e.g. `gst:v4l2src device=/dev/video0 ! video/x-raw,format=GRAY8` (a build
+    /// with `--features gstreamer`; `lps camera list` shows the cameras GStreamer finds).
     #[arg(long, default_value = "sim")]
     pub source: String,
     /// The scenario, for the simulated camera (lighting, sensor) and its robots.

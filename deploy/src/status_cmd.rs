@@ -1,5 +1,6 @@
 //! `lps status`: ask the fleet for its state (`lps/fleet/state`, through
-//! [`schemas::net::FleetClient`]) and print it as a table. It is a Zenoh client like any other.
+//! [`schemas::net::FleetClient`]) and print it as a table, with the edges' word on a camera
+//! whose source gives no frames (`lps/cameras/*/source`). It is a Zenoh client like any other.
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -30,6 +31,15 @@ pub async fn run(args: StatusArgs) -> Result<ExitCode> {
     let timeout = Duration::from_secs_f64(args.timeout.clamp(0.1, 600.0));
     let client = FleetClient::connect(&net).await?.with_timeout(timeout);
     let asked = client.fleet_state().await;
+    // Each edge's word on its frame source: why a camera gives no frames (a pipeline stalled,
+    // ended, failed). An edge that does not answer is only not said.
+    let sources = match asked {
+        Ok(_) => client.camera_sources().await.unwrap_or_else(|e| {
+            tracing::debug!("the edges' sources: {e}");
+            vec![]
+        }),
+        Err(_) => vec![],
+    };
     client.close().await;
     let state = match asked {
         Ok(state) => state,
@@ -44,6 +54,11 @@ pub async fn run(args: StatusArgs) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&state)?);
     } else {
         print!("{}", viewers::status::table(&state));
+        for s in &sources {
+            if let Some(line) = viewers::status::source_line(s) {
+                print!("{line}");
+            }
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -2,8 +2,8 @@
 //! `lps goto` prints while it follows a mission ([`progress_line`]).
 
 use schemas::messages::{
-    CameraPlacement, CameraStatus, FleetState, LocalizationMode, MissionProgress, MissionStatus,
-    RobotState, RoleClock,
+    CameraPlacement, CameraSource, CameraStatus, FleetState, LocalizationMode, MissionProgress,
+    MissionStatus, RobotState, RoleClock,
 };
 
 /// A robot's mission in words (`r1: mission m1 waiting, 1.20 m left, ETA 4.5 s — waiting for
@@ -198,9 +198,41 @@ pub fn progress_line(robot: &str, state: &RobotState) -> String {
     )
 }
 
+/// What an edge says of its frame source when it gives no frames (`lps/cameras/{cam}/source`):
+/// `camera c1 offline: pipeline reached end of stream; trying again in 0.5 s`. Nothing for a
+/// source that gives frames.
+pub fn source_line(s: &CameraSource) -> Option<String> {
+    if s.online {
+        return None;
+    }
+    let reason = s.reason.as_deref().unwrap_or("no reason given");
+    let retry = s
+        .retry_in_s
+        .map(|t| format!("; trying again in {t:.1} s"))
+        .unwrap_or_default();
+    Some(format!("camera {} offline: {reason}{retry}\n", s.camera))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_offline_source_is_said_with_its_reason_and_an_online_one_is_not() {
+        let mut s = CameraSource {
+            camera: "c1".into(),
+            source: "gst:v4l2src".into(),
+            online: false,
+            reason: Some("pipeline reached end of stream".into()),
+            retry_in_s: Some(0.5),
+        };
+        assert_eq!(
+            source_line(&s).as_deref(),
+            Some("camera c1 offline: pipeline reached end of stream; trying again in 0.5 s\n")
+        );
+        s.online = true;
+        assert_eq!(source_line(&s), None);
+    }
 
     #[test]
     fn a_moved_camera_is_said_and_a_given_one_is_not() {
