@@ -45,7 +45,7 @@ pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};
 pub use state::{
-    AgentCounters, CameraPlacement, CameraStatus, FixView, FleetState, LatencyStats,
+    AgentCounters, CameraPlacement, CameraSource, CameraStatus, FixView, FleetState, LatencyStats,
     LocalizationMode, MessageCounters, MissionAnswer, MissionProgress, MissionStatus, RobotState,
     SHOWN_PATH_SPACING_M,
 };
