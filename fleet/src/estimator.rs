@@ -480,7 +480,13 @@ impl Estimator {
             }
             used.push(v);
         }
-        tracing::trace!(robot, ?plan.stamp_ns, views = used.len(), "fix");
+        tracing::trace!(
+            robot,
+            own = ?plan.own.iter().map(|v| (&v.camera, v.stamp_ns / 1_000_000)).collect::<Vec<_>>(),
+            borrowed = ?plan.borrowed.iter().map(|v| (&v.camera, v.stamp_ns / 1_000_000)).collect::<Vec<_>>(),
+            used = used.len(),
+            "fix"
+        );
         if used.is_empty() {
             return;
         }

@@ -19,9 +19,11 @@ use schemas::messages::BeaconObservation;
 
 /// Views of one capture from cameras on one trigger agree to well under a frame period.
 pub const DEFAULT_TOLERANCE_NS: u64 = 1_000_000;
-/// How far back a fix borrows another camera's view: a frame and a quarter at 25 Hz, so that
-/// free-running cameras at 25 Hz and more always have one, and a dropped frame is not bridged.
-pub const DEFAULT_WINDOW_NS: u64 = 50_000_000;
+/// How far back a fix borrows another camera's view: two and a half frames at 25 Hz, so that a
+/// free-running camera at 25 Hz or more has one even when its latest is still on its way (or
+/// was dropped). The robot moves 5 cm in it at 0.5 m/s; the wheels carry the view that far
+/// within a millimetre.
+pub const DEFAULT_WINDOW_NS: u64 = 100_000_000;
 /// How long views are kept: the filter's history (1 s) is as far back as a fix can be made.
 const KEEP_NS: u64 = 1_000_000_000;
 
@@ -285,7 +287,7 @@ mod tests {
         assert_eq!(cams(&p[0].borrowed), [("c1".to_string(), 100 * MS)]);
         assert_eq!(p[0].replaces_ns, None);
         // Beyond the window nothing is borrowed.
-        let p = log.insert(view("c3", 200 * MS));
+        let p = log.insert(view("c3", 250 * MS));
         assert!(p[0].borrowed.is_empty(), "{p:?}");
     }
 

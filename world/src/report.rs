@@ -73,6 +73,18 @@ impl RobotRecording {
         Some([p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1])])
     }
 
+    /// The true pose at `stamp_ns`: the position interpolated, the heading of the nearer sample.
+    pub fn pose_at(&self, stamp_ns: u64) -> Option<[f64; 3]> {
+        let [x, y] = self.truth_at(stamp_ns)?;
+        let i = self.truth.partition_point(|(t, _)| *t < stamp_ns);
+        let nearer = [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| self.truth.get(k))
+            .min_by_key(|(t, _)| t.abs_diff(stamp_ns))?;
+        Some([x, y, nearer.1[2]])
+    }
+
     /// Each estimate with truth beside it, and its localization error: the distance from the
     /// estimate to the true position at the estimate's stamp, metres.
     pub fn estimate_errors(&self) -> impl Iterator<Item = (&EstimateSample, f64)> {
@@ -119,9 +131,10 @@ pub struct ModeFraction {
     pub cameras_2plus: f64,
     pub camera_1: f64,
     pub odometry_only: f64,
-    /// Of the estimates made where the floor's coverage says two or more cameras see the
-    /// robot (its true place at the beacon's height, as the floor picture draws it), the share
-    /// that fused two or more views; `None` when it was never there.
+    /// Of the estimates made where two or more cameras see the robot's beacon (the floor
+    /// picture's coverage test, [`schemas::scenario::camera_sees`], passed by each of the four
+    /// discs at the robot's true pose, [`COVERAGE_MARGIN_PX`] inside the image), the share that
+    /// fused two or more views; `None` when it was never there.
     pub fused_where_two_see: Option<f64>,
     /// How many estimates were made there.
     pub estimates_where_two_see: usize,
@@ -243,15 +256,30 @@ impl RobotRecording {
             localized.iter().filter(|e| f(e)).count() as f64 / n
         };
         let vision = |e: &EstimateSample| e.mode == LocalizationMode::Vision;
-        let height_m = scenario.robot(robot).map_or(0.0, |r| r.beacon.height_m());
+        let seen_by = |pose: [f64; 3]| {
+            let Some(spec) = scenario.robot(robot) else {
+                return 0;
+            };
+            let discs = spec.beacon.discs_in_world(pose[0], pose[1], pose[2]);
+            scenario
+                .cameras
+                .iter()
+                .filter(|c| {
+                    discs.iter().all(|d| {
+                        schemas::scenario::camera_sees(
+                            c,
+                            &scenario.map,
+                            d,
+                            scenario.sim.max_range_m,
+                            COVERAGE_MARGIN_PX,
+                        )
+                    })
+                })
+                .count()
+        };
         let where_two_see: Vec<&&EstimateSample> = localized
             .iter()
-            .filter(|e| {
-                self.truth_at(e.stamp_ns).is_some_and(|t| {
-                    let p = nalgebra::Point3::new(t[0], t[1], height_m);
-                    scenario.cameras_seeing(&p, COVERAGE_MARGIN_PX).len() >= 2
-                })
-            })
+            .filter(|e| self.pose_at(e.stamp_ns).is_some_and(|p| seen_by(p) >= 2))
             .collect();
         let fused_where_two_see = (!where_two_see.is_empty()).then(|| {
             where_two_see
@@ -366,7 +394,7 @@ impl Report {
             );
             if let Some(f) = m.fused_where_two_see {
                 s += &format!(
-                    "  where two or more cameras see it: {:.1} % of {} estimates fused two or more views\n",
+                    "  where two or more cameras see its beacon: {:.1} % of {} estimates fused two or more views\n",
                     100.0 * f,
                     m.estimates_where_two_see
                 );
