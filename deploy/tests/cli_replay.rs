@@ -202,6 +202,25 @@ fn the_recorded_demo_replays_to_its_estimates_to_the_bit() {
         s(&file),
     ]);
     assert!(err.contains("recorded"), "{err}");
+    // The demo's cameras run free at 25 and 30 Hz: where two of them see a robot's beacon, its
+    // estimates fuse two or more views.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let mut seen_by_two = 0;
+    for r in report["robots"].as_array().unwrap() {
+        let m = &r["mode_fraction"];
+        if let Some(f) = m["fused_where_two_see"].as_f64() {
+            seen_by_two += 1;
+            assert!(
+                f >= 0.9,
+                "{}: {:.1} % of {} estimates where two cameras see it fused two views",
+                r["robot"],
+                100.0 * f,
+                m["estimates_where_two_see"]
+            );
+        }
+    }
+    assert!(seen_by_two >= 3, "{report}");
     let rec = viewers::replay::read(&file).unwrap();
     let robots: std::collections::BTreeSet<&str> =
         rec.estimates.iter().map(|p| p.robot.as_str()).collect();

@@ -211,6 +211,16 @@ async fn test2_square_passes_every_corner_within_10_mm_with_2_mm_localization() 
     let r = run_paper_test("paper-test2.toml").await;
     assert_eq!(r.waypoints.len(), 4);
     check_waypoints_and_localization(&r);
+    // Seen by C1 and C2 all the way, on the paper's shared trigger: its fixes fuse both.
+    let fused = r
+        .mode_fraction
+        .fused_where_two_see
+        .expect("seen by two cameras");
+    assert!(
+        fused >= 0.9,
+        "{:.1} % of the estimates fused two views",
+        100.0 * fused
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
