@@ -1,6 +1,7 @@
-//! Capture-to-estimate latency of the live system on loopback: the demo building with
-//! 4 cameras at 30 Hz and 3 robots, every role with its own Zenoh session, in real time; the
-//! fleet's own latency window (publish time − capture stamp) read from `lps/fleet/state`.
+//! Capture-to-estimate latency of the live system on loopback: the demo's scene as `lps demo`
+//! runs it (its four robots and missions, its four free-running cameras at 25 and 30 Hz), every
+//! role with its own Zenoh session, in real time; the fleet's own latency window (publish time −
+//! capture stamp) read from `lps/fleet/state`.
 //! A capture is stamped at the trigger (mid-exposure), before it is rendered; the latency counts
 //! from the stamp, so the render time is included: it is the simulated camera's readout.
 //!
@@ -40,8 +41,6 @@ fn main() {
     rt.block_on(async {
         let mut sc = scenario("demo.toml");
         sc.sim.time_scale = 1.0;
-        sc.sim.frame_rate_hz = 30.0;
-        sc.robots.truncate(3);
         let ep = free_endpoint();
         let ros2 = std::env::var("LPS_LATENCY_ROS2").is_ok_and(|v| v == "1");
         let world = world::World::start_with(
@@ -80,7 +79,7 @@ fn main() {
         }
         // Where the time goes, seen from a client: capture → the last camera's observation
         // arriving (the edges: simulated readout, i.e. rendering, then detection), and that
-        // arrival → the fleet's prediction for the next capture arriving (grouping, fusion, EKF,
+        // arrival → the fleet's prediction for the next capture arriving (fusion, EKF,
         // publishing).
         let clock = world.clock();
         let period_ns = sc.frame_period_ns();
@@ -125,8 +124,9 @@ fn main() {
                         if !seen.lock().unwrap().insert(group) {
                             return;
                         }
+                        // The observation the fix was made at (free cameras: one an instant).
                         if let Some((t, n)) = last_obs.lock().unwrap().get(&group)
-                            && *n == 4
+                            && *n >= 1
                         {
                             fleet_ms.lock().unwrap().push(t.elapsed().as_secs_f64() * 1e3);
                         }

@@ -415,11 +415,12 @@ async fn an_observation_200_ms_late_gives_the_on_time_estimate_within_a_millimet
     let _one = WORLD_LOCK.lock().await;
     let on_time = fleet_fed_over_zenoh(None).await;
     let late_state = fleet_fed_over_zenoh(Some(10)).await;
-    // The late observation was fused on its own, not dropped: one vision update more.
+    // The late observation was fused, not dropped: every view makes its fix when it comes, so
+    // late or on time, as many vision updates, none refused.
     let vision = |s: &schemas::messages::RobotState| s.counters.get("vision").cloned().unwrap();
     let (v_on_time, v_late) = (vision(&on_time), vision(&late_state));
     println!("vision updates: on time {v_on_time:?}, late {v_late:?}");
-    assert_eq!(v_late.received, v_on_time.received + 1);
+    assert_eq!(v_late.received, v_on_time.received);
     assert_eq!(v_late.dropped, 0);
     let (on_time, late) = (on_time.estimate.unwrap(), late_state.estimate.unwrap());
     let d = ((on_time.pose.x_m - late.pose.x_m).powi(2)
