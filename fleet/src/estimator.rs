@@ -572,7 +572,9 @@ impl Estimator {
                     })
                     .collect();
                 track.last_update_ns = Some(now_ns);
-                let latency = now_ns.saturating_sub(plan.stamp_ns);
+                // Capture to estimate of the view that came: a fix made again because a late
+                // view came counts that view's wait, not the instant's.
+                let latency = now_ns.saturating_sub(out.stamp_ns.max(plan.stamp_ns));
                 track.latency.record(latency);
                 self.latency.record(latency);
                 out.updated.push(robot.to_string());
