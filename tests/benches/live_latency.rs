@@ -162,9 +162,12 @@ fn main() {
             .filter(|r| r.mode == schemas::messages::LocalizationMode::Vision)
             .count();
         println!(
-            "live latency, {} cameras at {} Hz ({} online), {} robots ({} tracked by vision), {} s: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over the last {} samples ({} in all)",
+            "live latency, {} cameras at {:?} Hz ({} online), {} robots ({} tracked by vision), {} s: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over the last {} samples ({} in all)",
             sc.cameras.len(),
-            sc.sim.frame_rate_hz,
+            sc.cameras
+                .iter()
+                .map(|c| sc.timing(&c.name).frame_rate_hz)
+                .collect::<Vec<_>>(),
             online,
             sc.robots.len(),
             tracked,
@@ -179,7 +182,7 @@ fn main() {
             "  capture → observation at a client (edges: render + detect + publish): p50 {e50:.2} ms, p99 {e99:.2} ms ({en} observations)"
         );
         println!(
-            "  last camera's observation → prediction at a client (fleet: group, fuse, EKF, publish): p50 {f50:.2} ms, p99 {f99:.2} ms ({fnn} triggers)"
+            "  last camera's observation → prediction at a client (fleet: fuse, EKF, publish): p50 {f50:.2} ms, p99 {f99:.2} ms ({fnn} captures)"
         );
         if ros2 {
             println!(
