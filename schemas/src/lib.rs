@@ -25,6 +25,7 @@ pub mod files;
 pub mod geometry;
 pub mod keys;
 pub mod messages;
+pub mod mix;
 #[cfg(feature = "zenoh")]
 pub mod net;
 pub mod ros2;

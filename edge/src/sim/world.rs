@@ -278,15 +278,13 @@ impl SimWorld {
 
     /// The noise seed of a frame: scenario seed, camera and frame number mixed (SplitMix64).
     pub fn frame_seed(&self, index: usize, seq: u64) -> u64 {
-        let mut z = self
-            .scenario
-            .sim
-            .seed
-            .wrapping_add((index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
-            .wrapping_add(seq.wrapping_mul(0xBF58_476D_1CE4_E5B9));
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        schemas::mix::split_mix64(
+            self.scenario
+                .sim
+                .seed
+                .wrapping_add((index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+                .wrapping_add(seq.wrapping_mul(0xBF58_476D_1CE4_E5B9)),
+        )
     }
 }
 

@@ -265,14 +265,11 @@ impl SimDriver {
 
     /// A uniform draw in [0, 1) for the frame captured at `t_ns` (SplitMix64).
     fn uniform(&self, t_ns: u64, stream: u64) -> f64 {
-        let mut z = self
+        let z = self
             .seed
             .wrapping_add(t_ns.wrapping_mul(0x9E37_79B9_7F4A_7C15))
             .wrapping_add(stream.wrapping_mul(0xD1B5_4A32_D192_ED03));
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
+        schemas::mix::unit_interval(schemas::mix::split_mix64(z))
     }
 
     /// Whether the camera drops the frame captured at `t_ns`.

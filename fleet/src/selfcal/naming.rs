@@ -171,10 +171,7 @@ pub(super) fn name_by_consensus(
     let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
     let mut next = |n: usize| {
         state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) % n as u64) as usize
+        (schemas::mix::split_mix64(state) % n as u64) as usize
     };
     let mut best: Option<(usize, IsometryMatrix3<f64>)> = None;
     for _ in 0..CONSENSUS_SAMPLES {

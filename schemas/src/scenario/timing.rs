@@ -10,6 +10,7 @@ use super::checks::{finite_nonneg, finite_pos};
 use super::raw::RawCamera;
 use super::source::ScenarioText;
 use super::{ScenarioError, SimSettings};
+use crate::mix::{split_mix64, unit_interval};
 
 /// Whether a camera captures on the scenario's shared trigger or runs free.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -126,11 +127,8 @@ pub(super) fn timing(
                 // A uniform draw in [0, period) from the camera's seed (SplitMix64's mixing, so
                 // that neighbouring seeds draw far apart).
                 None => {
-                    let mut z = phase_seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-                    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-                    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-                    z ^= z >> 31;
-                    (z >> 11) as f64 / (1u64 << 53) as f64 * period_s
+                    let z = split_mix64(phase_seed.wrapping_add(0x9E37_79B9_7F4A_7C15));
+                    unit_interval(z) * period_s
                 }
             };
         }
