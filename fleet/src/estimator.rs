@@ -9,6 +9,7 @@
 //! about message delivery (how long to wait for a camera's report, whether a camera is online),
 //! which does not speed up with an accelerated simulation.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 use nalgebra::Vector3;
@@ -99,7 +100,6 @@ struct CameraEntry {
 struct Track {
     design: BeaconDesign,
     ekf: RobotEkf,
-    cameras: Vec<String>,
     latency: LatencyWindow,
     counters: BTreeMap<String, MessageCounters>,
     last_update_ns: Option<u64>,
@@ -112,6 +112,13 @@ struct Track {
 }
 
 impl Track {
+    /// The cameras whose views made the latest fix, by name.
+    fn fixed_by(&self) -> Vec<String> {
+        let mut cameras: Vec<String> = self.views_of_fix.iter().map(|v| v.camera.clone()).collect();
+        cameras.sort();
+        cameras
+    }
+
     fn count(&mut self, what: &str, f: impl FnOnce(&mut MessageCounters)) {
         f(self.counters.entry(what.to_string()).or_default());
     }
@@ -222,7 +229,6 @@ impl Estimator {
             Track {
                 design,
                 ekf,
-                cameras: vec![],
                 latency: LatencyWindow::default(),
                 counters: BTreeMap::new(),
                 last_update_ns: None,
@@ -463,20 +469,20 @@ impl Estimator {
         // Each view's camera, a borrowed view's moved with the robot from its stamp to the
         // fix's (the camera that would have seen the robot's discs, as they are at the fix,
         // where it saw them).
-        let mut cameras: Vec<Camera> = Vec::new();
+        let mut cameras: Vec<Cow<'_, Camera>> = Vec::new();
         let mut used: Vec<&LoggedView> = Vec::new();
         for v in plan.views() {
             let Some(entry) = self.cameras.get(&v.camera).filter(|c| c.watch.is_fused()) else {
                 continue;
             };
             if v.stamp_ns.abs_diff(plan.stamp_ns) <= track.views.tolerance_ns {
-                cameras.push(entry.camera.clone());
+                cameras.push(Cow::Borrowed(&entry.camera));
             } else if let Some(moved) = track
                 .ekf
                 .motion(v.stamp_ns, plan.stamp_ns)
                 .and_then(|(from, to)| carried(&entry.camera, &from, &to))
             {
-                cameras.push(moved);
+                cameras.push(Cow::Owned(moved));
             } else {
                 continue;
             }
@@ -484,8 +490,9 @@ impl Estimator {
         }
         tracing::trace!(
             robot,
-            own = ?plan.own.iter().map(|v| (&v.camera, v.stamp_ns / 1_000_000)).collect::<Vec<_>>(),
-            borrowed = ?plan.borrowed.iter().map(|v| (&v.camera, v.stamp_ns / 1_000_000)).collect::<Vec<_>>(),
+            stamp_ns = plan.stamp_ns,
+            own = plan.own.len(),
+            borrowed = plan.borrowed.len(),
             used = used.len(),
             "fix"
         );
@@ -561,8 +568,6 @@ impl Estimator {
             }
             Ok(_) => {
                 track.count("vision", |c| c.received += 1);
-                track.cameras = pose.cameras.clone();
-                track.cameras.sort();
                 track.views_of_fix = used
                     .iter()
                     .filter(|v| !pose.dropped.iter().any(|d| d.camera == v.camera))

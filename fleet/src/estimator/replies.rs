@@ -18,7 +18,7 @@ impl Estimator {
         let mode = t.ekf.mode(now_ns);
         let estimate = t.ekf.estimate().map(|e| e.to_wire());
         let (cameras, views) = if mode == LocalizationMode::Vision {
-            (t.cameras.clone(), t.views_of_fix.clone())
+            (t.fixed_by(), t.views_of_fix.clone())
         } else {
             (vec![], vec![])
         };
