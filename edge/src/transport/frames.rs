@@ -132,9 +132,14 @@ impl Trigger {
         }
     }
 
+    /// The next frame's capture time (the middle of its exposure), ns.
+    fn capture_ns(&self) -> u64 {
+        self.phase_ns + self.k * self.period_ns
+    }
+
     /// `Ok` when the next frame is delivered by `now_ns`, or how long until it is, ns.
     fn due(&self, now_ns: u64) -> Result<(), u64> {
-        let delivered = self.phase_ns + self.k * self.period_ns + self.delivery_ns;
+        let delivered = self.capture_ns() + self.delivery_ns;
         if now_ns < delivered {
             Err(delivered - now_ns)
         } else {
@@ -145,7 +150,7 @@ impl Trigger {
     /// The next frame's capture time; the trigger moves on, past the frames the host fell
     /// behind on (skipped rather than piled up).
     fn take(&mut self, now_ns: u64) -> u64 {
-        let stamp = self.phase_ns + self.k * self.period_ns;
+        let stamp = self.capture_ns();
         self.k += 1;
         let latest = now_ns.saturating_sub(self.phase_ns) / self.period_ns;
         if latest > self.k + 1 {
@@ -625,7 +630,7 @@ mod tests {
         let timing = driver(0.004, 0.0, 0.0, 0.0).timing;
         let t = Trigger::of(&timing, 100_000_000);
         // Frames at 11 ms + k·33.3 ms: the first after 100 ms is k = 3.
-        assert_eq!(t.phase_ns + t.k * t.period_ns, 11_000_000 + 3 * 33_333_333);
+        assert_eq!(t.capture_ns(), 11_000_000 + 3 * 33_333_333);
         assert_eq!(t.delivery_ns, 4_000_000);
     }
 
