@@ -256,8 +256,9 @@ impl RobotRecording {
             localized.iter().filter(|e| f(e)).count() as f64 / n
         };
         let vision = |e: &EstimateSample| e.mode == LocalizationMode::Vision;
+        let spec = scenario.robot(robot);
         let seen_by = |pose: [f64; 3]| {
-            let Some(spec) = scenario.robot(robot) else {
+            let Some(spec) = spec else {
                 return 0;
             };
             let discs = spec.beacon.discs_in_world(pose[0], pose[1], pose[2]);
