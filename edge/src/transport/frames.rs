@@ -167,16 +167,12 @@ impl Trigger {
 /// it did not take before the next one came is dropped (and said, at debug level). So the
 /// cameras of one process render in parallel with each other and with the detection.
 pub(super) struct SimCamera {
-    slot: Arc<FrameSlot>,
+    /// The driver's one buffer: a frame's stamp, and the frame or why it was not rendered.
+    slot: Arc<FrameQueue<SimFrame>>,
     stop: Arc<AtomicBool>,
 }
 
-/// The driver's buffer: the newest frame (its stamp, or why it was not rendered).
-#[derive(Default)]
-struct FrameSlot {
-    frame: Mutex<Option<(u64, Result<GrayImage, String>)>>,
-    ready: Notify,
-}
+type SimFrame = (u64, Result<GrayImage, String>);
 
 impl SimCamera {
     fn start(
@@ -188,7 +184,7 @@ impl SimCamera {
         clock: Arc<dyn Clock>,
         shared: Arc<Mutex<Shared>>,
     ) -> Result<SimCamera, EdgeError> {
-        let slot = Arc::new(FrameSlot::default());
+        let slot = Arc::new(FrameQueue::new(1));
         let stop = Arc::new(AtomicBool::new(false));
         let (thread_slot, thread_stop, camera) = (slot.clone(), stop.clone(), name.to_string());
         std::thread::Builder::new()
@@ -204,17 +200,13 @@ impl SimCamera {
                     let frame = renderer
                         .render(t, &truth)
                         .map_err(|e| format!("frame at {t} not rendered: {e}"));
-                    let Ok(mut held) = thread_slot.frame.lock() else {
-                        break;
-                    };
-                    if let Some((old, _)) = held.replace((driver.stamp(t), frame)) {
+                    let stamp = driver.stamp(t);
+                    if thread_slot.push((stamp, frame)) > 0 {
                         tracing::debug!(
                             camera,
-                            "the edge fell behind: the frame stamped {old} dropped"
+                            "the edge fell behind: a frame dropped for the one stamped {stamp}"
                         );
                     }
-                    drop(held);
-                    thread_slot.ready.notify_one();
                 }
             })
             .map_err(|e| EdgeError::Setup {
@@ -226,18 +218,10 @@ impl SimCamera {
 
     /// The newest frame: its driver's stamp, or why it was not rendered. `None` when shut down
     /// while waiting.
-    async fn next(
-        &self,
-        shutdown: &mut Pin<&mut impl Future<Output = ()>>,
-    ) -> Option<(u64, Result<GrayImage, String>)> {
-        loop {
-            if let Some(f) = self.slot.frame.lock().ok().and_then(|mut f| f.take()) {
-                return Some(f);
-            }
-            tokio::select! {
-                _ = shutdown.as_mut() => return None,
-                _ = self.slot.ready.notified() => {}
-            }
+    async fn next(&self, shutdown: &mut Pin<&mut impl Future<Output = ()>>) -> Option<SimFrame> {
+        tokio::select! {
+            _ = shutdown.as_mut() => None,
+            frame = self.slot.pop() => Some(frame),
         }
     }
 }
@@ -300,48 +284,50 @@ impl SimDriver {
 
 /// A ROS 2 camera's images, newest kept, as the subscription's callback queued them.
 pub(super) struct Ros2Frames {
-    queue: Arc<ImageQueue>,
+    queue: Arc<FrameQueue<(String, Image)>>,
     width: u32,
     height: u32,
     _subscription: RosSubscription,
     _node: RosNode,
 }
 
-/// At most `depth` images with their keys; a push beyond drops the oldest.
+/// At most `depth` frames, handed from a camera's side to the edge's; a push beyond drops
+/// the oldest (a driver's buffers): a ROS 2 topic's images with their keys, a simulated
+/// camera's frames with their stamps.
 #[derive(Debug)]
-struct ImageQueue {
-    images: Mutex<VecDeque<(String, Image)>>,
+struct FrameQueue<T> {
+    frames: Mutex<VecDeque<T>>,
     ready: Notify,
     depth: usize,
 }
 
-impl ImageQueue {
-    fn new(depth: usize) -> ImageQueue {
-        ImageQueue {
-            images: Mutex::new(VecDeque::with_capacity(depth.max(1))),
+impl<T> FrameQueue<T> {
+    fn new(depth: usize) -> FrameQueue<T> {
+        FrameQueue {
+            frames: Mutex::new(VecDeque::with_capacity(depth.max(1))),
             ready: Notify::new(),
             depth: depth.max(1),
         }
     }
 
-    /// Queue an image; the images dropped to make room for it.
-    fn push(&self, key: &str, image: Image) -> usize {
+    /// Queue a frame; the frames dropped to make room for it.
+    fn push(&self, frame: T) -> usize {
         let mut dropped = 0;
-        if let Ok(mut q) = self.images.lock() {
+        if let Ok(mut q) = self.frames.lock() {
             while q.len() >= self.depth {
                 q.pop_front();
                 dropped += 1;
             }
-            q.push_back((key.to_string(), image));
+            q.push_back(frame);
         }
         self.ready.notify_one();
         dropped
     }
 
-    /// The oldest image queued, waiting for one.
-    async fn pop(&self) -> (String, Image) {
+    /// The oldest frame queued, waiting for one.
+    async fn pop(&self) -> T {
         loop {
-            if let Some(next) = self.images.lock().ok().and_then(|mut q| q.pop_front()) {
+            if let Some(next) = self.frames.lock().ok().and_then(|mut q| q.pop_front()) {
                 return next;
             }
             self.ready.notified().await;
@@ -414,7 +400,7 @@ impl Frames {
                     mode,
                 )
                 .await?;
-                let queue = Arc::new(ImageQueue::new(ROS2_QUEUE_DEPTH));
+                let queue = Arc::new(FrameQueue::new(ROS2_QUEUE_DEPTH));
                 let subscription = {
                     let (queue, counters) = (queue.clone(), intake.clone());
                     node.subscribe::<Image, _>(
@@ -422,7 +408,7 @@ impl Frames {
                         ROS2_IMAGE_STREAM,
                         intake,
                         move |key, image, _attachment| {
-                            for _ in 0..queue.push(key, image) {
+                            for _ in 0..queue.push((key.to_string(), image)) {
                                 counters.refuse(
                                     ROS2_IMAGE_STREAM,
                                     key,
@@ -670,10 +656,10 @@ mod tests {
 
     #[tokio::test]
     async fn the_image_queue_keeps_the_newest_and_counts_the_rest() {
-        let q = ImageQueue::new(1);
-        assert_eq!(q.push("k", image(1)), 0);
-        assert_eq!(q.push("k", image(2)), 1);
-        assert_eq!(q.push("k", image(3)), 1);
+        let q = FrameQueue::new(1);
+        assert_eq!(q.push(("k".to_string(), image(1))), 0);
+        assert_eq!(q.push(("k".to_string(), image(2))), 1);
+        assert_eq!(q.push(("k".to_string(), image(3))), 1);
         assert_eq!(q.pop().await.1.header.stamp.sec, 3);
         // Waits for the next one.
         let q = Arc::new(q);
@@ -682,7 +668,7 @@ mod tests {
             async move { q.pop().await.1.header.stamp.sec }
         });
         tokio::task::yield_now().await;
-        q.push("k", image(4));
+        q.push(("k".to_string(), image(4)));
         assert_eq!(waiter.await.unwrap(), 4);
         assert_eq!(rmw::node_name("lps_edge", "cam-1.a"), "lps_edge_cam_1_a");
     }
