@@ -1,5 +1,6 @@
 //! The edge agent's per-frame logic, without transport: windows of interest from the fleet's
-//! predictions (§3.1: projected beacon ± k·σ, grown ×2 on each miss up to the whole frame),
+//! predictions (§3.1: projected beacon ± k·σ, grown ×2 on each miss up to the whole frame, a
+//! miss being a frame that should hold the beacon and does not),
 //! whole-frame scans at start and every N frames to find newcomers, detection, and the
 //! observation to publish.
 //!
@@ -13,7 +14,7 @@ use schemas::messages::{Observation, PixelWindow, Prediction, Scan};
 
 use crate::detect::{
     DetectConfig, DetectError, DetectionResult, FrameView, PosePrediction, Sample, detect_beacons,
-    window_of_interest,
+    predicted_in_frame, window_of_interest,
 };
 
 /// Windows span the predicted beacon ± this many standard deviations (3σ holds 99.7 % of a
@@ -30,6 +31,14 @@ pub const PREDICTION_MAX_AGE_NS: u64 = 100_000_000;
 pub struct DesignRefused {
     pub robot: String,
     pub reason: String,
+}
+
+/// A predicted robot's window in one frame, and whether the frame should hold its beacon.
+#[derive(Debug, Clone)]
+struct Look {
+    robot: String,
+    window: PixelWindow,
+    expected: bool,
 }
 
 /// The edge's state between frames.
@@ -90,6 +99,13 @@ impl EdgeCore {
 
     /// The windows for a frame captured at `stamp_ns`; `None` means scan the whole frame.
     pub fn windows_for(&self, stamp_ns: u64) -> Option<Vec<PixelWindow>> {
+        self.looks_for(stamp_ns)
+            .map(|looks| looks.into_iter().map(|l| l.window).collect())
+    }
+
+    /// Each predicted robot's window for a frame captured at `stamp_ns`; `None` means scan the
+    /// whole frame.
+    fn looks_for(&self, stamp_ns: u64) -> Option<Vec<Look>> {
         // A camera without extrinsics cannot project a prediction (the fleet is placing it
         // from the robots it sees): every frame is scanned whole.
         if self.frames.is_multiple_of(self.full_scan_every)
@@ -97,7 +113,7 @@ impl EdgeCore {
         {
             return None;
         }
-        let mut windows = Vec::new();
+        let mut looks = Vec::new();
         for (robot, p) in &self.predictions {
             if p.estimate.stamp_ns.abs_diff(stamp_ns) > PREDICTION_MAX_AGE_NS {
                 continue;
@@ -108,12 +124,16 @@ impl EdgeCore {
             let misses = self.misses.get(robot).copied().unwrap_or(0);
             let pred = PosePrediction::from_message(p);
             match window_of_interest(&self.camera, design, &pred, WINDOW_K_SIGMA, misses) {
-                Ok(Some(w)) => windows.push(w),
+                Ok(Some(window)) => looks.push(Look {
+                    robot: robot.clone(),
+                    window,
+                    expected: predicted_in_frame(&self.camera, design, &pred),
+                }),
                 Ok(None) => {}
                 Err(e) => tracing::debug!(robot, "no window: {e}"),
             }
         }
-        Some(windows)
+        Some(looks)
     }
 
     /// Take an observation made without a frame (the projected camera's) as a frame's: the frame
@@ -136,30 +156,42 @@ impl EdgeCore {
         seq: u64,
         stamp_ns: u64,
     ) -> Result<Observation, DetectError> {
-        let windows = self.windows_for(stamp_ns);
+        let looks = self.looks_for(stamp_ns);
         self.frames += 1;
-        let result = match &windows {
+        let result = match &looks {
             // No robot is predicted in view: nothing to look at until the next full scan.
-            Some(w) if w.is_empty() => DetectionResult {
+            Some(l) if l.is_empty() => DetectionResult {
                 beacons: vec![],
                 blobs: vec![],
                 scan: Scan::Windows(vec![]),
             },
-            Some(w) => detect_beacons(frame, &self.registry, Some(&self.camera), w, &self.config)?,
+            Some(l) => {
+                let windows: Vec<PixelWindow> = l.iter().map(|l| l.window).collect();
+                detect_beacons(
+                    frame,
+                    &self.registry,
+                    Some(&self.camera),
+                    &windows,
+                    &self.config,
+                )?
+            }
             None => detect_beacons(frame, &self.registry, Some(&self.camera), &[], &self.config)?,
         };
-        // Misses grow the window of a predicted robot; a find resets it.
-        if let Some(ws) = &windows
-            && !ws.is_empty()
-        {
-            for robot in self.predictions.keys() {
+        // A miss grows the window of a robot the frame should hold; a find resets it, and so
+        // does a robot predicted outside the frame or with no window in it.
+        if let Some(looks) = &looks {
+            let mut misses = BTreeMap::new();
+            for look in looks {
                 let found = result
                     .beacons
                     .iter()
-                    .any(|b| b.robot.as_deref() == Some(robot));
-                let m = self.misses.entry(robot.clone()).or_insert(0);
-                *m = if found { 0 } else { m.saturating_add(1) };
+                    .any(|b| b.robot.as_deref() == Some(look.robot.as_str()));
+                let m = self.misses.get(&look.robot).copied().unwrap_or(0);
+                if look.expected && !found {
+                    misses.insert(look.robot.clone(), m.saturating_add(1));
+                }
             }
+            self.misses = misses;
         } else {
             for b in &result.beacons {
                 if let Some(r) = &b.robot {

@@ -49,7 +49,7 @@ pub use blobs::{
 };
 pub use ellipse::{Ellipse, fit_ellipse};
 pub use frame::{FrameView, Gray16Frame, GrayFrame, Sample};
-pub use window::{PosePrediction, window_of_interest};
+pub use window::{PosePrediction, predicted_in_frame, window_of_interest};
 
 /// Errors of detection.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

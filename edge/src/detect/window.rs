@@ -5,7 +5,8 @@
 //! pixel position through the Jacobian of the projection, and the window is the rectangle
 //! holding every disc ± k·σ, grown by the disc's radius and a margin. After `misses`
 //! consecutive frames without the beacon it is grown ×2 per miss about its centre, up to the
-//! whole frame. Pixels (u, v) raw, OpenCV convention; the window is half-open.
+//! whole frame; a miss counts only where the frame should hold the beacon
+//! ([`predicted_in_frame`]). Pixels (u, v) raw, OpenCV convention; the window is half-open.
 
 use nalgebra::{Matrix3, Matrix3x2, Point3, RowVector3};
 use schemas::beacon::{BeaconDesign, Element};
@@ -44,6 +45,30 @@ impl PosePrediction {
             cov: e.cov.to_matrix(),
         }
     }
+}
+
+/// Whether all four of `design`'s discs at `prediction` (its mean) project into `camera`'s
+/// frame, in front of it. Only then is a beacon not found in its window a miss: one predicted
+/// beyond the frame's edge, its window overlapping the frame by its σ, is not expected there,
+/// and growing its window on each frame it is not seen (it is not there) would soon scan the
+/// whole frame on every frame while the robot drives outside the view.
+pub fn predicted_in_frame(
+    camera: &Camera,
+    design: &BeaconDesign,
+    prediction: &PosePrediction,
+) -> bool {
+    let p = prediction;
+    let (s, c) = p.yaw_rad.sin_cos();
+    Element::ALL.iter().all(|&e| {
+        let r = design.element(e);
+        let world = Point3::new(p.x_m + c * r.x - s * r.y, p.y_m + s * r.x + c * r.y, r.z);
+        camera.project(&world).is_ok_and(|px| {
+            px.x >= -0.5
+                && px.y >= -0.5
+                && px.x < camera.width as f64 - 0.5
+                && px.y < camera.height as f64 - 0.5
+        })
+    })
 }
 
 /// The window of interest for `design` at `prediction` seen by `camera`, grown ×2 per miss.
