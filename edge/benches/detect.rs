@@ -1,6 +1,7 @@
 //! Detection speed (BENCHMARKS.md, "Detection"): the default and the paper's pipeline on a full
 //! 768×576 frame with three beacons and five bright spots, the default on a cluttered one (a
-//! ramp, vignetting, eight spots) and on a 64×64 window of interest around one beacon. `cargo bench -p edge --bench detect`.
+//! ramp, vignetting, eight spots), on the demo's camera C2 (a lit window's glow) and on a
+//! 64×64 window of interest around one beacon. `cargo bench -p edge --bench detect`.
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -71,6 +72,50 @@ fn bench(c: &mut Criterion) {
     c.bench_function("detect full frame 768x576 (paper: Prewitt + Otsu)", |b| {
         b.iter(|| detect_beacons(black_box(&frame), &reg, Some(&cam), &[], &paper).unwrap())
     });
+    // The demo's C2 at the robots' start: a lit window's glow over part of the frame, three
+    // robots (`tests/detect_glow.rs`).
+    let (glow_cam, glow, glow_reg, glow_config) = demo_c2();
+    let glow_frame = FrameView::new(glow.width(), glow.height(), glow.as_raw()).unwrap();
+    c.bench_function(
+        "detect full frame 768x576, demo C2: a lit window's glow (default)",
+        |b| {
+            b.iter(|| {
+                detect_beacons(
+                    black_box(&glow_frame),
+                    &glow_reg,
+                    Some(&glow_cam),
+                    &[],
+                    &glow_config,
+                )
+                .unwrap()
+            })
+        },
+    );
+}
+
+/// The demo's camera C2, its first frame at the robots' start poses, the robots' designs and
+/// the edge's detector settings for the scenario.
+fn demo_c2() -> (
+    schemas::camera::Camera,
+    image::GrayImage,
+    schemas::beacon::BeaconRegistry,
+    DetectConfig,
+) {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/scenarios/demo.toml");
+    let s = schemas::scenario::Scenario::load(&path).unwrap();
+    let world = edge::sim::SimWorld::new(&s).unwrap();
+    let c2 = world.camera_index("C2").unwrap();
+    let frame = world.render(c2, 0, &world.start_views()).unwrap();
+    let registry = schemas::beacon::BeaconRegistry {
+        designs: s.robots.iter().map(|r| r.beacon.clone()).collect(),
+    };
+    (
+        world.cameras()[c2].camera().clone(),
+        frame,
+        registry,
+        edge::config::detect_config(&s),
+    )
 }
 
 criterion_group!(benches, bench);

@@ -265,12 +265,14 @@ fn measure_components_on<'w, T: Sample>(
 /// [`TILE_PX`] tiles either way (a window of interest), else each tile's own on its median, so
 /// that a ramp or a vignetted sensor does not lift the background of one side above the
 /// threshold of the other. The noise is the window's (measured on neighbours' differences, a
-/// smooth background does not count in it).
+/// smooth background does not count in it), and on a tile brighter than the window the shot
+/// noise of its extra light (`shot_noise_gain`).
 fn local_levels<T: Sample>(
     frame: &FrameView<'_, T>,
     window: &PixelWindow,
     threshold: &Threshold,
     background: &Background,
+    shot_noise_gain: f64,
 ) -> Levels {
     let big = window.u_max_px - window.u_min_px >= 3 * TILE_PX
         && window.v_max_px - window.v_min_px >= 3 * TILE_PX;
@@ -279,7 +281,15 @@ fn local_levels<T: Sample>(
         return Levels::uniform(window, level, background.level);
     }
     let (backgrounds, cols) = tile_levels(frame, window);
-    Levels::tiled::<T>(window, TILE_PX, backgrounds, cols, threshold, background)
+    Levels::tiled::<T>(
+        window,
+        TILE_PX,
+        backgrounds,
+        cols,
+        threshold,
+        background,
+        shot_noise_gain,
+    )
 }
 
 /// Every bright blob of `window` (clipped to the frame; `None` = the whole frame), with its
@@ -321,6 +331,37 @@ pub(crate) struct Speck {
     pub background: Background,
 }
 
+/// A speck's surroundings are the samples this far from it (Chebyshev), px: past the blur of a
+/// far disc whose light falls mostly on one pixel.
+const SPECK_RING_PX: u32 = 3;
+
+/// A speck is looked around only if it stands this many noise deviations above its
+/// surroundings: the second look's own threshold ([`crate::detect::faint`]).
+const SPECK_K_SIGMA: f64 = 4.0;
+
+/// The median of the square ring of samples [`SPECK_RING_PX`] from (u, v) inside the frame;
+/// `None` when fewer than half of the ring is inside.
+fn speck_ring_median<T: Sample>(frame: &FrameView<'_, T>, u: u32, v: u32) -> Option<f64> {
+    let r = SPECK_RING_PX as i64;
+    let (fw, fh) = (frame.width() as i64, frame.height() as i64);
+    let mut ring: Vec<i64> = Vec::with_capacity(8 * SPECK_RING_PX as usize);
+    for dv in -r..=r {
+        for du in -r..=r {
+            if du.abs() != r && dv.abs() != r {
+                continue;
+            }
+            let (x, y) = (u as i64 + du, v as i64 + dv);
+            if x >= 0 && y >= 0 && x < fw && y < fh {
+                ring.push(i64::from(frame.at(x as u32, y as u32)));
+            }
+        }
+    }
+    if ring.len() < 4 * SPECK_RING_PX as usize {
+        return None;
+    }
+    median(&mut ring).map(|m| m as f64)
+}
+
 /// [`extract_blobs_with`], and into `specks` (if given) the components below the smallest
 /// area kept.
 pub(crate) fn extract_blobs_and_specks<T: Sample>(
@@ -333,7 +374,13 @@ pub(crate) fn extract_blobs_and_specks<T: Sample>(
     let Some(w) = frame.clip(window) else {
         return Vec::new();
     };
-    let levels = local_levels::<T>(frame, &w, &config.threshold, &background);
+    let levels = local_levels::<T>(
+        frame,
+        &w,
+        &config.threshold,
+        &background,
+        config.shot_noise_gain,
+    );
     let runs = threshold_runs_by(frame, &w, &levels);
     let comps = components(&runs);
     // Each component measured on the level of the tile its first run starts in.
@@ -346,8 +393,10 @@ pub(crate) fn extract_blobs_and_specks<T: Sample>(
                 noise_sigma: background.noise_sigma,
             },
             level: levels.at(u, v),
+            window_background: Some(background),
         }
     };
+    let background_of_window = background;
     if let Some(specks) = specks {
         // A component of fewer pixels than the smallest blob has fewer runs too.
         let small = |c: &&Vec<Run>| {
@@ -355,13 +404,26 @@ pub(crate) fn extract_blobs_and_specks<T: Sample>(
                 && c.iter().map(|r| r.u1 - r.u0).sum::<u32>() < config.min_area_px
         };
         for c in comps.iter().filter(small) {
-            if let Some(first) = c.first() {
-                specks.push(Speck {
-                    u: first.u0,
-                    v: first.v,
-                    background: local(c).background,
-                });
+            let Some(first) = c.first() else {
+                continue;
+            };
+            let (u, v) = (first.u0, first.v);
+            // A speck stands out of its own surroundings by the second look's margin (on the
+            // glow of a lit window the tile's threshold lets noise through, and a second look
+            // there finds only the glow's noise).
+            let background = local(c).background;
+            if let Some(ring) = speck_ring_median(frame, u, v)
+                && matches!(config.threshold, Threshold::Auto { .. })
+            {
+                let lit = (ring - background_of_window.level).max(0.0);
+                let sigma = (background_of_window.noise_sigma.powi(2)
+                    + config.shot_noise_gain.max(0.0) * lit)
+                    .sqrt();
+                if f64::from(frame.at(u, v)) <= ring + SPECK_K_SIGMA * sigma {
+                    continue;
+                }
             }
+            specks.push(Speck { u, v, background });
         }
     }
     let mut out = measure_components_on(frame, &comps, local, config);

@@ -133,6 +133,7 @@ pub fn paper_blobs<T: Sample>(
         window: &w,
         background,
         level: t.max(0.0).round() as u32,
+        window_background: None,
     };
     blobs::measure_components(frame, &blobs::components(&runs), &ctx, config)
 }

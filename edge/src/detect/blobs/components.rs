@@ -59,7 +59,10 @@ impl Levels {
     }
 
     /// Each tile's threshold on its own background level (`backgrounds` row by row, `cols` to
-    /// a row, tiles `tile_px` square from `window`'s corner), the noise `background`'s.
+    /// a row, tiles `tile_px` square from `window`'s corner). The noise is `background`'s,
+    /// with the shot noise of a tile's light above `background`'s level added (variance
+    /// `shot_noise_gain` per grey level): a tile under a lit patch is noisier than the dark
+    /// window it was measured on, and its noise would pass a threshold set for the dark.
     pub fn tiled<T: Sample>(
         window: &PixelWindow,
         tile_px: u32,
@@ -67,14 +70,17 @@ impl Levels {
         cols: usize,
         threshold: &Threshold,
         background: &Background,
+        shot_noise_gain: f64,
     ) -> Levels {
         debug_assert!(tile_px.is_multiple_of(PRESCAN_CHUNK as u32));
+        let gain = shot_noise_gain.max(0.0);
         let levels = backgrounds
             .iter()
             .map(|&level| {
+                let lit = (level - background.level).max(0.0);
                 let local = Background {
                     level,
-                    noise_sigma: background.noise_sigma,
+                    noise_sigma: (background.noise_sigma.powi(2) + gain * lit).sqrt(),
                 };
                 threshold_level::<T>(threshold, &local)
             })
@@ -447,7 +453,7 @@ mod tests {
             };
             let tiled = |win: &PixelWindow, scale: f64| {
                 let scaled = backgrounds.iter().map(|b| b * scale).collect();
-                Levels::tiled::<u16>(win, 64, scaled, cols, &on_background, &noise)
+                Levels::tiled::<u16>(win, 64, scaled, cols, &on_background, &noise, 0.0)
             };
             let tiled_u8 = |win: &PixelWindow| tiled(win, 1.0);
             let tiled_u16 = |win: &PixelWindow| tiled(win, 256.0);

@@ -23,6 +23,9 @@ pub(crate) struct MeasureContext<'w> {
     pub background: Background,
     /// The grey level the blobs were thresholded at.
     pub level: u32,
+    /// The scanned window's own background, when each blob must stand out of its own
+    /// surroundings by the threshold's margin ([`stands_out`]); `None`: every blob is kept.
+    pub window_background: Option<Background>,
 }
 
 /// The buffers a blob's measurement fills, kept from one blob to the next so that measuring
@@ -62,6 +65,11 @@ pub(crate) fn measure<T: Sample>(
     let own = Point2::new((u0 + u1) as f64 / 2.0 - 0.5, (v0 + v1) as f64 / 2.0 - 0.5);
     let noise_sigma = ctx.background.noise_sigma;
     let plane = fit_background_plane(&scratch.ring, own, noise_sigma, ctx.background.level);
+    if let Some(window) = &ctx.window_background
+        && !stands_out::<T>(peak, plane.level_at(0.0, 0.0), config, window)
+    {
+        return None;
+    }
 
     let sums = CentroidSums::over(frame, &grown, own, &plane, others, config, ctx);
     let c = sums.centroid(&plane, area)?;
@@ -87,6 +95,29 @@ pub(crate) fn measure<T: Sample>(
         touches_frame_edge,
         touches_window_edge,
     })
+}
+
+/// Whether a blob whose brightest sample is `peak` stands above its own background (the plane
+/// of the ring around it, `background`) by the threshold's margin, the noise there being
+/// `window`'s with the shot noise of that background's light above `window`'s level. A tile's
+/// threshold stands on the tile's median: where the background climbs across a tile (the glow
+/// of a lit window) its noise passes the threshold in lumps, and a lump too large to be a disc,
+/// cut again at half its height, falls into noise blobs that are disc-like.
+pub(crate) fn stands_out<T: Sample>(
+    peak: u32,
+    background: f64,
+    config: &BlobConfig,
+    window: &Background,
+) -> bool {
+    let super::Threshold::Auto { .. } = config.threshold else {
+        return true;
+    };
+    let lit = (background - window.level).max(0.0);
+    let local = Background {
+        level: background,
+        noise_sigma: (window.noise_sigma.powi(2) + config.shot_noise_gain.max(0.0) * lit).sqrt(),
+    };
+    peak > super::threshold_level::<T>(&config.threshold, &local)
 }
 
 /// Whether a blob's box reaches the frame's edge, and the scanned window's edge inside the

@@ -44,6 +44,7 @@ pub fn split_blob<T: Sample>(
         window,
         background,
         level,
+        window_background: None,
     };
     // Cut at half height, a small disc split from its neighbour keeps fewer pixels than the
     // smallest blob of the full threshold.
