@@ -3,7 +3,8 @@
 //! role with its own Zenoh session, in real time; the fleet's own latency window (publish time −
 //! capture stamp) read from `lps/fleet/state`.
 //! A capture is stamped at the trigger (mid-exposure), before it is rendered; the latency counts
-//! from the stamp, so the render time is included: it is the simulated camera's readout.
+//! from the stamp. The render is the simulated camera's readout: a frame is delivered at the end
+//! of its transfer (the demo's 2 ms stamp latency), or when rendered if that is later.
 //!
 //! `cargo bench -p lps-tests --bench live_latency` (about 30 s; `LPS_LATENCY_SECONDS` changes
 //! the measuring time). With `LPS_LATENCY_ROS2=1` the fleet speaks ROS 2 too, and the extra

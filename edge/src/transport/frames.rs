@@ -117,19 +117,8 @@ impl Trigger {
 
     /// The same on a camera's own thread: `None` once `stop` is set.
     fn wait_blocking(&mut self, clock: &dyn Clock, stop: &AtomicBool) -> Option<u64> {
-        loop {
-            if stop.load(Ordering::Relaxed) {
-                return None;
-            }
-            let now = clock.now_ns();
-            match self.due(now) {
-                Ok(()) => return Some(self.take(now)),
-                // Short sleeps, so that a stop is seen soon.
-                Err(wait_ns) => {
-                    std::thread::sleep(clock.wall_duration(wait_ns).min(Duration::from_millis(20)))
-                }
-            }
-        }
+        wait_until_blocking(clock, self.capture_ns() + self.delivery_ns, stop)
+            .then(|| self.take(clock.now_ns()))
     }
 
     /// The next frame's capture time (the middle of its exposure), ns.
@@ -161,9 +150,9 @@ impl Trigger {
     }
 }
 
-/// A simulated camera on a thread of its own, as a camera works beside its host: it waits for
-/// its trigger (and the frame's transfer), renders the robots at their truth and leaves the
-/// frame, stamped by its driver, in the driver's one buffer. The edge takes the newest; a frame
+/// A simulated camera on a thread of its own, as a camera works beside its host: at its
+/// trigger it renders the robots at their truth, waits for the end of the frame's transfer and
+/// leaves the frame, stamped by its driver, in the driver's one buffer. The edge takes the newest; a frame
 /// it did not take before the next one came is dropped (and said, at debug level). So the
 /// cameras of one process render in parallel with each other and with the detection.
 pub(super) struct SimCamera {
@@ -190,6 +179,10 @@ impl SimCamera {
         std::thread::Builder::new()
             .name(format!("camera {name}"))
             .spawn(move || {
+                // The camera works on a frame from its capture on, and delivers it at the end
+                // of its transfer: the render is the camera's readout, inside the transfer when
+                // it is the quicker.
+                let delivery_ns = std::mem::take(&mut trigger.delivery_ns);
                 while let Some(t) = trigger.wait_blocking(clock.as_ref(), &thread_stop) {
                     if driver.drops(t) {
                         continue;
@@ -200,6 +193,9 @@ impl SimCamera {
                     let frame = renderer
                         .render(t, &truth)
                         .map_err(|e| format!("frame at {t} not rendered: {e}"));
+                    if !wait_until_blocking(clock.as_ref(), t + delivery_ns, &thread_stop) {
+                        break;
+                    }
                     let stamp = driver.stamp(t);
                     if thread_slot.push((stamp, frame)) > 0 {
                         tracing::debug!(
@@ -553,6 +549,25 @@ fn open_gst(
     _clock: &Arc<dyn Clock>,
 ) -> Result<Frames, EdgeError> {
     Err(crate::source::SourceError::NoGstreamer(format!("gst:{pipeline}")).into())
+}
+
+/// Wait on the clock until `t_ns`; `false` once `stop` is set.
+fn wait_until_blocking(clock: &dyn Clock, t_ns: u64, stop: &AtomicBool) -> bool {
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        let now = clock.now_ns();
+        if now >= t_ns {
+            return true;
+        }
+        // Short sleeps, so that a stop is seen soon.
+        std::thread::sleep(
+            clock
+                .wall_duration(t_ns - now)
+                .min(Duration::from_millis(20)),
+        );
+    }
 }
 
 /// Every known robot's truth at `stamp_ns`, waiting (bounded by [`TRUTH_WAIT`]) only while the
