@@ -35,6 +35,8 @@ pub struct DemoArgs {
     #[command(flatten)]
     pub foxglove: viewers::foxglove::FoxgloveArgs,
     #[command(flatten)]
+    pub metrics: viewers::metrics::MetricsArgs,
+    #[command(flatten)]
     pub record: crate::record_args::RecordArgs,
 }
 
@@ -66,6 +68,7 @@ pub async fn run_demo(args: DemoArgs) -> Result<ExitCode> {
         ros2: args.ros2_args.options(args.ros2),
         web,
         foxglove,
+        metrics: args.metrics.metrics,
         record: args.record.to(&args.scenario, "default")?,
     };
     let rec = run(&scenario, &opts).await?;

@@ -144,6 +144,8 @@ pub struct FleetArgs {
     pub web: viewers::web::WebArgs,
     #[command(flatten)]
     pub foxglove: viewers::foxglove::FoxgloveArgs,
+    #[command(flatten)]
+    pub metrics: viewers::metrics::MetricsArgs,
     /// Keep accepted missions, and the cameras and robots learned, in an embedded database in
     /// this directory; a fleet restarted with it resumes every mission under way.
     #[arg(long, value_name = "DIR")]
@@ -269,6 +271,8 @@ pub struct UpArgs {
     #[command(flatten)]
     pub foxglove: viewers::foxglove::FoxgloveArgs,
     #[command(flatten)]
+    pub metrics: viewers::metrics::MetricsArgs,
+    #[command(flatten)]
     pub record: crate::record_args::RecordArgs,
 }
 
@@ -318,6 +322,7 @@ pub async fn fleet(args: FleetArgs) -> Result<ExitCode> {
         fleet: config,
         web: args.web.options(None)?,
         foxglove: args.foxglove.addr()?,
+        metrics: args.metrics.metrics,
         scene,
         record,
     };
@@ -457,6 +462,7 @@ pub async fn up(args: UpArgs) -> Result<ExitCode> {
         record: args.record.to(&args.scenario, "default")?,
         web: args.web.options(Some(viewers::web::DEFAULT_WEB))?,
         foxglove: args.foxglove.addr()?,
+        metrics: args.metrics.metrics,
         duration_s: args.duration,
     };
     world::up::run(config, ctrl_c())

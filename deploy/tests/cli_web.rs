@@ -5,16 +5,10 @@
 mod common;
 
 use std::net::SocketAddr;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{free_port, lps};
-
-/// The tests' one HTTP client (`lps_tests::http`), taken by its source: `lps-tests` depends on
-/// this crate, so this crate's tests cannot depend on it without an import circle.
-#[path = "../../tests/src/http.rs"]
-#[allow(dead_code)] // these tests use only `try_request`
-mod http;
+use common::{Running, free_port, get, lps};
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
 
@@ -36,24 +30,6 @@ fn a_web_address_that_is_not_one_is_named() {
     let (ok, _, err) = lps(&["fleet", "--web-private"]);
     assert!(!ok);
     assert!(err.contains("need --web"), "{err}");
-}
-
-/// `GET path`: the status and body (`None` while nothing listens).
-async fn get(addr: SocketAddr, path: &str) -> Option<(u16, String)> {
-    let r = http::try_request(addr, "GET", path, &[], b"", Duration::from_secs(5))
-        .await
-        .ok()?;
-    Some((r.status, r.body))
-}
-
-/// Kills the process when dropped.
-struct Running(Child);
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 #[tokio::test]

@@ -379,6 +379,7 @@ fn fleet_state() -> impl Strategy<Value = FleetState> {
                 counters,
                 latency,
                 clocks: Vec::new(),
+                latency_histogram: None,
             },
         )
 }

@@ -43,6 +43,7 @@ async fn an_unsurveyed_camera_is_placed_fused_and_flagged_when_knocked() {
         ros2: None,
         web: None,
         foxglove: None,
+        metrics: None,
         record: None,
     };
     let demo = {

@@ -150,6 +150,7 @@ async fn run_paper_test(name: &str) -> RobotReport {
     let opts = RunOptions {
         web: None,
         foxglove: None,
+        metrics: None,
         record: Some(viewers::record::RecordTo {
             path: recording.clone(),
             info: viewers::record::RecordInfo {

@@ -1,11 +1,12 @@
 //! What watches the fleet, each a Zenoh client of it: the operator's console (`web`), the live
 //! Foxglove server (`foxglove`), the MCAP recorder (`record`), the replay of a recording
-//! (`replay`) and the fleet's state in words for a terminal (`status`). [`Viewers`]: the console
-//! and the Foxglove server, each when asked for, started and stopped together (`lps up`,
+//! (`replay`), the fleet's state in words for a terminal (`status`) and as Prometheus metrics
+//! (`metrics`). [`Viewers`]: the console, the Foxglove server and the metrics, each when asked for, started and stopped together (`lps up`,
 //! `lps demo`, `lps fleet`). They are started as a role is: a [`Config`] handed to [`run`] (or
 //! [`Config::start`] for a caller that holds them itself).
 
 pub mod foxglove;
+pub mod metrics;
 pub mod record;
 pub mod replay;
 pub mod status;
@@ -31,6 +32,8 @@ pub struct Config {
     pub web: Option<WebOptions>,
     /// The Foxglove server's address, when asked for.
     pub foxglove: Option<SocketAddr>,
+    /// The metrics' address, when asked for.
+    pub metrics: Option<SocketAddr>,
     /// Their Zenoh session's options (beside the role they watch).
     pub net: NetOptions,
     /// The cameras they show.
@@ -50,12 +53,13 @@ impl Config {
         scenario: &Scenario,
         net: NetOptions,
         clock: Arc<dyn Clock>,
-        (web, foxglove): (Option<WebOptions>, Option<SocketAddr>),
+        (web, foxglove, metrics): (Option<WebOptions>, Option<SocketAddr>, Option<SocketAddr>),
         who: &str,
     ) -> Config {
         Config {
             web,
             foxglove,
+            metrics,
             net,
             cameras: scenario.cameras.clone(),
             scene: SceneSource::of_scenario(scenario),
@@ -69,13 +73,28 @@ impl Config {
         let Config {
             web,
             foxglove,
+            metrics,
             net,
             cameras,
             scene,
             clock,
             who,
         } = self;
-        Viewers::beside(web.as_ref(), foxglove, &net, (cameras, scene), clock, &who).await
+        let mut viewers =
+            Viewers::beside(web.as_ref(), foxglove, &net, (cameras, scene), clock, &who).await?;
+        if let Some(addr) = metrics {
+            match crate::metrics::start(addr, &net).await {
+                Ok(m) => {
+                    eprintln!("{who}: Prometheus scrapes {}", m.url());
+                    viewers.metrics = Some(m);
+                }
+                Err(e) => {
+                    viewers.stop().await;
+                    return Err(e);
+                }
+            }
+        }
+        Ok(viewers)
     }
 }
 
@@ -93,6 +112,7 @@ pub async fn run(config: Config, shutdown: impl Future<Output = ()>) -> Result<(
 pub struct Viewers {
     console: Option<Running>,
     foxglove: Option<FoxgloveServer>,
+    metrics: Option<crate::metrics::MetricsServer>,
 }
 
 impl Viewers {
@@ -131,12 +151,17 @@ impl Viewers {
                 }
             },
         };
-        Ok(Viewers { console, foxglove })
+        Ok(Viewers {
+            console,
+            foxglove,
+            metrics: None,
+        })
     }
 
     /// Stop them all (what goes wrong is logged: the run they watched is over).
     pub async fn stop(self) {
         crate::web::stop_if_running(self.console).await;
         crate::foxglove::stop_if_running(self.foxglove).await;
+        crate::metrics::stop_if_running(self.metrics).await;
     }
 }

@@ -43,6 +43,8 @@ pub struct RunOptions {
     pub web: Option<viewers::web::WebOptions>,
     /// Serve the run live to Foxglove here.
     pub foxglove: Option<std::net::SocketAddr>,
+    /// Serve the fleet's Prometheus metrics here.
+    pub metrics: Option<std::net::SocketAddr>,
     /// Record the run.
     pub record: Option<viewers::record::RecordTo>,
 }
@@ -97,7 +99,7 @@ pub async fn run(scenario: &Scenario, opts: &RunOptions) -> Result<Recording> {
         crate::start_world(scenario, &opts.listen, opts.ros2, opts.record.as_ref()).await?;
     let viewers = crate::start_viewers(
         opts.web.as_ref(),
-        opts.foxglove,
+        (opts.foxglove, opts.metrics),
         &world,
         scenario,
         "lps demo",

@@ -18,6 +18,8 @@ pub struct HostConfig {
     pub web: Option<WebOptions>,
     /// The Foxglove server's address, when asked for.
     pub foxglove: Option<SocketAddr>,
+    /// The fleet's Prometheus metrics' address, when asked for.
+    pub metrics: Option<SocketAddr>,
     /// The map and robots the viewers draw.
     pub scene: SceneSource,
     /// Record the fleet's inputs and every key family (`--record`).
@@ -32,6 +34,7 @@ pub async fn run(config: HostConfig, shutdown: impl Future<Output = ()>) -> Resu
         mut fleet,
         web,
         foxglove,
+        metrics,
         scene,
         record,
     } = config;
@@ -56,6 +59,7 @@ pub async fn run(config: HostConfig, shutdown: impl Future<Output = ()>) -> Resu
     let viewers = viewers::Config {
         web,
         foxglove,
+        metrics,
         net: beside,
         cameras,
         scene,

@@ -29,6 +29,8 @@ pub struct UpConfig {
     /// The operator's console and the Foxglove server, when asked for.
     pub web: Option<WebOptions>,
     pub foxglove: Option<SocketAddr>,
+    /// The fleet's Prometheus metrics, when asked for.
+    pub metrics: Option<SocketAddr>,
     /// Stop after this much sim time, seconds (`None`: at `shutdown`).
     pub duration_s: Option<f64>,
 }
@@ -43,6 +45,7 @@ pub async fn run(config: UpConfig, shutdown: impl Future<Output = ()>) -> Result
         record,
         web,
         foxglove,
+        metrics,
         duration_s,
     } = config;
     let (world, recorder) = start_world(&sc, &listen, ros2, record.as_ref())
@@ -55,13 +58,14 @@ pub async fn run(config: UpConfig, shutdown: impl Future<Output = ()>) -> Result
         sc.robots.len(),
         sc.sim.time_scale,
     );
-    let viewers = match start_viewers(web.as_ref(), foxglove, &world, &sc, "lps up").await {
-        Ok(v) => v,
-        Err(e) => {
-            let _ = world.stop().await;
-            return Err(e);
-        }
-    };
+    let viewers =
+        match start_viewers(web.as_ref(), (foxglove, metrics), &world, &sc, "lps up").await {
+            Ok(v) => v,
+            Err(e) => {
+                let _ = world.stop().await;
+                return Err(e);
+            }
+        };
     tokio::select! {
         _ = sim_time_passed(&world, duration_s) => {}
         _ = shutdown => {}

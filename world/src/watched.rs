@@ -40,12 +40,12 @@ pub async fn start_world(
 /// `world`: peers of its hub, with its scenario's map and cameras, on its clock.
 pub async fn start_viewers(
     web: Option<&WebOptions>,
-    foxglove: Option<SocketAddr>,
+    (foxglove, metrics): (Option<SocketAddr>, Option<SocketAddr>),
     world: &World,
     scenario: &Scenario,
     who: &str,
 ) -> Result<Viewers> {
-    viewers_of(world, scenario, web.cloned(), foxglove, who)
+    viewers_of(world, scenario, web.cloned(), (foxglove, metrics), who)
         .start()
         .await
 }
@@ -56,11 +56,12 @@ pub fn viewers_of(
     world: &World,
     scenario: &Scenario,
     web: Option<WebOptions>,
-    foxglove: Option<SocketAddr>,
+    (foxglove, metrics): (Option<SocketAddr>, Option<SocketAddr>),
     who: &str,
 ) -> viewers::Config {
     let net = NetOptions::peer_of(world.listen());
-    viewers::Config::of_scenario(scenario, net, world.clock(), (web, foxglove), who)
+    let watch = (web, foxglove, metrics);
+    viewers::Config::of_scenario(scenario, net, world.clock(), watch, who)
 }
 
 /// The console of an embedded system (`lps up`, `lps demo`): a peer of its hub, the scenario's

@@ -3,10 +3,35 @@
 //! centre).
 #![allow(dead_code)] // each test binary uses its own part
 
+use std::net::SocketAddr;
 use std::path::Path;
-use std::process::Command;
+use std::process::{Child, Command};
+use std::time::Duration;
 
 use schemas::camera::{Camera, Distortion, Intrinsics};
+
+/// The tests' one HTTP client (`lps_tests::http`), taken by its source: `lps-tests` depends on
+/// this crate, so this crate's tests cannot depend on it without an import circle.
+#[path = "../../../tests/src/http.rs"]
+pub mod http;
+
+/// `GET path` on `addr`: the status and body (`None` while nothing listens).
+pub async fn get(addr: SocketAddr, path: &str) -> Option<(u16, String)> {
+    let r = http::try_request(addr, "GET", path, &[], b"", Duration::from_secs(5))
+        .await
+        .ok()?;
+    Some((r.status, r.body))
+}
+
+/// A process of the test's, killed when dropped.
+pub struct Running(pub Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
 
 /// Runs `lps` with `args`: whether it succeeded, its stdout, its stderr.
 pub fn lps(args: &[&str]) -> (bool, String, String) {

@@ -89,6 +89,7 @@ impl Estimator {
             counters,
             latency: self.latency.stats(),
             clocks: Vec::new(),
+            latency_histogram: self.latency.histogram(),
         }
     }
 }

@@ -45,9 +45,9 @@ pub use motion::{Odometry, Prediction, Setpoint};
 pub use observation::{BeaconObservation, Blob, ElementCentroid, Observation, PixelWindow, Scan};
 pub use sim::{SimClock, SimTruth};
 pub use state::{
-    AgentCounters, CameraPlacement, CameraSource, CameraStatus, FixView, FleetState, LatencyStats,
-    LocalizationMode, MessageCounters, MissionAnswer, MissionProgress, MissionStatus, RobotState,
-    SHOWN_PATH_SPACING_M,
+    AgentCounters, CameraPlacement, CameraSource, CameraStatus, FixView, FleetState,
+    LatencyHistogram, LatencyStats, LocalizationMode, MessageCounters, MissionAnswer,
+    MissionProgress, MissionStatus, RobotState, SHOWN_PATH_SPACING_M,
 };
 pub use validate::{Invalid, InvalidReason, Readable};
 pub use values::{PixelCov, PoseCov, PoseEstimate};

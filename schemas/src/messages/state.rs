@@ -129,6 +129,46 @@ pub struct LatencyStats {
     pub samples: u64,
 }
 
+/// Every latency sample since the service started, counted in buckets as a Prometheus
+/// histogram counts them: `counts[i]` samples were at most `le_ns[i]` (cumulative, the bounds
+/// increasing); `count` samples in all, summing to `sum_ns`.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LatencyHistogram {
+    /// Each bucket's upper bound, ns.
+    pub le_ns: Vec<u64>,
+    /// Samples at most each bound.
+    pub counts: Vec<u64>,
+    /// All samples.
+    pub count: u64,
+    /// Their sum, ns.
+    pub sum_ns: u64,
+}
+
+impl LatencyHistogram {
+    /// As many counts as bounds, the bounds increasing, the counts not decreasing and none
+    /// over `count`.
+    pub fn validate(&self) -> Check {
+        let bad = |reason: &'static str| {
+            Err(Invalid::new(
+                "latency_histogram",
+                InvalidReason::Inconsistent(reason),
+            ))
+        };
+        if self.le_ns.len() != self.counts.len() {
+            return bad("has not as many counts as bounds");
+        }
+        if self.le_ns.windows(2).any(|w| w[0] >= w[1]) {
+            return bad("has bounds that do not increase");
+        }
+        if self.counts.windows(2).any(|w| w[0] > w[1])
+            || self.counts.last().is_some_and(|&c| c > self.count)
+        {
+            return bad("has counts that are not cumulative, or over the count of samples");
+        }
+        Ok(())
+    }
+}
+
 /// Counts of messages on one stream since the service started.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MessageCounters {
@@ -429,6 +469,9 @@ pub struct FleetState {
     /// offset to the fleet's clock, its uncertainty and their last exchange).
     #[serde(default)]
     pub clocks: Vec<super::RoleClock>,
+    /// The same latency, every sample since the fleet started, in buckets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_histogram: Option<LatencyHistogram>,
 }
 
 impl FleetState {
@@ -448,6 +491,9 @@ impl FleetState {
         for (i, c) in self.clocks.iter().enumerate() {
             c.validate()
                 .map_err(|e| e.within(format_args!("clocks[{i}]")))?;
+        }
+        if let Some(h) = &self.latency_histogram {
+            h.validate()?;
         }
         Ok(())
     }

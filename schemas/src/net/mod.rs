@@ -23,6 +23,7 @@ mod advert;
 pub mod client;
 pub mod clock;
 mod intake;
+pub mod metrics;
 mod options;
 pub mod ros2;
 mod wire;

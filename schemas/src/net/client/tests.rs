@@ -47,6 +47,7 @@ fn fleet(robots: Vec<RobotState>) -> FleetState {
         counters: BTreeMap::new(),
         latency: None,
         clocks: vec![],
+        latency_histogram: None,
     }
 }
 

@@ -1,0 +1,184 @@
+//! `--metrics ADDR`: the fleet's Prometheus metrics and health on `lps up`, checked by
+//! Debian's `promtool` and scraped by Debian's `prometheus` (`.ci/run` installs them), whose
+//! query API must then give the latency histogram and the robot's mode.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::io::Write as _;
+use std::net::SocketAddr;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{Running, free_port, get, lps};
+
+const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper-test2.toml");
+
+/// A tool Debian installs, or why the test cannot go on.
+fn tool(name: &str) -> String {
+    for dir in ["/usr/bin", "/usr/local/bin", "/bin"] {
+        let p = format!("{dir}/{name}");
+        if std::path::Path::new(&p).exists() {
+            return p;
+        }
+    }
+    panic!("{name} is not installed (apt-get install prometheus; .ci/run does)");
+}
+
+/// Wait until `get(addr, path)` answers `status`, at most `within`; its body.
+async fn until(addr: SocketAddr, path: &str, status: u16, within: Duration) -> String {
+    let deadline = Instant::now() + within;
+    loop {
+        match get(addr, path).await {
+            Some((s, body)) if s == status => return body,
+            other => assert!(
+                Instant::now() < deadline,
+                "{path} on {addr}: no {status} within {within:?}, last {other:?}"
+            ),
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+#[test]
+fn a_metrics_address_that_cannot_be_served_is_named() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let (ok, _, err) = lps(&[
+        "up",
+        "--scenario",
+        SCENARIO,
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+        "--metrics",
+        &addr,
+        "--duration",
+        "30",
+    ]);
+    assert!(!ok);
+    assert!(err.contains(&format!("--metrics {addr}")), "{err}");
+    let (ok, _, err) = lps(&["up", "--metrics", "localhost"]);
+    assert!(!ok);
+    assert!(err.contains("--metrics"), "{err}");
+}
+
+#[tokio::test]
+async fn prometheus_scrapes_lps_up_and_queries_its_latency_and_robot_mode() {
+    let (zenoh, metrics, prom) = (free_port(), free_port(), free_port());
+    let addr: SocketAddr = format!("127.0.0.1:{metrics}").parse().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_lps"))
+        .args([
+            "up",
+            "--scenario",
+            SCENARIO,
+            "--time-scale",
+            "1",
+            "--web",
+            "off",
+        ])
+        .arg("--listen")
+        .arg(format!("tcp/127.0.0.1:{zenoh}"))
+        .args(["--metrics", &addr.to_string()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _up = Running(child);
+
+    // Alive at once; ready once the fleet localizes r1.
+    until(addr, "/healthz", 200, Duration::from_secs(30)).await;
+    let ready = until(addr, "/readyz", 200, Duration::from_secs(60)).await;
+    assert_eq!(ready.trim(), "ready");
+
+    // The exposition passes Prometheus' own lint.
+    let (_, body) = get(addr, "/metrics").await.unwrap();
+    let mut check = Command::new(tool("promtool"))
+        .args(["check", "metrics"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    check
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(body.as_bytes())
+        .unwrap();
+    let out = check.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "promtool check metrics: {}{}\n{body}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        body.contains("lps_robot_mode{robot=\"r1\",mode=\"vision\"} 1"),
+        "{body}"
+    );
+
+    // Debian's prometheus scrapes it every second.
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("prometheus.yml");
+    std::fs::write(
+        &config,
+        format!(
+            "global:\n  scrape_interval: 1s\n  scrape_timeout: 1s\nscrape_configs:\n  - job_name: lps\n    static_configs:\n      - targets: ['{addr}']\n"
+        ),
+    )
+    .unwrap();
+    let prom_addr: SocketAddr = format!("127.0.0.1:{prom}").parse().unwrap();
+    let child = Command::new(tool("prometheus"))
+        .arg(format!("--config.file={}", config.display()))
+        .arg(format!(
+            "--storage.tsdb.path={}",
+            dir.path().join("data").display()
+        ))
+        .arg(format!("--web.listen-address={prom_addr}"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _prometheus = Running(child);
+    let query = |q: &str| {
+        let q: String = q
+            .bytes()
+            .map(|b| match b {
+                b'a'..=b'z' | b'A'..=b'Z' | b'0'..=b'9' | b'_' => (b as char).to_string(),
+                _ => format!("%{b:02X}"),
+            })
+            .collect();
+        format!("/api/v1/query?query={q}")
+    };
+    // The latency histogram: its buckets, and the p99 Prometheus computes from them.
+    let p99 = query("histogram_quantile(0.99, lps_capture_to_estimate_seconds_bucket)");
+    let mode = query("lps_robot_mode{robot=\"r1\",mode=\"vision\"}");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let (p99, mode) = loop {
+        let a = get(prom_addr, &p99).await;
+        let b = get(prom_addr, &mode).await;
+        if let (Some((200, a)), Some((200, b))) = (&a, &b) {
+            let a: serde_json::Value = serde_json::from_str(a).unwrap();
+            let b: serde_json::Value = serde_json::from_str(b).unwrap();
+            let value = |v: &serde_json::Value| {
+                v["data"]["result"][0]["value"][1]
+                    .as_str()
+                    .map(str::to_string)
+            };
+            if let (Some(a), Some(b)) = (value(&a), value(&b)) {
+                break (a, b);
+            }
+        }
+        assert!(
+            Instant::now() < deadline,
+            "prometheus at {prom_addr} has no lps series within 60 s: {a:?} {b:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    };
+    let p99: f64 = p99.parse().unwrap();
+    assert!(p99 > 0.0 && p99 < 1.0, "p99 capture to estimate {p99} s");
+    assert_eq!(mode, "1");
+}
