@@ -196,6 +196,9 @@ pub struct EdgeArgs {
     /// The ROS 2 camera of `--source ros2:TOPIC`.
     #[command(flatten)]
     pub ros2: Ros2Args,
+    /// The edge's own metrics: its cameras' intake, clock and whether each is online.
+    #[command(flatten)]
+    pub metrics: viewers::metrics::MetricsArgs,
     #[command(flatten)]
     pub net: NetArgs,
     #[command(flatten)]
@@ -240,6 +243,9 @@ pub struct RobotArgs {
     /// The ROS 2 robot of `--drive ros2`.
     #[command(flatten)]
     pub ros2: Ros2Args,
+    /// The robot agent's own metrics: its intake and clock.
+    #[command(flatten)]
+    pub metrics: viewers::metrics::MetricsArgs,
     #[command(flatten)]
     pub net: NetArgs,
     #[command(flatten)]
@@ -358,6 +364,7 @@ pub async fn edge(args: EdgeArgs) -> Result<ExitCode> {
     for config in &mut all {
         config.detect = args.sensor.apply(std::mem::take(&mut config.detect))?;
         config.full_scan_every = args.full_scan_every;
+        config.metrics = args.metrics.metrics;
     }
     edge::run_many(all, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
@@ -396,6 +403,7 @@ pub async fn robot(args: RobotArgs) -> Result<ExitCode> {
         if let Some(hz) = args.truth_rate {
             config = config.with_truth_rate(hz)?;
         }
+        config.metrics = args.metrics.metrics;
         all.push(config);
     }
     robot_agent::run_many(all, ctrl_c()).await?;
@@ -442,7 +450,8 @@ async fn robot_ros2(args: RobotArgs) -> Result<ExitCode> {
         Arc::new(HostClock),
         args.clock.role_time()?,
     );
-    let config = robot_agent::Config::ros2(beacon, limits, drive, net, clock, time)?;
+    let mut config = robot_agent::Config::ros2(beacon, limits, drive, net, clock, time)?;
+    config.metrics = args.metrics.metrics;
     robot_agent::run(config, ctrl_c()).await?;
     Ok(ExitCode::SUCCESS)
 }

@@ -40,6 +40,114 @@ async fn until(addr: SocketAddr, path: &str, status: u16, within: Duration) -> S
     }
 }
 
+/// `promtool check metrics` passes on `body`.
+fn promtool_passes(body: &str) {
+    let mut check = Command::new(tool("promtool"))
+        .args(["check", "metrics"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    check
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(body.as_bytes())
+        .unwrap();
+    let out = check.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "promtool check metrics: {}{}\n{body}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `lps ARGS` in the background, its output dropped.
+fn spawn(args: &[&str]) -> Running {
+    let child = Command::new(env!("CARGO_BIN_EXE_lps"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    Running(child)
+}
+
+#[tokio::test]
+async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
+    let (zenoh, edge, robot) = (free_port(), free_port(), free_port());
+    let listen = format!("tcp/127.0.0.1:{zenoh}");
+    let (edge_addr, robot_addr): (SocketAddr, SocketAddr) = (
+        format!("127.0.0.1:{edge}").parse().unwrap(),
+        format!("127.0.0.1:{robot}").parse().unwrap(),
+    );
+    let _fleet = spawn(&["fleet", "--scenario", SCENARIO, "--listen", &listen]);
+    let peer = ["--connect", listen.as_str(), "--peer"];
+    let (e, r) = (edge_addr.to_string(), robot_addr.to_string());
+    let _robot = spawn(
+        &[
+            &[
+                "robot",
+                "--scenario",
+                SCENARIO,
+                "--id",
+                "r1",
+                "--metrics",
+                &r,
+            ][..],
+            &peer,
+        ]
+        .concat(),
+    );
+    let _edge = spawn(
+        &[
+            &[
+                "edge",
+                "--scenario",
+                SCENARIO,
+                "--camera",
+                "C1",
+                "--metrics",
+                &e,
+            ][..],
+            &peer,
+        ]
+        .concat(),
+    );
+    // Ready once each has set its clock against the fleet's, the edge's camera online too.
+    for addr in [edge_addr, robot_addr] {
+        until(addr, "/healthz", 200, Duration::from_secs(30)).await;
+        let ready = until(addr, "/readyz", 200, Duration::from_secs(60)).await;
+        assert_eq!(ready.trim(), "ready", "{addr}");
+    }
+    let (_, edge_body) = get(edge_addr, "/metrics").await.unwrap();
+    promtool_passes(&edge_body);
+    for line in [
+        r#"lps_clock_synced{role="edge",name="C1"} 1"#,
+        r#"lps_agent_working{role="edge",name="C1"} 1"#,
+    ] {
+        assert!(
+            edge_body.lines().any(|l| l == line),
+            "no {line:?} in\n{edge_body}"
+        );
+    }
+    assert!(
+        edge_body
+            .contains(r#"lps_messages_received_total{role="edge",name="C1",stream="predictions"}"#),
+        "{edge_body}"
+    );
+    let (_, robot_body) = get(robot_addr, "/metrics").await.unwrap();
+    promtool_passes(&robot_body);
+    assert!(
+        robot_body
+            .lines()
+            .any(|l| l == r#"lps_clock_synced{role="robot",name="r1"} 1"#),
+        "{robot_body}"
+    );
+}
+
 #[test]
 fn a_metrics_address_that_cannot_be_served_is_named() {
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
@@ -95,26 +203,7 @@ async fn prometheus_scrapes_lps_up_and_queries_its_latency_and_robot_mode() {
 
     // The exposition passes Prometheus' own lint.
     let (_, body) = get(addr, "/metrics").await.unwrap();
-    let mut check = Command::new(tool("promtool"))
-        .args(["check", "metrics"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    check
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(body.as_bytes())
-        .unwrap();
-    let out = check.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "promtool check metrics: {}{}\n{body}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    promtool_passes(&body);
     assert!(
         body.contains("lps_robot_mode{robot=\"r1\",mode=\"vision\"} 1"),
         "{body}"

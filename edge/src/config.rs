@@ -95,6 +95,10 @@ pub struct Config {
     pub clock: Arc<dyn Clock>,
     /// The edge's times: how a capture instant is stamped in fleet time.
     pub time: Arc<RoleTime>,
+    /// Serve the process's metrics here (`--metrics`; the first camera's of a host counts).
+    pub metrics: Option<std::net::SocketAddr>,
+    /// Where the agent adds its metrics (one board for the cameras of a process).
+    pub board: schemas::net::metrics::Board,
 }
 
 /// A simulated camera that cannot be set up.
@@ -126,6 +130,8 @@ impl Config {
             net,
             clock,
             time,
+            metrics: None,
+            board: Default::default(),
         }
     }
 

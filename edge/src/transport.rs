@@ -57,6 +57,8 @@ pub enum EdgeError {
     Setup { camera: String, reason: String },
     #[error(transparent)]
     Source(#[from] crate::source::SourceError),
+    #[error(transparent)]
+    Metrics(#[from] schemas::net::metrics::MetricsError),
 }
 
 /// What the callbacks gather between two captures.
@@ -75,14 +77,19 @@ pub async fn run(config: Config, shutdown: impl Future<Output = ()>) -> Result<(
 /// Run the edge agents of several cameras (one camera host) on one session, the first one's
 /// `net`, until `shutdown` completes or one of them ends (which stops the others).
 pub async fn run_many(
-    all: Vec<Config>,
+    mut all: Vec<Config>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), EdgeError> {
     all.iter().try_for_each(check)?;
-    let Some(net) = all.first().map(|o| o.net.clone()) else {
+    let Some((net, metrics)) = all.first().map(|o| (o.net.clone(), o.metrics)) else {
         return Ok(());
     };
-    net::run_agents(&net, all, serve, shutdown).await
+    let board = schemas::net::metrics::Board::new();
+    for config in &mut all {
+        config.board = board.clone();
+    }
+    schemas::net::metrics::beside(metrics, &board, net::run_agents(&net, all, serve, shutdown))
+        .await?
 }
 
 /// A valid camera id; a camera without extrinsics is said.
@@ -113,6 +120,7 @@ async fn serve(
         source,
         clock,
         time,
+        board,
         ..
     } = opts;
     let session = &session;
@@ -196,6 +204,23 @@ async fn serve(
         })
         .await?
     };
+    let working: schemas::net::metrics::Working = {
+        let state = source_state.clone();
+        std::sync::Arc::new(move || match state.lock() {
+            Ok(s) if s.online => Ok(()),
+            Ok(s) => Err(format!(
+                "the camera is offline: {}",
+                s.reason.as_deref().unwrap_or("no reason given")
+            )),
+            Err(_) => Err("the camera's state is poisoned".into()),
+        })
+    };
+    board.add(
+        (Role::Edge, &cam_name),
+        intake.clone(),
+        time.clone(),
+        Some(working),
+    );
     let _token = net::token(session, Role::Edge, &cam_name).await?;
     let publisher =
         net::publisher(session, keys::observations(&cam_name), Urgency::Express).await?;

@@ -54,6 +54,10 @@ pub struct Config {
     /// Publish the truth every this many steps (1: every step); a camera carries a robot along
     /// its arc between two samples.
     pub truth_every: u64,
+    /// Serve the process's metrics here (`--metrics`; the first robot's of a host counts).
+    pub metrics: Option<std::net::SocketAddr>,
+    /// Where the agent adds its metrics (one board for the robots of a process).
+    pub board: schemas::net::metrics::Board,
 }
 
 /// A robot agent that cannot be set up.
@@ -105,6 +109,8 @@ impl Config {
             odometry_every,
             publish_truth: true,
             truth_every: 1,
+            metrics: None,
+            board: Default::default(),
         })
     }
 
@@ -133,6 +139,8 @@ impl Config {
             odometry_every: DEFAULT_ODOMETRY_EVERY,
             publish_truth: false,
             truth_every: 1,
+            metrics: None,
+            board: Default::default(),
         })
     }
 

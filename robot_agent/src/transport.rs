@@ -32,6 +32,8 @@ pub enum RobotError {
     Net(#[from] NetError),
     #[error("robot {id}: {reason}")]
     Setup { id: String, reason: String },
+    #[error(transparent)]
+    Metrics(#[from] schemas::net::metrics::MetricsError),
 }
 
 /// Run the robot agent until `shutdown` completes. The wheels are stopped on the way out.
@@ -42,14 +44,19 @@ pub async fn run(config: Config, shutdown: impl Future<Output = ()>) -> Result<(
 /// Run several robot agents (one host driving several simulated robots) on one session, the
 /// first one's `net`, until `shutdown` completes or one of them fails (which stops the others).
 pub async fn run_many(
-    all: Vec<Config>,
+    mut all: Vec<Config>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), RobotError> {
     all.iter().try_for_each(check)?;
-    let Some(net) = all.first().map(|o| o.net.clone()) else {
+    let Some((net, metrics)) = all.first().map(|o| (o.net.clone(), o.metrics)) else {
         return Ok(());
     };
-    net::run_agents(&net, all, serve, shutdown).await
+    let board = schemas::net::metrics::Board::new();
+    for config in &mut all {
+        config.board = board.clone();
+    }
+    schemas::net::metrics::beside(metrics, &board, net::run_agents(&net, all, serve, shutdown))
+        .await?
 }
 
 /// A valid id, and the beacon design its own.
@@ -85,6 +92,7 @@ async fn serve(
         odometry_every,
         publish_truth,
         truth_every,
+        board,
         ..
     } = opts;
     let intake_counters = Arc::new(Intake::new());
@@ -135,6 +143,12 @@ async fn serve(
         intake_counters.clone(),
     )
     .await?;
+    board.add(
+        (Role::Robot, &id),
+        intake_counters.clone(),
+        time.clone(),
+        None,
+    );
     let _token = net::token(session, Role::Robot, &id).await?;
     let _clock_sync = time.claim_exchanges().then(|| {
         net::clock::spawn_clock_sync(

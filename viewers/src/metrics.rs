@@ -16,7 +16,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use schemas::messages::{FleetState, LocalizationMode, MissionStatus};
-use schemas::net::metrics::{Exposition, Kind, Report, Reporter, bind};
+use schemas::net::metrics::{COUNTED, Exposition, Kind, Report, Reporter, bind, clock_offsets};
 use schemas::net::{FleetClient, NetOptions};
 
 /// `--metrics ADDR`.
@@ -232,28 +232,8 @@ fn cameras(e: &mut Exposition, state: &FleetState) {
     }
 }
 
-/// One of a stream's counts.
-type Count = fn(&schemas::messages::MessageCounters) -> u64;
-
 fn streams(e: &mut Exposition, state: &FleetState) {
-    let counted: [(&str, &str, Count); 3] = [
-        (
-            "lps_messages_received_total",
-            "Payloads the fleet received, by stream.",
-            |c| c.received,
-        ),
-        (
-            "lps_messages_malformed_total",
-            "Payloads the fleet could not decode or validate, by stream.",
-            |c| c.malformed,
-        ),
-        (
-            "lps_messages_dropped_total",
-            "Well-formed messages the fleet did not use (stale, out of order, gated, too late), by stream.",
-            |c| c.dropped,
-        ),
-    ];
-    for (name, help, of) in counted {
+    for (name, help, of) in COUNTED {
         e.family(name, Kind::Counter, help);
         for (stream, c) in &state.counters {
             e.sample(name, &[("stream", stream)], of(c) as f64);
@@ -270,33 +250,11 @@ fn streams(e: &mut Exposition, state: &FleetState) {
 }
 
 fn clocks(e: &mut Exposition, state: &FleetState) {
-    e.family(
-        "lps_clock_offset_seconds",
-        Kind::Gauge,
-        "An edge's or robot agent's clock minus the fleet's at its last exchange, seconds.",
-    );
-    for c in &state.clocks {
-        if let Some(r) = &c.report {
-            let labels = [("role", c.role.as_str()), ("name", c.id.as_str())];
-            e.sample(
-                "lps_clock_offset_seconds",
-                &labels,
-                r.offset_ns as f64 / 1e9,
-            );
-        }
-    }
-    e.family(
-        "lps_clock_offset_uncertainty_seconds",
-        Kind::Gauge,
-        "How far the true clock offset may be from the one given, seconds.",
-    );
-    for c in &state.clocks {
-        if let Some(r) = &c.report {
-            let labels = [("role", c.role.as_str()), ("name", c.id.as_str())];
-            let u = r.uncertainty_ns as f64 / 1e9;
-            e.sample("lps_clock_offset_uncertainty_seconds", &labels, u);
-        }
-    }
+    let reports = state
+        .clocks
+        .iter()
+        .filter_map(|c| Some((c.role.as_str(), c.id.as_str(), c.report?)));
+    clock_offsets(e, reports);
 }
 
 #[cfg(test)]

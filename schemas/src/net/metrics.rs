@@ -199,6 +199,218 @@ pub async fn bind(
     })
 }
 
+/// Whether an agent does its work: `Err(reason)` when not (a camera offline).
+pub type Working = Arc<dyn Fn() -> Result<(), String> + Send + Sync>;
+
+/// The metrics of one process's agents (an edge host's cameras, a robot host's robots), each
+/// added as it starts: its intake's counters, its clock against the fleet's and whether it
+/// works. Ready when every agent's clock is set against the fleet's and every agent works.
+#[derive(Clone, Default)]
+pub struct Board {
+    agents: Arc<std::sync::Mutex<Vec<Agent>>>,
+}
+
+struct Agent {
+    role: crate::keys::Role,
+    name: String,
+    intake: Arc<super::Intake>,
+    time: Arc<crate::timesync::RoleTime>,
+    working: Option<Working>,
+}
+
+impl std::fmt::Debug for Board {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = self.agents.lock().map(|a| a.len()).unwrap_or(0);
+        write!(f, "Board({n} agents)")
+    }
+}
+
+impl Board {
+    pub fn new() -> Board {
+        Board::default()
+    }
+
+    /// Add an agent as it starts.
+    pub fn add(
+        &self,
+        (role, name): (crate::keys::Role, &str),
+        intake: Arc<super::Intake>,
+        time: Arc<crate::timesync::RoleTime>,
+        working: Option<Working>,
+    ) {
+        if let Ok(mut a) = self.agents.lock() {
+            a.push(Agent {
+                role,
+                name: name.to_string(),
+                intake,
+                time,
+                working,
+            });
+        }
+    }
+
+    /// Its agents' metrics, and whether they are ready.
+    pub fn report(&self) -> Report {
+        let mut e = Exposition::new();
+        let agents = match self.agents.lock() {
+            Ok(a) => a,
+            Err(_) => {
+                return Report {
+                    metrics: String::new(),
+                    ready: Err("the agents' board is poisoned".into()),
+                };
+            }
+        };
+        let mut ready = if agents.is_empty() {
+            Err("no agent has started yet".to_string())
+        } else {
+            Ok(())
+        };
+        for (family, help, of) in COUNTED {
+            e.family(family, Kind::Counter, help);
+            for a in agents.iter() {
+                for (stream, c) in a.intake.counters() {
+                    let labels = [
+                        ("role", a.role.as_str()),
+                        ("name", &a.name),
+                        ("stream", &stream),
+                    ];
+                    e.sample(family, &labels, of(&c) as f64);
+                }
+            }
+        }
+        e.family(
+            "lps_clock_synced",
+            Kind::Gauge,
+            "1 once the agent's clock is set against the fleet's, else 0.",
+        );
+        for a in agents.iter() {
+            let labels = [("role", a.role.as_str()), ("name", a.name.as_str())];
+            e.sample(
+                "lps_clock_synced",
+                &labels,
+                if a.time.ready() { 1.0 } else { 0.0 },
+            );
+        }
+        let reports: Vec<_> = agents
+            .iter()
+            .filter_map(|a| Some((a.role.as_str(), a.name.as_str(), a.time.report()?)))
+            .collect();
+        clock_offsets(&mut e, reports);
+        e.family(
+            "lps_agent_working",
+            Kind::Gauge,
+            "1 while the agent does its work (a camera online), else 0.",
+        );
+        for a in agents.iter() {
+            let works = a.working.as_ref().map_or(Ok(()), |w| w());
+            let labels = [("role", a.role.as_str()), ("name", a.name.as_str())];
+            e.sample(
+                "lps_agent_working",
+                &labels,
+                if works.is_ok() { 1.0 } else { 0.0 },
+            );
+            if ready.is_ok() {
+                if let Err(why) = works {
+                    ready = Err(format!("{} {}: {why}", a.role.as_str(), a.name));
+                } else if !a.time.ready() {
+                    ready = Err(format!(
+                        "{} {}: its clock is not set against the fleet's yet (no fleet answered)",
+                        a.role.as_str(),
+                        a.name
+                    ));
+                }
+            }
+        }
+        Report {
+            metrics: e.finish(),
+            ready,
+        }
+    }
+
+    /// [`Board::report`] as a server asks for it.
+    pub fn reporter(&self) -> Reporter {
+        let board = self.clone();
+        Arc::new(move || {
+            let report = board.report();
+            Box::pin(async move { report })
+        })
+    }
+}
+
+/// One figure of a clock report, in seconds.
+type Reading = fn(&crate::messages::ClockReport) -> f64;
+
+/// Each role's clock offset against the fleet's and its uncertainty: (role, name, report).
+pub fn clock_offsets<'a>(
+    e: &mut Exposition,
+    reports: impl IntoIterator<Item = (&'a str, &'a str, crate::messages::ClockReport)>,
+) {
+    let reports: Vec<_> = reports.into_iter().collect();
+    let families: [(&str, &str, Reading); 2] = [
+        (
+            "lps_clock_offset_seconds",
+            "An edge's or robot agent's clock minus the fleet's at its last exchange, seconds.",
+            |r| r.offset_ns as f64 / 1e9,
+        ),
+        (
+            "lps_clock_offset_uncertainty_seconds",
+            "How far the true clock offset may be from the one given, seconds.",
+            |r| r.uncertainty_ns as f64 / 1e9,
+        ),
+    ];
+    for (family, help, of) in families {
+        e.family(family, Kind::Gauge, help);
+        for (role, name, r) in &reports {
+            e.sample(family, &[("role", role), ("name", name)], of(r));
+        }
+    }
+}
+
+/// One of a stream's counts.
+pub type Count = fn(&crate::messages::MessageCounters) -> u64;
+
+/// The intake's three counters as families: name, help, which count.
+pub const COUNTED: [(&str, &str, Count); 3] = [
+    (
+        "lps_messages_received_total",
+        "Payloads received, by stream.",
+        |c| c.received,
+    ),
+    (
+        "lps_messages_malformed_total",
+        "Payloads that did not decode or validate, by stream.",
+        |c| c.malformed,
+    ),
+    (
+        "lps_messages_dropped_total",
+        "Well-formed messages not used (stale, out of order, gated, too late, refused), by stream.",
+        |c| c.dropped,
+    ),
+];
+
+/// Serve `board` at `addr` while `run` runs (an address that cannot be bound: an error
+/// before `run` starts); `None`: just `run`.
+pub async fn beside<T>(
+    addr: Option<SocketAddr>,
+    board: &Board,
+    run: impl Future<Output = T>,
+) -> Result<T, MetricsError> {
+    let Some(addr) = addr else {
+        return Ok(run.await);
+    };
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let server = bind(addr, board.reporter(), async {
+        let _ = stopped.await;
+    })
+    .await?;
+    let server = tokio::spawn(server);
+    let out = run.await;
+    let _ = stop.send(());
+    let _ = server.await;
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -228,6 +440,52 @@ mod tests {
              lps_y_seconds_bucket{le=\"+Inf\"} 4\n\
              lps_y_seconds_sum 0.02\n\
              lps_y_seconds_count 4\n"
+        );
+    }
+
+    #[test]
+    fn a_board_is_ready_only_when_every_agent_is_synced_and_works() {
+        use crate::keys::Role;
+        use crate::timesync::{ClockSkew, RoleTime};
+        let board = Board::new();
+        assert_eq!(board.report().ready, Err("no agent has started yet".into()));
+        let intake = Arc::new(super::super::Intake::new());
+        board.add(
+            (Role::Robot, "r1"),
+            intake.clone(),
+            Arc::new(RoleTime::shared()),
+            None,
+        );
+        assert_eq!(board.report().ready, Ok(()));
+        let offline: Working = Arc::new(|| Err("the camera is offline: end of stream".into()));
+        board.add(
+            (Role::Edge, "C1"),
+            intake.clone(),
+            Arc::new(RoleTime::shared()),
+            Some(offline),
+        );
+        let r = board.report();
+        assert_eq!(
+            r.ready,
+            Err("edge C1: the camera is offline: end of stream".into())
+        );
+        assert!(
+            r.metrics
+                .contains("lps_agent_working{role=\"edge\",name=\"C1\"} 0\n")
+        );
+        let board = Board::new();
+        let unsynced = Arc::new(RoleTime::synced(ClockSkew::default()));
+        board.add((Role::Robot, "r2"), intake, unsynced, None);
+        let r = board.report();
+        assert!(
+            r.ready
+                .as_ref()
+                .is_err_and(|e| e.contains("robot r2: its clock")),
+            "{r:?}"
+        );
+        assert!(
+            r.metrics
+                .contains("lps_clock_synced{role=\"robot\",name=\"r2\"} 0\n")
         );
     }
 
