@@ -26,6 +26,10 @@ struct Cli {
     /// Log filter (tracing's EnvFilter syntax), e.g. `info`, `edge=debug`. Default: `RUST_LOG`, else `warn`.
     #[arg(long, global = true)]
     log: Option<String>,
+    /// How log lines are written on stderr: `text` for people, `json` (one object a line:
+    /// `timestamp`, `level`, `target`, `fields` with the `message`) for a log collector.
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
     #[command(subcommand)]
     command: Command,
 }
@@ -68,9 +72,16 @@ enum Command {
     Sim(sim_cmd::SimCommand),
 }
 
+/// `--log-format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LogFormat {
+    Text,
+    Json,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging(cli.log.as_deref());
+    init_logging(cli.log.as_deref(), cli.log_format);
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
@@ -110,14 +121,17 @@ fn block_on<F: std::future::Future<Output = anyhow::Result<ExitCode>>>(
 /// design: endpoints are explicit).
 const DEFAULT_LOG: &str = "warn,zenoh::net::runtime::orchestrator=error";
 
-fn init_logging(filter: Option<&str>) {
+fn init_logging(filter: Option<&str>, format: LogFormat) {
     use tracing_subscriber::EnvFilter;
     let filter = match filter {
         Some(f) => EnvFilter::new(f),
         None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(DEFAULT_LOG)),
     };
-    tracing_subscriber::fmt()
+    let fmt = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => fmt.init(),
+        LogFormat::Json => fmt.json().init(),
+    }
 }

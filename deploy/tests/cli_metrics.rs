@@ -1,6 +1,7 @@
-//! `--metrics ADDR`: the fleet's Prometheus metrics and health on `lps up`, checked by
-//! Debian's `promtool` and scraped by Debian's `prometheus` (`.ci/run` installs them), whose
-//! query API must then give the latency histogram and the robot's mode.
+//! What operations watch. `--metrics ADDR`: the fleet's Prometheus metrics and health on
+//! `lps up`, checked by Debian's `promtool` and scraped by Debian's `prometheus` (`.ci/run`
+//! installs them), whose query API must then give the latency histogram and the robot's mode;
+//! the edge's and robot agent's own. `--log-format json`: log lines a collector reads.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -146,6 +147,94 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
             .any(|l| l == r#"lps_clock_synced{role="robot",name="r1"} 1"#),
         "{robot_body}"
     );
+}
+
+/// `systemd-analyze verify` on `unit` (a file): its complaints, empty when it passes.
+fn verify(unit: &std::path::Path) -> String {
+    let out = Command::new(tool("systemd-analyze"))
+        .arg("verify")
+        .arg(unit)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stderr).into_owned();
+    if out.status.success() {
+        said
+    } else {
+        format!("exit {:?}: {said}", out.status.code())
+    }
+}
+
+#[test]
+fn the_systemd_units_pass_systemd_analyze_verify() {
+    let units = concat!(env!("CARGO_MANIFEST_DIR"), "/systemd");
+    let zenohd = std::env::var("LPS_ZENOHD").unwrap_or_else(|_| {
+        let home = std::env::var("CARGO_HOME")
+            .unwrap_or_else(|_| format!("{}/.cargo", std::env::var("HOME").unwrap_or_default()));
+        format!("{home}/bin/zenohd")
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(units).unwrap() {
+        let path = entry.unwrap().path();
+        let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+            continue;
+        };
+        if !name.ends_with(".service") {
+            continue;
+        }
+        // The binaries where this machine has them; a template as one of its instances.
+        let text = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace("/usr/local/bin/lps", env!("CARGO_BIN_EXE_lps"))
+            .replace("/usr/local/bin/zenohd", &zenohd);
+        let instance = name.replace("@.service", "@x1.service");
+        let copy = dir.path().join(&instance);
+        std::fs::write(&copy, text).unwrap();
+        let said = verify(&copy);
+        assert!(said.is_empty(), "{name}: {said}");
+        checked += 1;
+    }
+    assert_eq!(checked, 4, "a unit per role and the router");
+    // The check can fail: an unknown key is said.
+    let bad = dir.path().join("bad.service");
+    std::fs::write(&bad, "[Service]\nExecStart=/bin/true\nBogus=1\n").unwrap();
+    assert!(verify(&bad).contains("Bogus"));
+}
+
+#[test]
+fn json_logs_are_one_object_a_line_with_level_target_and_message() {
+    let listen = format!("tcp/127.0.0.1:{}", free_port());
+    let (ok, _, err) = lps(&[
+        "--log-format",
+        "json",
+        "--log",
+        "info",
+        "up",
+        "--scenario",
+        SCENARIO,
+        "--web",
+        "off",
+        "--listen",
+        &listen,
+        "--duration",
+        "0.5",
+    ]);
+    assert!(ok, "{err}");
+    let mut logged = 0;
+    for line in err.lines() {
+        // The command's own words to its user (where it listens) are not log lines.
+        if line.starts_with("lps up:") {
+            continue;
+        }
+        let v: serde_json::Value =
+            serde_json::from_str(line).unwrap_or_else(|e| panic!("not JSON ({e}): {line}"));
+        for field in ["timestamp", "level", "target"] {
+            assert!(v[field].is_string(), "no {field}: {line}");
+        }
+        assert!(v["fields"]["message"].is_string(), "no message: {line}");
+        logged += 1;
+    }
+    assert!(logged > 0, "nothing logged at info: {err}");
 }
 
 #[test]
