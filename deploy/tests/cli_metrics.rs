@@ -126,7 +126,7 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
     let (_, edge_body) = get(edge_addr, "/metrics").await.unwrap();
     promtool_passes(&edge_body);
     for line in [
-        r#"lps_clock_synced{role="edge",name="C1"} 1"#,
+        r#"lps_agent_clock_synced{role="edge",name="C1"} 1"#,
         r#"lps_agent_working{role="edge",name="C1"} 1"#,
     ] {
         assert!(
@@ -135,8 +135,9 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
         );
     }
     assert!(
-        edge_body
-            .contains(r#"lps_messages_received_total{role="edge",name="C1",stream="predictions"}"#),
+        edge_body.contains(
+            r#"lps_agent_messages_received_total{role="edge",name="C1",stream="predictions"}"#
+        ),
         "{edge_body}"
     );
     let (_, robot_body) = get(robot_addr, "/metrics").await.unwrap();
@@ -144,7 +145,7 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
     assert!(
         robot_body
             .lines()
-            .any(|l| l == r#"lps_clock_synced{role="robot",name="r1"} 1"#),
+            .any(|l| l == r#"lps_agent_clock_synced{role="robot",name="r1"} 1"#),
         "{robot_body}"
     );
 }
@@ -295,6 +296,20 @@ async fn prometheus_scrapes_lps_up_and_queries_its_latency_and_robot_mode() {
     promtool_passes(&body);
     assert!(
         body.contains("lps_robot_mode{robot=\"r1\",mode=\"vision\"} 1"),
+        "{body}"
+    );
+    // The roles `lps up` runs beside the fleet: their own intake, and each camera's state.
+    for line in [
+        "lps_agent_working{role=\"edge\",name=\"C1\"} 1",
+        "lps_agent_working{role=\"robot\",name=\"r1\"} 1",
+        "lps_agent_clock_synced{role=\"robot\",name=\"r1\"} 1",
+    ] {
+        assert!(body.lines().any(|l| l == line), "no {line:?} in\n{body}");
+    }
+    assert!(
+        body.contains(
+            "lps_agent_messages_received_total{role=\"edge\",name=\"C1\",stream=\"predictions\"}"
+        ),
         "{body}"
     );
 

@@ -34,6 +34,8 @@ pub struct Config {
     pub foxglove: Option<SocketAddr>,
     /// The metrics' address, when asked for.
     pub metrics: Option<SocketAddr>,
+    /// The metrics of the agents that run beside the fleet in this process, shown with its.
+    pub board: Option<schemas::net::metrics::Board>,
     /// Their Zenoh session's options (beside the role they watch).
     pub net: NetOptions,
     /// The cameras they show.
@@ -60,6 +62,7 @@ impl Config {
             web,
             foxglove,
             metrics,
+            board: None,
             net,
             cameras: scenario.cameras.clone(),
             scene: SceneSource::of_scenario(scenario),
@@ -74,6 +77,7 @@ impl Config {
             web,
             foxglove,
             metrics,
+            board,
             net,
             cameras,
             scene,
@@ -83,7 +87,7 @@ impl Config {
         let mut viewers =
             Viewers::beside(web.as_ref(), foxglove, &net, (cameras, scene), clock, &who).await?;
         if let Some(addr) = metrics {
-            match crate::metrics::start(addr, &net).await {
+            match crate::metrics::start(addr, &net, board).await {
                 Ok(m) => {
                     eprintln!("{who}: Prometheus scrapes {}", m.url());
                     viewers.metrics = Some(m);

@@ -16,7 +16,9 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use schemas::messages::{FleetState, LocalizationMode, MissionStatus};
-use schemas::net::metrics::{COUNTED, Exposition, Kind, Report, Reporter, bind, clock_offsets};
+use schemas::net::metrics::{
+    Board, COUNTED, Exposition, Kind, Report, Reporter, bind, clock_offsets,
+};
 use schemas::net::{FleetClient, NetOptions};
 
 /// `--metrics ADDR`.
@@ -54,14 +56,31 @@ impl MetricsServer {
     }
 }
 
-/// Serve the fleet's metrics at `addr`, reading its state through `net`. An address that
-/// cannot be bound is an error at once.
-pub async fn start(addr: SocketAddr, net: &NetOptions) -> Result<MetricsServer> {
+/// Serve the fleet's metrics at `addr`, reading its state through `net`, and with them those
+/// of the agents on `board` (the edges and robot agents of the same process: `lps up`,
+/// `lps demo`). An address that cannot be bound is an error at once.
+pub async fn start(
+    addr: SocketAddr,
+    net: &NetOptions,
+    board: Option<Board>,
+) -> Result<MetricsServer> {
     let session = net.open().await.context("the metrics' Zenoh session")?;
     let client = Arc::new(FleetClient::new(session.clone()));
     let report: Reporter = Arc::new(move || {
-        let client = client.clone();
-        Box::pin(async move { fleet_report(client.fleet_state().await.map_err(|e| e.to_string())) })
+        let (client, board) = (client.clone(), board.clone());
+        Box::pin(async move {
+            let state = client.fleet_state().await.map_err(|e| e.to_string());
+            let mut e = Exposition::new();
+            let mut ready = fleet_metrics(&mut e, state);
+            if let Some(board) = &board {
+                let agents = board.write(&mut e);
+                ready = ready.and(agents);
+            }
+            Report {
+                metrics: e.finish(),
+                ready,
+            }
+        })
     });
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let server = match bind(addr, report, async {
@@ -110,6 +129,15 @@ const STATUSES: [MissionStatus; 8] = [
 /// What the fleet's state (or why it could not be read) says as metrics and readiness.
 pub fn fleet_report(state: Result<FleetState, String>) -> Report {
     let mut e = Exposition::new();
+    let ready = fleet_metrics(&mut e, state);
+    Report {
+        metrics: e.finish(),
+        ready,
+    }
+}
+
+/// [`fleet_report`] into `e`; whether the fleet is ready.
+fn fleet_metrics(e: &mut Exposition, state: Result<FleetState, String>) -> Result<(), String> {
     e.family(
         "lps_fleet_reachable",
         Kind::Gauge,
@@ -119,10 +147,7 @@ pub fn fleet_report(state: Result<FleetState, String>) -> Report {
         Ok(s) => s,
         Err(why) => {
             e.sample("lps_fleet_reachable", &[], 0.0);
-            return Report {
-                metrics: e.finish(),
-                ready: Err(format!("the fleet does not answer: {why}")),
-            };
+            return Err(format!("the fleet does not answer: {why}"));
         }
     };
     e.sample("lps_fleet_reachable", &[], 1.0);
@@ -142,20 +167,16 @@ pub fn fleet_report(state: Result<FleetState, String>) -> Report {
             h.count,
         );
     }
-    robots(&mut e, &state);
-    cameras(&mut e, &state);
-    streams(&mut e, &state);
-    clocks(&mut e, &state);
-    let ready = if state.robots.iter().any(|r| r.estimate.is_some()) {
+    robots(e, &state);
+    cameras(e, &state);
+    streams(e, &state);
+    clocks(e, &state);
+    if state.robots.iter().any(|r| r.estimate.is_some()) {
         Ok(())
     } else if state.robots.is_empty() {
         Err("the fleet knows no robot yet".into())
     } else {
         Err("no robot localized yet".into())
-    };
-    Report {
-        metrics: e.finish(),
-        ready,
     }
 }
 
@@ -234,9 +255,10 @@ fn cameras(e: &mut Exposition, state: &FleetState) {
 
 fn streams(e: &mut Exposition, state: &FleetState) {
     for (name, help, of) in COUNTED {
-        e.family(name, Kind::Counter, help);
+        let name = format!("lps_{name}");
+        e.family(&name, Kind::Counter, help);
         for (stream, c) in &state.counters {
-            e.sample(name, &[("stream", stream)], of(c) as f64);
+            e.sample(&name, &[("stream", stream)], of(c) as f64);
         }
     }
     e.family(
@@ -254,7 +276,7 @@ fn clocks(e: &mut Exposition, state: &FleetState) {
         .clocks
         .iter()
         .filter_map(|c| Some((c.role.as_str(), c.id.as_str(), c.report?)));
-    clock_offsets(e, reports);
+    clock_offsets(e, "lps_", reports);
 }
 
 #[cfg(test)]

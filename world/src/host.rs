@@ -60,6 +60,7 @@ pub async fn run(config: HostConfig, shutdown: impl Future<Output = ()>) -> Resu
         web,
         foxglove,
         metrics,
+        board: None,
         net: beside,
         cameras,
         scene,

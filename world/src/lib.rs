@@ -31,6 +31,7 @@ use schemas::codec::POSTCARD_ENCODING;
 use schemas::keys::{self, Role};
 use schemas::messages::SimClock;
 use schemas::net::NetOptions;
+use schemas::net::metrics::Board;
 use schemas::scenario::Scenario;
 use schemas::timesync::RoleTime;
 use tokio::sync::watch;
@@ -53,6 +54,8 @@ pub struct World {
     listen: String,
     /// The simulated world every camera renders from, built once.
     sim: Arc<SimWorld>,
+    /// Where the edges and robot agents add their metrics.
+    board: Board,
 }
 
 fn stopper(rx: &watch::Receiver<bool>) -> impl std::future::Future<Output = ()> + Send + 'static {
@@ -140,14 +143,16 @@ impl World {
             tokio::spawn(async move { Ok(fleet::run(fleet, stopped).await?) }),
         ));
 
+        let board = Board::new();
         for spec in &scenario.robots {
-            let robot = robot_agent::Config::simulated(
+            let mut robot = robot_agent::Config::simulated(
                 scenario,
                 spec,
                 peer(),
                 clock.clone(),
                 Arc::new(RoleTime::shared()),
             )?;
+            robot.board = board.clone();
             let stopped = stopper(&stop_rx);
             roles.push((
                 format!("robot {}", spec.id),
@@ -162,6 +167,7 @@ impl World {
             edge_stops: BTreeMap::new(),
             listen: listen.to_string(),
             sim: Arc::new(SimWorld::new(scenario)?),
+            board,
         };
         for cam in &scenario.cameras {
             world.start_edge(&cam.name)?;
@@ -174,13 +180,14 @@ impl World {
         let scenario = self.sim.scenario();
         let cam = edge::config::scenario_camera(scenario, camera)
             .ok_or_else(|| anyhow!("no camera {camera} in scenario {}", scenario.name))?;
-        let config = edge::Config::simulated(
+        let mut config = edge::Config::simulated(
             &self.sim,
             cam,
             NetOptions::peer_of(&self.listen),
             self.clock.clone(),
             Arc::new(RoleTime::shared()),
         )?;
+        config.board = self.board.clone();
         let (tx, rx) = watch::channel(false);
         let mut all = self.stop.subscribe();
         let stopped = async move {
@@ -207,6 +214,11 @@ impl World {
 
     pub fn clock(&self) -> Arc<dyn Clock> {
         self.clock.clone()
+    }
+
+    /// The metrics of its edges and robot agents.
+    pub fn board(&self) -> Board {
+        self.board.clone()
     }
 
     pub fn listen(&self) -> &str {

@@ -61,7 +61,9 @@ pub fn viewers_of(
 ) -> viewers::Config {
     let net = NetOptions::peer_of(world.listen());
     let watch = (web, foxglove, metrics);
-    viewers::Config::of_scenario(scenario, net, world.clock(), watch, who)
+    let mut config = viewers::Config::of_scenario(scenario, net, world.clock(), watch, who);
+    config.board = Some(world.board());
+    config
 }
 
 /// The console of an embedded system (`lps up`, `lps demo`): a peer of its hub, the scenario's

@@ -239,6 +239,8 @@ impl Board {
         working: Option<Working>,
     ) {
         if let Ok(mut a) = self.agents.lock() {
+            // An agent started again (a camera's edge restarted) replaces its old self.
+            a.retain(|old| (old.role, old.name.as_str()) != (role, name));
             a.push(Agent {
                 role,
                 name: name.to_string(),
@@ -252,14 +254,18 @@ impl Board {
     /// Its agents' metrics, and whether they are ready.
     pub fn report(&self) -> Report {
         let mut e = Exposition::new();
-        let agents = match self.agents.lock() {
-            Ok(a) => a,
-            Err(_) => {
-                return Report {
-                    metrics: String::new(),
-                    ready: Err("the agents' board is poisoned".into()),
-                };
-            }
+        let ready = self.write(&mut e);
+        Report {
+            metrics: e.finish(),
+            ready,
+        }
+    }
+
+    /// Its agents' metrics into `e` (families `lps_agent_…`, labelled by role and name), and
+    /// whether they are ready.
+    pub fn write(&self, e: &mut Exposition) -> Result<(), String> {
+        let Ok(agents) = self.agents.lock() else {
+            return Err("the agents' board is poisoned".into());
         };
         let mut ready = if agents.is_empty() {
             Err("no agent has started yet".to_string())
@@ -267,7 +273,8 @@ impl Board {
             Ok(())
         };
         for (family, help, of) in COUNTED {
-            e.family(family, Kind::Counter, help);
+            let family = format!("lps_agent_{family}");
+            e.family(&family, Kind::Counter, help);
             for a in agents.iter() {
                 for (stream, c) in a.intake.counters() {
                     let labels = [
@@ -275,19 +282,19 @@ impl Board {
                         ("name", &a.name),
                         ("stream", &stream),
                     ];
-                    e.sample(family, &labels, of(&c) as f64);
+                    e.sample(&family, &labels, of(&c) as f64);
                 }
             }
         }
         e.family(
-            "lps_clock_synced",
+            "lps_agent_clock_synced",
             Kind::Gauge,
-            "1 once the agent's clock is set against the fleet's, else 0.",
+            "1 once the agent's clock is set against the fleet's (or shares it), else 0.",
         );
         for a in agents.iter() {
             let labels = [("role", a.role.as_str()), ("name", a.name.as_str())];
             e.sample(
-                "lps_clock_synced",
+                "lps_agent_clock_synced",
                 &labels,
                 if a.time.ready() { 1.0 } else { 0.0 },
             );
@@ -296,7 +303,7 @@ impl Board {
             .iter()
             .filter_map(|a| Some((a.role.as_str(), a.name.as_str(), a.time.report()?)))
             .collect();
-        clock_offsets(&mut e, reports);
+        clock_offsets(e, "lps_agent_", reports);
         e.family(
             "lps_agent_working",
             Kind::Gauge,
@@ -322,10 +329,7 @@ impl Board {
                 }
             }
         }
-        Report {
-            metrics: e.finish(),
-            ready,
-        }
+        ready
     }
 
     /// [`Board::report`] as a server asks for it.
@@ -344,25 +348,27 @@ type Reading = fn(&crate::messages::ClockReport) -> f64;
 /// Each role's clock offset against the fleet's and its uncertainty: (role, name, report).
 pub fn clock_offsets<'a>(
     e: &mut Exposition,
+    prefix: &str,
     reports: impl IntoIterator<Item = (&'a str, &'a str, crate::messages::ClockReport)>,
 ) {
     let reports: Vec<_> = reports.into_iter().collect();
     let families: [(&str, &str, Reading); 2] = [
         (
-            "lps_clock_offset_seconds",
+            "clock_offset_seconds",
             "An edge's or robot agent's clock minus the fleet's at its last exchange, seconds.",
             |r| r.offset_ns as f64 / 1e9,
         ),
         (
-            "lps_clock_offset_uncertainty_seconds",
+            "clock_offset_uncertainty_seconds",
             "How far the true clock offset may be from the one given, seconds.",
             |r| r.uncertainty_ns as f64 / 1e9,
         ),
     ];
     for (family, help, of) in families {
-        e.family(family, Kind::Gauge, help);
+        let family = format!("{prefix}{family}");
+        e.family(&family, Kind::Gauge, help);
         for (role, name, r) in &reports {
-            e.sample(family, &[("role", role), ("name", name)], of(r));
+            e.sample(&family, &[("role", role), ("name", name)], of(r));
         }
     }
 }
@@ -370,20 +376,20 @@ pub fn clock_offsets<'a>(
 /// One of a stream's counts.
 pub type Count = fn(&crate::messages::MessageCounters) -> u64;
 
-/// The intake's three counters as families: name, help, which count.
+/// The intake's three counters as families: name (after its prefix), help, which count.
 pub const COUNTED: [(&str, &str, Count); 3] = [
     (
-        "lps_messages_received_total",
+        "messages_received_total",
         "Payloads received, by stream.",
         |c| c.received,
     ),
     (
-        "lps_messages_malformed_total",
+        "messages_malformed_total",
         "Payloads that did not decode or validate, by stream.",
         |c| c.malformed,
     ),
     (
-        "lps_messages_dropped_total",
+        "messages_dropped_total",
         "Well-formed messages not used (stale, out of order, gated, too late, refused), by stream.",
         |c| c.dropped,
     ),
@@ -485,7 +491,7 @@ mod tests {
         );
         assert!(
             r.metrics
-                .contains("lps_clock_synced{role=\"robot\",name=\"r2\"} 0\n")
+                .contains("lps_agent_clock_synced{role=\"robot\",name=\"r2\"} 0\n")
         );
     }
 
