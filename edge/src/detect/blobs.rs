@@ -415,10 +415,9 @@ pub(crate) fn extract_blobs_and_specks<T: Sample>(
             if let Some(ring) = speck_ring_median(frame, u, v)
                 && matches!(config.threshold, Threshold::Auto { .. })
             {
-                let lit = (ring - background_of_window.level).max(0.0);
-                let sigma = (background_of_window.noise_sigma.powi(2)
-                    + config.shot_noise_gain.max(0.0) * lit)
-                    .sqrt();
+                let sigma = background_of_window
+                    .lit_to(ring, config.shot_noise_gain)
+                    .noise_sigma;
                 if f64::from(frame.at(u, v)) <= ring + SPECK_K_SIGMA * sigma {
                     continue;
                 }

@@ -27,6 +27,19 @@ pub struct Background {
     pub noise_sigma: f64,
 }
 
+impl Background {
+    /// The background at `level` within this one's window: this noise, with the shot noise
+    /// of the light above this level added (variance `shot_noise_gain` per grey level). A lit
+    /// patch is noisier than the dark window whose noise was measured.
+    pub fn lit_to(&self, level: f64, shot_noise_gain: f64) -> Background {
+        let lit = (level - self.level).max(0.0);
+        Background {
+            level,
+            noise_sigma: (self.noise_sigma.powi(2) + shot_noise_gain.max(0.0) * lit).sqrt(),
+        }
+    }
+}
+
 /// Estimate the background level and noise of `window` from a sparse grid of samples.
 pub fn estimate_background<T: Sample>(
     frame: &FrameView<'_, T>,

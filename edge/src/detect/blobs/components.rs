@@ -73,16 +73,10 @@ impl Levels {
         shot_noise_gain: f64,
     ) -> Levels {
         debug_assert!(tile_px.is_multiple_of(PRESCAN_CHUNK as u32));
-        let gain = shot_noise_gain.max(0.0);
         let levels = backgrounds
             .iter()
             .map(|&level| {
-                let lit = (level - background.level).max(0.0);
-                let local = Background {
-                    level,
-                    noise_sigma: (background.noise_sigma.powi(2) + gain * lit).sqrt(),
-                };
-                threshold_level::<T>(threshold, &local)
+                threshold_level::<T>(threshold, &background.lit_to(level, shot_noise_gain))
             })
             .collect();
         Levels {

@@ -112,11 +112,7 @@ pub(crate) fn stands_out<T: Sample>(
     let super::Threshold::Auto { .. } = config.threshold else {
         return true;
     };
-    let lit = (background - window.level).max(0.0);
-    let local = Background {
-        level: background,
-        noise_sigma: (window.noise_sigma.powi(2) + config.shot_noise_gain.max(0.0) * lit).sqrt(),
-    };
+    let local = window.lit_to(background, config.shot_noise_gain);
     peak > super::threshold_level::<T>(&config.threshold, &local)
 }
 
