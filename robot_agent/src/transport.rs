@@ -51,11 +51,7 @@ pub async fn run_many(
     let Some((net, metrics)) = all.first().map(|o| (o.net.clone(), o.metrics)) else {
         return Ok(());
     };
-    // The first agent's board (a new one unless its caller shares one) is every agent's.
-    let board = all[0].board.clone();
-    for config in &mut all[1..] {
-        config.board = board.clone();
-    }
+    let board = schemas::net::metrics::Board::shared(all.iter_mut().map(|c| &mut c.board));
     schemas::net::metrics::beside(metrics, &board, net::run_agents(&net, all, serve, shutdown))
         .await?
 }

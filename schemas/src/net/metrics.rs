@@ -230,6 +230,16 @@ impl Board {
         Board::default()
     }
 
+    /// The first of `boards` (a new one unless its caller shares one), made every other's: the
+    /// agents of one process on one board.
+    pub fn shared<'a>(mut boards: impl Iterator<Item = &'a mut Board>) -> Board {
+        let first = boards.next().cloned().unwrap_or_default();
+        for b in boards {
+            *b = first.clone();
+        }
+        first
+    }
+
     /// Add an agent as it starts.
     pub fn add(
         &self,
