@@ -41,6 +41,22 @@ async fn until(addr: SocketAddr, path: &str, status: u16, within: Duration) -> S
     }
 }
 
+/// The metrics at `addr` once they hold `needle` (at most 30 s).
+async fn metrics_holding(addr: SocketAddr, needle: &str) -> String {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let (_, body) = get(addr, "/metrics").await.unwrap();
+        if body.contains(needle) {
+            return body;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no {needle} within 30 s:\n{body}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
 /// `promtool check metrics` passes on `body`.
 fn promtool_passes(body: &str) {
     let mut check = Command::new(tool("promtool"))
@@ -123,7 +139,11 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
         let ready = until(addr, "/readyz", 200, Duration::from_secs(60)).await;
         assert_eq!(ready.trim(), "ready", "{addr}");
     }
-    let (_, edge_body) = get(edge_addr, "/metrics").await.unwrap();
+    // The fleet's predictions reach the edge once it has localized r1 from the edge's views:
+    // the edge's intake counts them.
+    let predictions =
+        r#"lps_agent_messages_received_total{role="edge",name="C1",stream="predictions"}"#;
+    let edge_body = metrics_holding(edge_addr, predictions).await;
     promtool_passes(&edge_body);
     for line in [
         r#"lps_agent_clock_synced{role="edge",name="C1"} 1"#,
@@ -134,12 +154,6 @@ async fn an_edge_and_a_robot_agent_serve_their_own_metrics_and_readiness() {
             "no {line:?} in\n{edge_body}"
         );
     }
-    assert!(
-        edge_body.contains(
-            r#"lps_agent_messages_received_total{role="edge",name="C1",stream="predictions"}"#
-        ),
-        "{edge_body}"
-    );
     let (_, robot_body) = get(robot_addr, "/metrics").await.unwrap();
     promtool_passes(&robot_body);
     assert!(
@@ -202,14 +216,10 @@ fn the_systemd_units_pass_systemd_analyze_verify() {
     assert!(verify(&bad).contains("Bogus"));
 }
 
-#[test]
-fn json_logs_are_one_object_a_line_with_level_target_and_message() {
+/// `lps GLOBAL up` of paper test 2 without the console on a free port, with `more`.
+fn paper_up(more: &[&str], global: &[&str]) -> (bool, String, String) {
     let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let (ok, _, err) = lps(&[
-        "--log-format",
-        "json",
-        "--log",
-        "info",
+    let up = [
         "up",
         "--scenario",
         SCENARIO,
@@ -217,9 +227,16 @@ fn json_logs_are_one_object_a_line_with_level_target_and_message() {
         "off",
         "--listen",
         &listen,
-        "--duration",
-        "0.5",
-    ]);
+    ];
+    lps(&[global, &up[..], more].concat())
+}
+
+#[test]
+fn json_logs_are_one_object_a_line_with_level_target_and_message() {
+    let (ok, _, err) = paper_up(
+        &["--duration", "0.5"],
+        &["--log-format", "json", "--log", "info"],
+    );
     assert!(ok, "{err}");
     let mut logged = 0;
     for line in err.lines() {
@@ -242,20 +259,7 @@ fn json_logs_are_one_object_a_line_with_level_target_and_message() {
 fn a_metrics_address_that_cannot_be_served_is_named() {
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = taken.local_addr().unwrap().to_string();
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let (ok, _, err) = lps(&[
-        "up",
-        "--scenario",
-        SCENARIO,
-        "--web",
-        "off",
-        "--listen",
-        &listen,
-        "--metrics",
-        &addr,
-        "--duration",
-        "30",
-    ]);
+    let (ok, _, err) = paper_up(&["--metrics", &addr, "--duration", "30"], &[]);
     assert!(!ok);
     assert!(err.contains(&format!("--metrics {addr}")), "{err}");
     let (ok, _, err) = lps(&["up", "--metrics", "localhost"]);
@@ -291,8 +295,13 @@ async fn prometheus_scrapes_lps_up_and_queries_its_latency_and_robot_mode() {
     let ready = until(addr, "/readyz", 200, Duration::from_secs(60)).await;
     assert_eq!(ready.trim(), "ready");
 
-    // The exposition passes Prometheus' own lint.
-    let (_, body) = get(addr, "/metrics").await.unwrap();
+    // The exposition passes Prometheus' own lint, once the edges count the fleet's
+    // predictions (which follow its first fix).
+    let body = metrics_holding(
+        addr,
+        "lps_agent_messages_received_total{role=\"edge\",name=\"C1\",stream=\"predictions\"}",
+    )
+    .await;
     promtool_passes(&body);
     assert!(
         body.contains("lps_robot_mode{robot=\"r1\",mode=\"vision\"} 1"),
@@ -306,12 +315,6 @@ async fn prometheus_scrapes_lps_up_and_queries_its_latency_and_robot_mode() {
     ] {
         assert!(body.lines().any(|l| l == line), "no {line:?} in\n{body}");
     }
-    assert!(
-        body.contains(
-            "lps_agent_messages_received_total{role=\"edge\",name=\"C1\",stream=\"predictions\"}"
-        ),
-        "{body}"
-    );
 
     // Debian's prometheus scrapes it every second.
     let dir = tempfile::tempdir().unwrap();
