@@ -17,7 +17,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use schemas::messages::{FleetState, LocalizationMode, MissionStatus};
 use schemas::net::metrics::{
-    Board, COUNTED, Exposition, Kind, Report, Reporter, bind, clock_offsets,
+    Board, COUNTED, Exposition, Kind, Report, Reporter, Serving, clock_offsets,
 };
 use schemas::net::{FleetClient, NetOptions};
 
@@ -34,22 +34,19 @@ pub struct MetricsArgs {
 /// The metrics server while it runs: its own client of the fleet.
 #[derive(Debug)]
 pub struct MetricsServer {
-    addr: SocketAddr,
-    stop: tokio::sync::oneshot::Sender<()>,
-    task: tokio::task::JoinHandle<()>,
+    serving: Serving,
     session: zenoh::Session,
 }
 
 impl MetricsServer {
     /// Where Prometheus scrapes it.
     pub fn url(&self) -> String {
-        format!("http://{}/metrics", self.addr)
+        self.serving.url()
     }
 
     /// Stop serving and close its session.
     pub async fn stop(self) {
-        let _ = self.stop.send(());
-        let _ = self.task.await;
+        self.serving.stop().await;
         if let Err(e) = self.session.close().await {
             tracing::debug!("the metrics' Zenoh session: {e}");
         }
@@ -82,24 +79,13 @@ pub async fn start(
             }
         })
     });
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = match bind(addr, report, async {
-        let _ = stopped.await;
-    })
-    .await
-    {
-        Ok(s) => s,
+    match Serving::start(addr, report).await {
+        Ok(serving) => Ok(MetricsServer { serving, session }),
         Err(e) => {
             let _ = session.close().await;
-            return Err(e.into());
+            Err(e.into())
         }
-    };
-    Ok(MetricsServer {
-        addr,
-        stop,
-        task: tokio::spawn(server),
-        session,
-    })
+    }
 }
 
 /// Stop a metrics server if one runs.

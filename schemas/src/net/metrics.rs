@@ -415,16 +415,45 @@ pub async fn beside<T>(
     let Some(addr) = addr else {
         return Ok(run.await);
     };
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = bind(addr, board.reporter(), async {
-        let _ = stopped.await;
-    })
-    .await?;
-    let server = tokio::spawn(server);
+    let server = Serving::start(addr, board.reporter()).await?;
     let out = run.await;
-    let _ = stop.send(());
-    let _ = server.await;
+    server.stop().await;
     Ok(out)
+}
+
+/// A metrics server running on a task of its own until stopped.
+#[derive(Debug)]
+pub struct Serving {
+    addr: SocketAddr,
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Serving {
+    /// Bind `addr` (an error at once if it cannot be bound) and serve `report` there.
+    pub async fn start(addr: SocketAddr, report: Reporter) -> Result<Serving, MetricsError> {
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = bind(addr, report, async {
+            let _ = stopped.await;
+        })
+        .await?;
+        Ok(Serving {
+            addr,
+            stop,
+            task: tokio::spawn(server),
+        })
+    }
+
+    /// Where Prometheus scrapes it.
+    pub fn url(&self) -> String {
+        format!("http://{}/metrics", self.addr)
+    }
+
+    /// Stop serving, once the requests under way are answered.
+    pub async fn stop(self) {
+        let _ = self.stop.send(());
+        let _ = self.task.await;
+    }
 }
 
 #[cfg(test)]
