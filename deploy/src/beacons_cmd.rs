@@ -117,7 +117,8 @@ fn recorded_captures(
     cameras: &[Camera],
     registry: &BeaconRegistry,
 ) -> Result<Vec<Capture>> {
-    let rec = viewers::replay::read(path)?;
+    // A split run (RUN.mcap for RUN_0000.mcap, ...) is read as one.
+    let rec = viewers::replay::read_run(&[path.to_path_buf()])?;
     let others = beacons::other_cameras(&rec.steps, cameras);
     if !others.is_empty() {
         eprintln!(

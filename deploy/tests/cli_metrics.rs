@@ -218,17 +218,7 @@ fn the_systemd_units_pass_systemd_analyze_verify() {
 
 /// `lps GLOBAL up` of paper test 2 without the console on a free port, with `more`.
 fn paper_up(more: &[&str], global: &[&str]) -> (bool, String, String) {
-    let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let up = [
-        "up",
-        "--scenario",
-        SCENARIO,
-        "--web",
-        "off",
-        "--listen",
-        &listen,
-    ];
-    lps(&[global, &up[..], more].concat())
+    common::lps_up(global, SCENARIO, more)
 }
 
 #[test]

@@ -232,3 +232,211 @@ fn the_recorded_demo_replays_to_its_estimates_to_the_bit() {
     assert!(ok, "{out}{err}");
     assert!(out.contains("identical to the bit"), "{out}{err}");
 }
+
+/// Each file of a split recording is a complete MCAP file: its summary and footer, the `lps`
+/// metadata, its messages; what it says of itself.
+fn read_alone(path: &Path) -> viewers::replay::Recorded {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap();
+    assert!(summary.is_some(), "{}: no summary", path.display());
+    let messages = mcap::MessageStream::new(&bytes).unwrap().count();
+    let rec = viewers::replay::read(path).unwrap();
+    assert!(
+        rec.truncated.is_none(),
+        "{}: {:?}",
+        path.display(),
+        rec.truncated
+    );
+    assert_eq!(messages as u64, rec.topics.values().sum::<u64>());
+    assert!(rec.topics.contains_key("/lps/scene"), "{}", path.display());
+    rec
+}
+
+#[test]
+fn a_run_of_minutes_split_by_size_replays_as_one_to_the_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("run.mcap");
+    // Three minutes of test 2 on the fleet's clock, at twice real time.
+    let (ok, _, err) = common::lps_up(
+        &[],
+        SCENARIO,
+        &[
+            "--time-scale",
+            "2",
+            "--duration",
+            "180",
+            "--record",
+            s(&base),
+            "--record-split-mb",
+            "0.5",
+        ],
+    );
+    assert!(ok, "{err}");
+    assert!(!base.exists(), "a split run has no unnumbered file");
+    let parts = viewers::record::parts::parts_of(&base);
+    assert!(parts.len() >= 4, "{} parts; {err}", parts.len());
+    let mut run = None;
+    for (index, path) in &parts {
+        let rec = read_alone(path);
+        assert_eq!(rec.part, *index);
+        assert_eq!(run.get_or_insert(rec.run.clone()), &rec.run);
+        let size = std::fs::metadata(path).unwrap().len();
+        // The size is reached at a chunk's close: up to one chunk (1 MiB before zstd) over.
+        assert!(
+            size < 500_000 + 1_048_576,
+            "{}: {size} bytes",
+            path.display()
+        );
+    }
+    // What the core took and gave is written once, in its inputs and estimates; the robots are
+    // drawn at 10 Hz.
+    let rec = viewers::replay::read_run(std::slice::from_ref(&base)).unwrap();
+    let twice = ["/observations", "/odometry", "/prediction"];
+    assert!(
+        rec.topics
+            .keys()
+            .all(|t| !twice.iter().any(|w| t.ends_with(w))),
+        "{:?}",
+        rec.topics
+    );
+    let (first, last) = rec.span_ns.unwrap();
+    let span_s = (last - first) as f64 * 1e-9;
+    assert!(span_s > 170.0, "{span_s} s");
+    let drawn = rec.topics["/lps/robots"] as f64;
+    assert!(
+        drawn <= 10.0 * span_s + 2.0,
+        "{drawn} robots drawn in {span_s} s"
+    );
+    assert!(
+        rec.topics["/lps/r1/pose"] as f64 > 2.0 * drawn,
+        "{:?}",
+        rec.topics
+    );
+    let (ok, out, err) = lps(&["replay", "--check", s(&base)]);
+    assert!(ok, "{out}{err}");
+    assert!(out.contains("identical to the bit"), "{out}");
+    assert!(
+        out.contains(&format!("and {} parts after it", parts.len() - 1)),
+        "{out}"
+    );
+    // The set in any order on the command line is the same run.
+    let mut shuffled: Vec<&str> = parts.iter().rev().map(|(_, p)| s(p)).collect();
+    shuffled.insert(0, "--check");
+    shuffled.insert(0, "replay");
+    let (ok, again, err) = lps(&shuffled);
+    assert!(ok, "{again}{err}");
+    assert_eq!(again, out);
+    // A part missing from the middle is named.
+    let gap: Vec<&str> = ["replay", s(&parts[0].1), s(&parts[2].1)].into();
+    let (ok, _, err) = lps(&gap);
+    assert!(!ok);
+    assert!(err.contains("part 1 is missing"), "{err}");
+}
+
+#[test]
+fn keep_removes_the_oldest_parts_and_excluded_channels_are_not_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("kept.mcap");
+    let (ok, _, err) = common::lps_up(
+        &[],
+        SCENARIO,
+        &[
+            "--duration",
+            "12",
+            "--record",
+            s(&base),
+            "--record-split-s",
+            "2",
+            "--record-keep",
+            "2",
+            "--record-exclude",
+            "lps/sim/**",
+            "--record-exclude",
+            "/lps/robots",
+        ],
+    );
+    assert!(ok, "{err}");
+    assert!(err.contains("removed past --record-keep"), "{err}");
+    let parts = viewers::record::parts::parts_of(&base);
+    let indices: Vec<u32> = parts.iter().map(|(i, _)| *i).collect();
+    assert_eq!(indices.len(), 2, "{indices:?}");
+    assert!(
+        indices[0] >= 4 && indices[1] == indices[0] + 1,
+        "{indices:?}"
+    );
+    for (_, path) in &parts {
+        let rec = read_alone(path);
+        assert_eq!(rec.excluded, ["lps/sim/**", "/lps/robots"]);
+        assert!(
+            rec.topics
+                .keys()
+                .all(|t| !t.starts_with("lps/sim/") && t != "/lps/robots"),
+            "{:?}",
+            rec.topics
+        );
+        assert!(
+            rec.topics.contains_key("lps/fleet/inputs"),
+            "{:?}",
+            rec.topics
+        );
+        // Two seconds of the fleet's clock each (the last one cut by the stop).
+        let (first, last) = rec.span_ns.unwrap();
+        assert!(
+            last - first < 2_000_000_000,
+            "{}: {first}..{last}",
+            path.display()
+        );
+    }
+    // What is left starts mid-run: the core cannot be rebuilt from it, and says why.
+    let (ok, _, err) = lps(&["replay", "--check", s(&base)]);
+    assert!(!ok);
+    assert!(
+        err.contains(&format!("starts at part {}", indices[0])),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // Its channels can still be read.
+    let (ok, out, err) = lps(&["replay", "--channels", s(&base)]);
+    assert!(ok, "{err}");
+    assert!(out.contains("lps/fleet/inputs"), "{out}");
+}
+
+#[test]
+fn split_options_are_checked() {
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &[
+                "--record",
+                "x.mcap",
+                "--record-keep",
+                "0",
+                "--record-split-s",
+                "1",
+            ],
+            "--record-keep 0",
+        ),
+        (
+            &["--record", "x.mcap", "--record-keep", "3"],
+            "needs --record-split-mb or --record-split-s",
+        ),
+        (
+            &["--record", "x.mcap", "--record-split-mb", "0"],
+            "--record-split-mb 0: give a number above 0",
+        ),
+        (
+            &["--record", "x.mcap", "--record-split-s", "NaN"],
+            "--record-split-s NaN",
+        ),
+        (
+            &["--record", "x.mcap", "--record-exclude", "lps/#"],
+            "--record-exclude \"lps/#\"",
+        ),
+    ];
+    for (extra, says) in cases {
+        let mut args = vec!["up", "--scenario", SCENARIO, "--web", "off"];
+        args.extend_from_slice(extra);
+        let (ok, _, err) = lps(&args);
+        assert!(!ok, "{args:?}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}

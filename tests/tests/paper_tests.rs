@@ -45,10 +45,7 @@ fn check_replay(path: &std::path::Path) {
     let rec = viewers::replay::read(path).unwrap();
     assert_eq!(rec.truncated, None);
     for topic in [
-        "lps/cameras/C1/observations",
-        "lps/robots/r1/odometry",
         "lps/robots/r1/setpoint",
-        "lps/robots/r1/prediction",
         "lps/robots/r1/mission",
         "lps/fleet/inputs",
         "lps/fleet/estimates",
@@ -58,6 +55,14 @@ fn check_replay(path: &std::path::Path) {
             "{topic}: {:?}",
             rec.topics
         );
+    }
+    // The core's inputs and estimates are not written twice: not also as the wire's.
+    for topic in [
+        "lps/cameras/C1/observations",
+        "lps/robots/r1/odometry",
+        "lps/robots/r1/prediction",
+    ] {
+        assert!(!rec.topics.contains_key(topic), "{topic}: {:?}", rec.topics);
     }
     assert!(
         rec.estimates.len() > 100,
@@ -73,12 +78,18 @@ fn check_replay(path: &std::path::Path) {
         rec.topics
     );
     assert_eq!(rec.topics.get("/lps/scene"), Some(&1), "the map, once");
+    // The robot drawn at an estimate 100 ms or more after the last drawn.
     let robots = rec.topics.get("/lps/robots").copied().unwrap_or(0);
-    assert_eq!(
-        robots as usize,
-        rec.estimates.len(),
-        "the robot at each estimate"
-    );
+    let mut drawn = 0;
+    let mut last: Option<u64> = None;
+    for p in &rec.estimates {
+        let t = p.estimate.stamp_ns;
+        if last.is_none_or(|l| t < l || t - l >= viewers::record::ROBOTS_PERIOD_NS) {
+            drawn += 1;
+            last = Some(t);
+        }
+    }
+    assert_eq!(robots, drawn, "the robot at 10 Hz");
     for (topic, name) in [
         ("/lps/r1/pose", "foxglove.PoseInFrame"),
         ("/lps/r1/path", "foxglove.PosesInFrame"),
@@ -151,14 +162,9 @@ async fn run_paper_test(name: &str) -> RobotReport {
         web: None,
         foxglove: None,
         metrics: None,
-        record: Some(viewers::record::RecordTo {
-            path: recording.clone(),
-            info: viewers::record::RecordInfo {
-                scenario_toml: toml,
-                method: "default".to_string(),
-                frames: false,
-            },
-        }),
+        record: Some(viewers::record::RecordTo::scenario_run(
+            &recording, toml, "default", false,
+        )),
         listen: free_port(),
         progress: false,
         ros2: None,

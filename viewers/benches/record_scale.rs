@@ -25,7 +25,7 @@ use schemas::messages::{
     BeaconObservation, ElementCentroid, Observation, Odometry, PixelCov, PixelWindow, PoseCov,
     PoseEstimate, Prediction, Scan, Setpoint, SimTruth,
 };
-use viewers::record::{RecordInfo, RecordWriter, Wire};
+use viewers::record::{PartInfo, RecordInfo, RecordWriter, Wire};
 
 const FRAME_HZ: u64 = 25;
 const ODOMETRY_HZ: u64 = 50;
@@ -196,7 +196,7 @@ fn info() -> RecordInfo {
 /// Write one second of `events` into memory.
 fn record(events: &[Event]) {
     let out = Cursor::new(Vec::with_capacity(1 << 22));
-    let mut w = RecordWriter::new(out, &info()).unwrap();
+    let mut w = RecordWriter::new(out, &info(), &PartInfo::default()).unwrap();
     feed(&mut w, events);
     std::hint::black_box(w.finish().unwrap());
 }
@@ -220,7 +220,7 @@ fn clone_tapped(t: &Tapped) -> Tapped {
 /// The bytes and messages one second of `events` makes.
 fn bytes_of(events: &[Event]) -> (usize, u64) {
     let mut buf = Cursor::new(Vec::new());
-    let mut w = RecordWriter::new(&mut buf, &info()).unwrap();
+    let mut w = RecordWriter::new(&mut buf, &info(), &PartInfo::default()).unwrap();
     feed(&mut w, events);
     let n = w.finish().unwrap().messages;
     (buf.into_inner().len(), n)

@@ -8,11 +8,18 @@
 //! clock); `lps/fleet/inputs` (postcard [`fleet::tap::Step`]: each input the fleet's core took,
 //! in its order, with its time) and `lps/fleet/estimates` (postcard `Prediction`: each estimate
 //! it published). The metadata record `lps` holds what a replay needs: the recording's version,
-//! the wire version, the scenario (TOML) and the fusion method.
+//! the wire version, the scenario (TOML) and the fusion method, and which part of which run
+//! the file is ([`parts`]: a recording split by size or span).
+//!
+//! What the fleet's core takes and gives is written once: the wire's observations, odometry and
+//! predictions are its inputs and estimates, so their wire keys are not written beside them.
+//! `/lps/robots` (the robots drawn for Foxglove) is written at most [`ROBOTS_PERIOD_NS`] apart
+//! per robot; each estimate is also its `/lps/{id}/pose`.
+
+pub mod exclude;
+pub mod parts;
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -30,6 +37,9 @@ use tokio::task::JoinHandle;
 
 use crate::foxglove::schema::{SCHEMA_ENCODING, Schema};
 use crate::foxglove::view;
+pub use exclude::Exclude;
+pub use parts::Split;
+use parts::{Counted, PartPlan};
 
 /// The recording format's version, in the `lps` metadata.
 pub const RECORD_VERSION: &str = "1";
@@ -46,12 +56,19 @@ const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 const CLOSE_WAIT: Duration = Duration::from_secs(10);
 /// Records waiting for the writer; beyond, they are dropped (the fleet's tap logs it).
 const QUEUE: usize = 65_536;
+/// `/lps/robots` is written at most this often per robot (10 Hz: what a viewer draws; every
+/// estimate is in `lps/fleet/estimates` and `/lps/{id}/pose`).
+pub const ROBOTS_PERIOD_NS: u64 = 100_000_000;
 
 /// Where to record and what a replay will need.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordTo {
+    /// The file, or with `split` the base of its parts' names (`RUN.mcap`: `RUN_0000.mcap`, ...).
     pub path: PathBuf,
     pub info: RecordInfo,
+    pub split: Split,
+    /// The channels left out.
+    pub exclude: Exclude,
 }
 
 impl RecordTo {
@@ -70,8 +87,30 @@ impl RecordTo {
                 method: method.to_string(),
                 frames,
             },
+            split: Split::default(),
+            exclude: Exclude::default(),
         }
     }
+
+    /// The same, split into parts by `split`, with the channels `exclude` left out.
+    pub fn split(self, split: Split, exclude: Exclude) -> RecordTo {
+        RecordTo {
+            split,
+            exclude,
+            ..self
+        }
+    }
+}
+
+/// What a file of a recording says of itself besides [`RecordInfo`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PartInfo {
+    /// The run the file is part of (the same in every part of one recording).
+    pub run: String,
+    /// Its place among the run's parts, from 0.
+    pub part: u32,
+    /// The channels left out.
+    pub exclude: Exclude,
 }
 
 /// What a replay needs besides the messages.
@@ -102,6 +141,19 @@ pub struct Summary {
     pub messages: u64,
     /// The fleet core's inputs among them.
     pub steps: u64,
+    /// Files written (1 unless split).
+    pub files: u32,
+    /// Of them, deleted past `--record-keep`.
+    pub removed: u32,
+}
+
+impl std::ops::AddAssign for Summary {
+    fn add_assign(&mut self, o: Summary) {
+        self.messages += o.messages;
+        self.steps += o.steps;
+        self.files += o.files;
+        self.removed += o.removed;
+    }
 }
 
 /// A sample of the wire as the recorder got it.
@@ -119,10 +171,8 @@ pub struct Wire {
 /// network and its clock ([`Pending::start`]).
 pub struct Pending {
     path: PathBuf,
-    /// The map and cameras, drawn once the clock is known.
-    scene: Option<crate::web::scene::SceneJson>,
     frames: bool,
-    writer: RecordWriter<BufWriter<File>>,
+    writer: Parted,
     tap_rx: mpsc::Receiver<Tapped>,
     tap_tx: mpsc::Sender<Tapped>,
 }
@@ -134,19 +184,13 @@ impl std::fmt::Debug for Pending {
 }
 
 impl Pending {
-    /// Create `path` and write the `lps` metadata.
-    pub fn create(path: &Path, info: &RecordInfo) -> Result<Pending> {
-        let file = File::create(path).with_context(|| format!("--record {}", path.display()))?;
-        let writer = RecordWriter::new(BufWriter::new(file), info)
-            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
+    /// Create the recording's (first) file and write the `lps` metadata.
+    pub fn create(to: &RecordTo) -> Result<Pending> {
+        let writer = Parted::create(to)?;
         let (tap_tx, tap_rx) = mpsc::channel::<Tapped>(QUEUE);
-        let scene = schemas::scenario::Scenario::from_toml_str(path, &info.scenario_toml)
-            .ok()
-            .map(|sc| crate::web::SceneSource::of_scenario(&sc).with_cameras(&sc.cameras));
         Ok(Pending {
-            path: path.to_path_buf(),
-            scene,
-            frames: info.frames,
+            path: to.path.clone(),
+            frames: to.info.frames,
             writer,
             tap_rx,
             tap_tx,
@@ -163,15 +207,12 @@ impl Pending {
     pub async fn start(self, net: &NetOptions, clock: Arc<dyn Clock>) -> Result<Recorder> {
         let Pending {
             path,
-            scene,
             frames,
             mut writer,
             tap_rx,
             tap_tx,
         } = self;
-        if let Some(scene) = &scene {
-            writer.scene(scene, clock.now_ns())?;
-        }
+        writer.scene(clock.now_ns())?;
         let session = net.open().await.context("the recorder's Zenoh session")?;
         let (wire_tx, wire_rx) = mpsc::channel::<Wire>(QUEUE);
         let images = frames.then_some(keys::all_images());
@@ -212,7 +253,7 @@ impl Pending {
 }
 
 impl Recorder {
-    /// The file being written.
+    /// The file being written (the base of the parts' names when split).
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -221,11 +262,24 @@ impl Recorder {
     pub async fn finish_and_say(self, who: &str) -> Result<Summary> {
         let path = self.path.clone();
         let s = self.finish().await?;
+        let to = if s.files > 1 {
+            let last = parts::part_path(&path, s.files - 1);
+            let kept = match s.removed {
+                0 => String::new(),
+                n => format!("; the oldest {n} removed past --record-keep"),
+            };
+            format!(
+                "{} files, {} … {}{kept}",
+                s.files,
+                parts::part_path(&path, s.removed).display(),
+                last.display()
+            )
+        } else {
+            path.display().to_string()
+        };
         eprintln!(
-            "{who}: recorded {} messages ({} fleet inputs) to {}",
-            s.messages,
-            s.steps,
-            path.display()
+            "{who}: recorded {} messages ({} fleet inputs) to {to}",
+            s.messages, s.steps,
         );
         Ok(s)
     }
@@ -240,12 +294,109 @@ impl Recorder {
     }
 }
 
+/// The recording's files: one, or its parts one after the other ([`parts`]), each with the
+/// metadata, the scene and the channels it holds.
+struct Parted {
+    plan: PartPlan,
+    info: RecordInfo,
+    part: PartInfo,
+    scene: Option<crate::web::scene::SceneJson>,
+    writer: RecordWriter<Counted>,
+    /// What the closed parts hold.
+    closed: Summary,
+}
+
+impl Parted {
+    fn create(to: &RecordTo) -> Result<Parted> {
+        let mut plan = PartPlan::new(&to.path, to.split)?;
+        let part = PartInfo {
+            run: run_id(),
+            part: 0,
+            exclude: to.exclude.clone(),
+        };
+        let path = plan.path(0);
+        let writer = RecordWriter::new(plan.open(0)?, &to.info, &part)
+            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
+        let scene = schemas::scenario::Scenario::from_toml_str(&to.path, &to.info.scenario_toml)
+            .ok()
+            .map(|sc| crate::web::SceneSource::of_scenario(&sc).with_cameras(&sc.cameras));
+        Ok(Parted {
+            plan,
+            info: to.info.clone(),
+            part,
+            scene,
+            writer,
+            closed: Summary::default(),
+        })
+    }
+
+    fn scene(&mut self, now_ns: u64) -> Result<()> {
+        match &self.scene {
+            Some(scene) => self.writer.scene(scene, now_ns),
+            None => Ok(()),
+        }
+    }
+
+    /// Close the open part and open the next, if the open one is due before `log_ns`.
+    fn before(&mut self, log_ns: u64) -> Result<()> {
+        if !self.plan.due(log_ns) {
+            return Ok(());
+        }
+        let index = self.plan.index + 1;
+        let path = self.plan.path(index);
+        self.part.part = index;
+        let mut next = RecordWriter::new(self.plan.open(index)?, &self.info, &self.part)
+            .map_err(|e| anyhow!("--record {}: {e}", path.display()))?;
+        next.last_clock = self.writer.last_clock;
+        let old = std::mem::replace(&mut self.writer, next);
+        self.closed += old.finish()?;
+        self.closed.removed += self.plan.prune()?;
+        self.scene(log_ns)
+    }
+
+    fn wire(&mut self, w: &Wire) -> Result<()> {
+        self.before(w.received_ns)?;
+        self.writer.wire(w)
+    }
+
+    fn tapped(&mut self, t: Tapped) -> Result<()> {
+        let log_ns = match &t {
+            Tapped::Step(now, _) => now.clock_ns,
+            _ => self.writer.last_clock,
+        };
+        self.before(log_ns)?;
+        self.writer.tapped(t)
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.writer.flush()
+    }
+
+    fn finish(self) -> Result<Summary> {
+        let mut s = self.closed;
+        s += self.writer.finish()?;
+        Ok(s)
+    }
+}
+
+/// A run's id: when it started (ns of the host's clock) and the process, in hex.
+fn run_id() -> String {
+    let ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0);
+    format!("{ns:016x}-{:x}", std::process::id())
+}
+
 /// Channels by topic, added on first use.
 #[derive(Default)]
 struct Channels {
     ids: BTreeMap<String, u16>,
     schemas: BTreeMap<Schema, u16>,
     sequence: u32,
+    exclude: Exclude,
+    /// Messages written.
+    written: u64,
 }
 
 impl Channels {
@@ -308,6 +459,15 @@ impl Channels {
                 &view::raw_image(&f),
             );
         }
+        // What the fleet's core took and gave is in its inputs and estimates.
+        if let Some(
+            keys::Key::Observations { .. }
+            | keys::Key::Odometry { .. }
+            | keys::Key::Prediction { .. },
+        ) = keys::parse_key(&w.key)
+        {
+            return Ok(());
+        }
         let publish = stamp_of(&w.key, &w.bytes).unwrap_or(w.received_ns);
         let encoding = message_encoding(&w.encoding);
         self.write(
@@ -326,6 +486,9 @@ impl Channels {
         times: (u64, u64),
         message: &serde_json::Value,
     ) -> Result<()> {
+        if self.exclude.leaves_out(topic) {
+            return Ok(());
+        }
         self.id_with_schema(writer, topic, "json", Some(schema))?;
         let data = serde_json::to_vec(message)?;
         self.write(writer, (topic, "json"), times, &data)
@@ -338,7 +501,11 @@ impl Channels {
         (log_time, publish_time): (u64, u64),
         data: &[u8],
     ) -> Result<()> {
+        if self.exclude.leaves_out(topic) {
+            return Ok(());
+        }
         let channel_id = self.id(writer, topic, encoding)?;
+        self.written += 1;
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
             channel_id,
@@ -386,25 +553,28 @@ pub(crate) fn stamp_of(key: &str, bytes: &[u8]) -> Option<u64> {
 pub struct RecordWriter<W: std::io::Write + std::io::Seek> {
     writer: mcap::Writer<W>,
     channels: Channels,
-    summary: Summary,
+    steps: u64,
     /// The clock of the fleet's latest input: the log time of what it outputs.
     last_clock: u64,
+    /// Each robot's latest `/lps/robots` entity, by its estimate's stamp.
+    robot_drawn_ns: BTreeMap<String, u64>,
 }
 
 impl<W: std::io::Write + std::io::Seek> std::fmt::Debug for RecordWriter<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("RecordWriter")
-            .field("summary", &self.summary)
+            .field("messages", &self.channels.written)
             .finish()
     }
 }
 
 impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
-    /// An MCAP recording on `out`, with the `lps` metadata of `info`.
-    pub fn new(out: W, info: &RecordInfo) -> Result<RecordWriter<W>> {
+    /// An MCAP recording on `out`, with the `lps` metadata of `info` and `part`.
+    pub fn new(out: W, info: &RecordInfo, part: &PartInfo) -> Result<RecordWriter<W>> {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_BYTES))
+            .emit_message_indexes(false)
             .profile("")
             .library(concat!("lps ", env!("CARGO_PKG_VERSION")))
             .create(out)
@@ -416,6 +586,9 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
             ("scenario_toml".to_string(), info.scenario_toml.clone()),
             ("method".to_string(), info.method.clone()),
             ("frames".to_string(), info.frames.to_string()),
+            ("run".to_string(), part.run.clone()),
+            ("part".to_string(), part.part.to_string()),
+            ("excluded".to_string(), part.exclude.patterns().join(" ")),
         ]);
         writer
             .write_metadata(&mcap::records::Metadata {
@@ -423,11 +596,16 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
                 metadata,
             })
             .map_err(|e| anyhow!("{e}"))?;
+        let channels = Channels {
+            exclude: part.exclude.clone(),
+            ..Channels::default()
+        };
         Ok(RecordWriter {
             writer,
-            channels: Channels::default(),
-            summary: Summary::default(),
+            channels,
+            steps: 0,
             last_clock: 0,
+            robot_drawn_ns: BTreeMap::new(),
         })
     }
 
@@ -439,16 +617,12 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
             (view::SCENE_TOPIC, Schema::SceneUpdate),
             (now_ns, now_ns),
             &update,
-        )?;
-        self.summary.messages += 1;
-        Ok(())
+        )
     }
 
     /// A wire sample on its key's channel.
     pub fn wire(&mut self, w: &Wire) -> Result<()> {
-        self.channels.write_wire(&mut self.writer, w)?;
-        self.summary.messages += 1;
-        Ok(())
+        self.channels.write_wire(&mut self.writer, w)
     }
 
     /// A record of the fleet's tap: an input, an estimate (and its Foxglove pose and robot),
@@ -466,8 +640,9 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
                 };
                 let times = (now.clock_ns, stamp);
                 channels.write(writer, (INPUTS_TOPIC, "postcard"), times, &step.encode())?;
-                self.summary.steps += 1;
-                self.summary.messages += 1;
+                if !channels.exclude.leaves_out(INPUTS_TOPIC) {
+                    self.steps += 1;
+                }
             }
             Tapped::Estimate(p) => {
                 let bytes = schemas::encode(&p).map_err(|e| anyhow!("an estimate: {e}"))?;
@@ -476,10 +651,14 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
                 let topic = view::pose_topic(&p.robot);
                 let pose = view::pose_in_frame(&p);
                 channels.write_foxglove(writer, (&topic, Schema::PoseInFrame), times, &pose)?;
-                let robot = view::robot_update(&p, fleet::missions::DEFAULT_ROBOT_RADIUS_M);
-                let on = (view::ROBOTS_TOPIC, Schema::SceneUpdate);
-                channels.write_foxglove(writer, on, times, &robot)?;
-                self.summary.messages += 3;
+                let drawn = self.robot_drawn_ns.get(&p.robot).copied();
+                let stamp = p.estimate.stamp_ns;
+                if drawn.is_none_or(|d| stamp < d || stamp - d >= ROBOTS_PERIOD_NS) {
+                    let robot = view::robot_update(&p, fleet::missions::DEFAULT_ROBOT_RADIUS_M);
+                    let on = (view::ROBOTS_TOPIC, Schema::SceneUpdate);
+                    channels.write_foxglove(writer, on, times, &robot)?;
+                    self.robot_drawn_ns.insert(p.robot.clone(), stamp);
+                }
             }
             Tapped::Path {
                 robot,
@@ -491,7 +670,6 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
                 let topic = view::path_topic(&robot);
                 let times = (self.last_clock, stamp_ns);
                 channels.write_foxglove(writer, (&topic, Schema::PosesInFrame), times, &path)?;
-                self.summary.messages += 1;
             }
         }
         Ok(())
@@ -509,12 +687,17 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
         self.writer
             .finish()
             .map_err(|e| anyhow!("finishing the recording: {e}"))?;
-        Ok(self.summary)
+        Ok(Summary {
+            messages: self.channels.written,
+            steps: self.steps,
+            files: 1,
+            removed: 0,
+        })
     }
 }
 
-async fn write_loop<W: std::io::Write + std::io::Seek>(
-    out: &mut RecordWriter<W>,
+async fn write_loop(
+    out: &mut Parted,
     (mut tap, mut wire): (mpsc::Receiver<Tapped>, mpsc::Receiver<Wire>),
     mut stopped: watch::Receiver<bool>,
 ) -> Result<()> {

@@ -2,8 +2,10 @@
 //! the recorded inputs in their recorded order with their recorded times, through a core built
 //! from the recorded scenario, and the estimates compared with the live ones.
 
+pub mod costs;
+
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use fleet::localize::Method;
 use fleet::tap::{Step, replay_step};
@@ -34,6 +36,10 @@ pub enum ReplayError {
     },
     #[error("{path}: the recorded scenario: {message}")]
     Scenario { path: String, message: String },
+    #[error("{path}: {message}")]
+    Parts { path: String, message: String },
+    #[error("{path}: {message}")]
+    NotReplayable { path: String, message: String },
     #[error("{path}: message {index} on {topic}: {message}")]
     Message {
         path: String,
@@ -58,6 +64,103 @@ pub struct Recorded {
     pub first_messages: BTreeMap<String, Vec<u8>>,
     /// Where the file ends early (a recording cut by a crash), if it does.
     pub truncated: Option<String>,
+    /// The run the file is part of and its place in it (0 for a file that is not split).
+    pub run: String,
+    pub part: u32,
+    /// The files read, in order (one unless a split run is read as one).
+    pub files: Vec<PathBuf>,
+    /// The channels left out when it was recorded (`--record-exclude`).
+    pub excluded: Vec<String>,
+    /// Bytes of the messages per topic, as written before compression.
+    pub bytes: BTreeMap<String, u64>,
+    /// The first and the last message's log time, ns.
+    pub span_ns: Option<(u64, u64)>,
+}
+
+/// Read the recording `paths` name as one run: one file, the parts of a split run (in any
+/// order), or the base name of a split run (`RUN.mcap` for `RUN_0000.mcap`, `RUN_0001.mcap`,
+/// ...). The parts must be of one run and follow each other; only the last may be cut short.
+pub fn read_run(paths: &[PathBuf]) -> Result<Recorded, ReplayError> {
+    let expanded: Vec<PathBuf> = match paths {
+        [one] if !one.exists() => {
+            let parts = crate::record::parts::parts_of(one);
+            if parts.is_empty() {
+                vec![one.clone()]
+            } else {
+                parts.into_iter().map(|(_, p)| p).collect()
+            }
+        }
+        _ => paths.to_vec(),
+    };
+    let mut parts = Vec::new();
+    for p in &expanded {
+        parts.push(read(p)?);
+    }
+    parts.sort_by_key(|r| r.part);
+    let mut it = parts.into_iter();
+    let Some(mut run) = it.next() else {
+        return Err(ReplayError::Read {
+            path: "lps replay".to_string(),
+            message: "no recording named".to_string(),
+        });
+    };
+    for next in it {
+        let path = next.files[0].display().to_string();
+        let bad = |message: String| ReplayError::Parts {
+            path: path.clone(),
+            message,
+        };
+        let last = run.part + run.files.len() as u32 - 1;
+        if next.run != run.run {
+            return Err(bad(format!(
+                "of another run ({}) than {} ({})",
+                next.run,
+                run.files[0].display(),
+                run.run
+            )));
+        }
+        if next.part != last + 1 {
+            let missing = match next.part.checked_sub(last + 2) {
+                None => format!("part {} is there twice", next.part),
+                Some(0) => format!("part {} is missing", last + 1),
+                Some(_) => format!("parts {} to {} are missing", last + 1, next.part - 1),
+            };
+            return Err(bad(format!(
+                "part {} follows part {last}: {missing}",
+                next.part
+            )));
+        }
+        if let Some(cut) = &run.truncated {
+            return Err(bad(format!(
+                "follows {}, which ends early ({cut})",
+                run.files
+                    .last()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default()
+            )));
+        }
+        run.steps.extend(next.steps);
+        run.estimates.extend(next.estimates);
+        for (t, n) in next.topics {
+            *run.topics.entry(t).or_default() += n;
+        }
+        for (t, n) in next.bytes {
+            *run.bytes.entry(t).or_default() += n;
+        }
+        for (t, s) in next.schemas {
+            run.schemas.entry(t.clone()).or_insert(s);
+        }
+        for (t, m) in next.first_messages {
+            run.first_messages.entry(t).or_insert(m);
+        }
+        run.span_ns = match (run.span_ns, next.span_ns) {
+            (Some((a, _)), Some((_, b))) => Some((a, b)),
+            (a, b) => a.or(b),
+        };
+        run.truncated = next.truncated;
+        run.files.extend(next.files);
+    }
+    Ok(run)
 }
 
 /// Read the recording at `path`. A file cut short (the recorder killed) gives what it holds up
@@ -114,6 +217,19 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         method: field("method"),
         frames: field("frames") == "true",
     };
+    let part = match meta.get("part") {
+        None => 0,
+        Some(p) => p.parse().map_err(|_| ReplayError::Read {
+            path: name.clone(),
+            message: format!("the `{METADATA_NAME}` metadata's part is {p:?}, not a number"),
+        })?,
+    };
+    let excluded = field("excluded")
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let mut bytes_of: BTreeMap<String, u64> = BTreeMap::new();
+    let mut span_ns: Option<(u64, u64)> = None;
     let mut steps = Vec::new();
     let mut estimates = Vec::new();
     let mut topics: BTreeMap<String, u64> = BTreeMap::new();
@@ -134,6 +250,11 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         };
         let topic = m.channel.topic.as_str();
         *topics.entry(topic.to_string()).or_default() += 1;
+        *bytes_of.entry(topic.to_string()).or_default() += m.data.len() as u64;
+        span_ns = Some(match span_ns {
+            None => (m.log_time, m.log_time),
+            Some((a, b)) => (a.min(m.log_time), b.max(m.log_time)),
+        });
         if let Some(schema) = &m.channel.schema
             && !schemas.contains_key(topic)
         {
@@ -166,6 +287,12 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         schemas,
         first_messages,
         truncated,
+        run: field("run"),
+        part,
+        files: vec![path.to_path_buf()],
+        excluded,
+        bytes: bytes_of,
+        span_ns,
     })
 }
 
@@ -186,6 +313,25 @@ pub fn replay(
     method_override: Option<Method>,
 ) -> Result<Vec<Prediction>, ReplayError> {
     let name = path.display().to_string();
+    if rec.part != 0 {
+        return Err(ReplayError::NotReplayable {
+            path: name,
+            message: format!(
+                "starts at part {} of its run: the fleet's core is replayed from the run's start, and parts 0..{} are gone (--record-keep) or not named",
+                rec.part, rec.part
+            ),
+        });
+    }
+    if let Some(p) = rec.excluded.iter().find(|p| {
+        crate::record::Exclude::parse(&[p.as_str()]).is_ok_and(|e| e.leaves_out(INPUTS_TOPIC))
+    }) {
+        return Err(ReplayError::NotReplayable {
+            path: name,
+            message: format!(
+                "the fleet's inputs ({INPUTS_TOPIC}) were left out of it (--record-exclude {p}): nothing to replay"
+            ),
+        });
+    }
     let scenario =
         Scenario::from_toml_str(Path::new("the recorded scenario"), &rec.info.scenario_toml)
             .map_err(|e| ReplayError::Scenario {

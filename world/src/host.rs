@@ -39,7 +39,7 @@ pub async fn run(config: HostConfig, shutdown: impl Future<Output = ()>) -> Resu
         record,
     } = config;
     let pending = match &record {
-        Some(to) => Some(Pending::create(&to.path, &to.info)?),
+        Some(to) => Some(Pending::create(to)?),
         None => None,
     };
     fleet.tap = pending.as_ref().map(|p| p.tap());

@@ -22,7 +22,7 @@ pub async fn start_world(
     let Some(to) = record else {
         return Ok((World::start_with(scenario, listen, ros2).await?, None));
     };
-    let pending = Pending::create(&to.path, &to.info)?;
+    let pending = Pending::create(to)?;
     let world = World::start_recorded(scenario, listen, ros2, Some(pending.tap())).await?;
     match pending
         .start(&NetOptions::peer_of(world.listen()), world.clock())

@@ -55,11 +55,10 @@ pub fn free_port() -> u16 {
         .port()
 }
 
-/// `lps up` of `scenario` for `duration` sim seconds on a free loopback port, recorded to
-/// `file` (with the frames when `frames`); panics with its stderr when it fails.
-pub fn record_up(scenario: &str, file: &Path, duration: &str, frames: bool) {
+/// `lps GLOBAL up` of `scenario` without the console on a free loopback port, with `more`.
+pub fn lps_up(global: &[&str], scenario: &str, more: &[&str]) -> (bool, String, String) {
     let listen = format!("tcp/127.0.0.1:{}", free_port());
-    let mut args = vec![
+    let up = [
         "up",
         "--scenario",
         scenario,
@@ -67,15 +66,18 @@ pub fn record_up(scenario: &str, file: &Path, duration: &str, frames: bool) {
         "off",
         "--listen",
         &listen,
-        "--duration",
-        duration,
-        "--record",
-        s(file),
     ];
+    lps(&[global, &up[..], more].concat())
+}
+
+/// `lps up` of `scenario` for `duration` sim seconds on a free loopback port, recorded to
+/// `file` (with the frames when `frames`); panics with its stderr when it fails.
+pub fn record_up(scenario: &str, file: &Path, duration: &str, frames: bool) {
+    let mut args = vec!["--duration", duration, "--record", s(file)];
     if frames {
         args.push("--record-frames");
     }
-    let (ok, _, err) = lps(&args);
+    let (ok, _, err) = lps_up(&[], scenario, &args);
     assert!(ok, "{err}");
 }
 
