@@ -40,7 +40,7 @@ pub fn run(args: ReplayArgs) -> Result<ExitCode> {
         n => format!("{} (and {} parts after it)", first.display(), n - 1),
     };
     if args.channels {
-        print_costs(&name, &viewers::replay::costs::costs(&rec)?)?;
+        viewers::replay::costs::costs(&rec)?.print(&name)?;
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(cut) = &rec.truncated {
@@ -76,48 +76,4 @@ pub fn run(args: ReplayArgs) -> Result<ExitCode> {
         other => other?,
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// The channels' costs as `lps replay --channels` prints them.
-fn print_costs(name: &str, c: &viewers::replay::costs::Costs) -> std::io::Result<()> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    writeln!(
-        out,
-        "{name}: {:.1} MB on the disk ({:.1} MB per robot-hour), {:.1} s, {} robots",
-        c.file_bytes as f64 * 1e-6,
-        c.file_bytes as f64 * 1e-6 / (c.robots.max(1) as f64 * c.span_s.max(1e-9) / 3600.0),
-        c.span_s,
-        c.robots
-    )?;
-    writeln!(
-        out,
-        "{:<36} {:>9} {:>10} {:>12} {:>15}",
-        "channel", "messages", "MB", "MB zstd", "MB/robot-hour"
-    )?;
-    let (mut raw, mut zst, mut hourly) = (0, 0, 0.0);
-    for ch in &c.channels {
-        let per_hour = c.per_robot_hour(ch) * 1e-6;
-        writeln!(
-            out,
-            "{:<36} {:>9} {:>10.3} {:>12.3} {:>15.2}",
-            ch.channel,
-            ch.messages,
-            ch.bytes as f64 * 1e-6,
-            ch.compressed_bytes as f64 * 1e-6,
-            per_hour
-        )?;
-        raw += ch.bytes;
-        zst += ch.compressed_bytes;
-        hourly += per_hour;
-    }
-    writeln!(
-        out,
-        "{:<36} {:>9} {:>10.3} {:>12.3} {:>15.2}",
-        "all",
-        "",
-        raw as f64 * 1e-6,
-        zst as f64 * 1e-6,
-        hourly
-    )
 }

@@ -46,6 +46,51 @@ impl Costs {
         }
         c.compressed_bytes as f64 / (self.robots as f64 * hours)
     }
+
+    /// On stdout, as `lps replay --channels` prints them, the recording named `name`.
+    pub fn print(&self, name: &str) -> std::io::Result<()> {
+        let c = self;
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        writeln!(
+            out,
+            "{name}: {:.1} MB on the disk ({:.1} MB per robot-hour), {:.1} s, {} robots",
+            c.file_bytes as f64 * 1e-6,
+            c.file_bytes as f64 * 1e-6 / (c.robots.max(1) as f64 * c.span_s.max(1e-9) / 3600.0),
+            c.span_s,
+            c.robots
+        )?;
+        writeln!(
+            out,
+            "{:<36} {:>9} {:>10} {:>12} {:>15}",
+            "channel", "messages", "MB", "MB zstd", "MB/robot-hour"
+        )?;
+        let (mut raw, mut zst, mut hourly) = (0, 0, 0.0);
+        for ch in &c.channels {
+            let per_hour = c.per_robot_hour(ch) * 1e-6;
+            writeln!(
+                out,
+                "{:<36} {:>9} {:>10.3} {:>12.3} {:>15.2}",
+                ch.channel,
+                ch.messages,
+                ch.bytes as f64 * 1e-6,
+                ch.compressed_bytes as f64 * 1e-6,
+                per_hour
+            )?;
+            raw += ch.bytes;
+            zst += ch.compressed_bytes;
+            hourly += per_hour;
+        }
+        writeln!(
+            out,
+            "{:<36} {:>9} {:>10.3} {:>12.3} {:>15.2}",
+            "all",
+            "",
+            raw as f64 * 1e-6,
+            zst as f64 * 1e-6,
+            hourly
+        )
+    }
 }
 
 /// The name of `topic`'s group: each chunk that is one of `robots` or `cameras` replaced.
