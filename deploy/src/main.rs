@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod beacons_cmd;
 mod calibrate_cmd;
 mod camera_cmd;
+mod certs_cmd;
 mod demo_cmd;
 mod goto_cmd;
 mod record_args;
@@ -39,6 +40,9 @@ enum Command {
     /// Camera files: check one.
     #[command(subcommand)]
     Camera(camera_cmd::CameraCommand),
+    /// TLS certificates: a site's private CA, and each role's certificate.
+    #[command(subcommand)]
+    Certs(certs_cmd::CertsCommand),
     /// Print the fleet's state (robots, modes, cameras, latency) as a table; a Zenoh client.
     Status(status_cmd::StatusArgs),
     /// Run a scenario end to end (default: four robots in the paper's building), print the
@@ -84,6 +88,7 @@ fn main() -> ExitCode {
     init_logging(cli.log.as_deref(), cli.log_format);
     let result = match cli.command {
         Command::Camera(cmd) => camera_cmd::run(cmd),
+        Command::Certs(cmd) => certs_cmd::run(cmd),
         Command::Status(args) => block_on(status_cmd::run(args)),
         Command::Demo(args) => block_on(demo_cmd::run_demo(args)),
         Command::Goto(args) => block_on(goto_cmd::run(args)),

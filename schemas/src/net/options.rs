@@ -206,11 +206,18 @@ impl NetOptions {
     }
 
     /// Open a session with these options.
+    /// A refused TLS session says what is wrong with its own certificate, where its files tell
+    /// (Zenoh says only that it could not connect; the router logs the cause).
     pub async fn open(&self) -> Result<zenoh::Session, NetError> {
         let config = self.to_config()?;
-        zenoh::open(config)
-            .await
-            .map_err(|e| NetError::Open(e.to_string()))
+        let tls = tls_files(&config);
+        zenoh::open(config).await.map_err(|e| {
+            let why = tls.and_then(|f| certs::diagnose(&f, time::OffsetDateTime::now_utc()));
+            match why {
+                Some(why) => NetError::Open(format!("{e}: {why}")),
+                None => NetError::Open(e.to_string()),
+            }
+        })
     }
 }
 
@@ -272,6 +279,28 @@ where
         result
     })
     .await
+}
+
+/// The TLS files of `config`, when it connects over TLS.
+fn tls_files(config: &zenoh::Config) -> Option<certs::ClientFiles> {
+    let connect: Vec<String> =
+        serde_json::from_str(&config.get_json("connect/endpoints").ok()?).ok()?;
+    if !connect.iter().any(|e| e.starts_with("tls/")) {
+        return None;
+    }
+    let path = |key: &str| -> Option<std::path::PathBuf> {
+        let v: Option<String> =
+            serde_json::from_str(&config.get_json(&format!("transport/link/tls/{key}")).ok()?)
+                .ok()?;
+        v.map(std::path::PathBuf::from)
+    };
+    let mtls: Option<bool> =
+        serde_json::from_str(&config.get_json("transport/link/tls/enable_mtls").ok()?).ok()?;
+    Some(certs::ClientFiles {
+        root_ca_certificate: path("root_ca_certificate"),
+        connect_certificate: path("connect_certificate"),
+        enable_mtls: mtls.unwrap_or(false),
+    })
 }
 
 #[cfg(test)]
