@@ -379,10 +379,11 @@ fn keep_removes_the_oldest_parts_and_excluded_channels_are_not_written() {
             "{:?}",
             rec.topics
         );
-        // Two seconds of the fleet's clock each (the last one cut by the stop).
+        // Two seconds of the fleet's clock each (the last one cut by the stop), give or take the
+        // few milliseconds by which the wire's and the core's log times interleave.
         let (first, last) = rec.span_ns.unwrap();
         assert!(
-            last - first < 2_000_000_000,
+            last - first < 2_100_000_000,
             "{}: {first}..{last}",
             path.display()
         );

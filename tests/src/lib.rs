@@ -6,6 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 pub mod browser;
+pub mod delivery;
 pub mod foxglove;
 pub mod http;
 pub mod room;

@@ -69,20 +69,58 @@ impl Zenohd {
 
     /// [`Zenohd::start`] on a given `endpoint` (a router restarted where it was).
     pub fn start_on(config_name: &str, endpoint: &str, connect: Option<&str>) -> Zenohd {
-        let endpoint = endpoint.to_string();
         let dir = tempfile::tempdir().unwrap();
         std::fs::copy(config("users.txt.example"), dir.path().join("users.txt")).unwrap();
+        Zenohd::spawn(&config(config_name), endpoint, connect, dir)
+    }
+
+    /// `zenohd -c tls/CONFIG` (`deploy/zenoh/tls/`) in a fresh directory whose `certs/` holds
+    /// the files of `certs` (`lps certs` output), on `endpoint` (`tls/127.0.0.1:PORT`; see
+    /// [`free_tls_endpoint`]), joining `connect` when given.
+    pub fn start_tls(
+        config_name: &str,
+        certs: &Path,
+        endpoint: &str,
+        connect: Option<&str>,
+    ) -> Zenohd {
+        let dir = tempfile::tempdir().unwrap();
+        let own = dir.path().join("certs");
+        std::fs::create_dir(&own).unwrap();
+        for f in std::fs::read_dir(certs).unwrap() {
+            let f = f.unwrap();
+            if f.file_type().unwrap().is_file() {
+                std::fs::copy(f.path(), own.join(f.file_name())).unwrap();
+            }
+        }
+        Zenohd::spawn(
+            &config(&format!("tls/{config_name}")),
+            endpoint,
+            connect,
+            dir,
+        )
+    }
+
+    fn spawn(
+        config_path: &Path,
+        endpoint: &str,
+        connect: Option<&str>,
+        dir: tempfile::TempDir,
+    ) -> Zenohd {
+        let endpoint = endpoint.to_string();
         let mut cmd = Command::new(binary());
         cmd.current_dir(dir.path())
             .arg("-c")
-            .arg(config(config_name))
+            .arg(config_path)
             .arg("--cfg")
             .arg(format!("listen/endpoints:[\"{endpoint}\"]"))
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::from(
-                std::fs::File::create(dir.path().join("zenohd.log")).unwrap(),
-            ));
+            .env(
+                "RUST_LOG",
+                std::env::var("LPS_ZENOHD_LOG").unwrap_or_else(|_| "warn".into()),
+            );
+        // zenohd logs on stdout.
+        let log = std::fs::File::create(dir.path().join("zenohd.log")).unwrap();
+        cmd.stdout(Stdio::from(log.try_clone().unwrap()))
+            .stderr(Stdio::from(log));
         if let Some(c) = connect {
             cmd.arg("--cfg").arg(format!("connect/endpoints:[\"{c}\"]"));
         }
@@ -99,7 +137,10 @@ impl Zenohd {
     }
 
     fn wait_listening(&self, timeout: Duration) {
-        let addr = self.endpoint.trim_start_matches("tcp/");
+        let addr = self
+            .endpoint
+            .trim_start_matches("tcp/")
+            .trim_start_matches("tls/");
         let deadline = Instant::now() + timeout;
         while std::net::TcpStream::connect(addr).is_err() {
             assert!(
@@ -114,6 +155,11 @@ impl Zenohd {
     /// What it logged.
     pub fn log(&self) -> String {
         std::fs::read_to_string(self._dir.path().join("zenohd.log")).unwrap_or_default()
+    }
+
+    /// Its process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
     }
 
     /// Kill it (SIGKILL) and wait for it.
@@ -147,4 +193,37 @@ pub async fn client_as(role: &str, endpoint: &str) -> zenoh::Session {
     zenoh::open(c)
         .await
         .unwrap_or_else(|e| panic!("{role} connects to {endpoint}: {e}"))
+}
+
+/// A free loopback TLS endpoint, `tls/127.0.0.1:PORT`.
+pub fn free_tls_endpoint() -> String {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    format!("tls/127.0.0.1:{}", l.local_addr().unwrap().port())
+}
+
+/// `tls/client-{role}.json5` connecting to `endpoint`, its certificate files taken from `certs`
+/// (`ca.pem`, and the role's `{cn}.pem` and `{cn}.key`, the config's own names): a client
+/// config as a site would have it.
+pub fn tls_client_config(role: &str, endpoint: &str, certs: &Path) -> zenoh::Config {
+    let path = config(&format!("tls/client-{role}.json5"));
+    let mut c =
+        zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    c.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    for key in [
+        "root_ca_certificate",
+        "connect_certificate",
+        "connect_private_key",
+    ] {
+        let rel: String =
+            serde_json::from_str(&c.get_json(&format!("transport/link/tls/{key}")).unwrap())
+                .unwrap();
+        let file = Path::new(&rel).file_name().unwrap();
+        c.insert_json5(
+            &format!("transport/link/tls/{key}"),
+            &format!("{:?}", certs.join(file).display().to_string()),
+        )
+        .unwrap();
+    }
+    c
 }

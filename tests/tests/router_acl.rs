@@ -4,54 +4,10 @@
 //! let through and what they stop, on each router of a mesh; and a wrong password refused.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use lps_tests::delivery::{delivered, listen};
 use lps_tests::zenohd::{Zenohd, client_as, config, password};
-use zenoh::Session;
-
-/// Everything a session receives under `lps/**`, as (key, payload).
-type Inbox = Arc<Mutex<Vec<(String, String)>>>;
-
-async fn listen(session: &Session) -> (Inbox, zenoh::pubsub::Subscriber<()>) {
-    let inbox: Inbox = Arc::default();
-    let sink = inbox.clone();
-    let sub = session
-        .declare_subscriber("lps/**")
-        .callback(move |s| {
-            sink.lock().unwrap().push((
-                s.key_expr().to_string(),
-                s.payload().try_to_string().unwrap_or_default().to_string(),
-            ))
-        })
-        .await
-        .unwrap();
-    (inbox, sub)
-}
-
-/// Put a tagged payload on `key` from `from`, then a marker on a key `from` may put; once the
-/// marker has arrived in `inbox` (another session's: one session's puts reach a subscriber in
-/// order), whether the payload did.
-async fn delivered(from: &Session, key: &str, marker_key: &str, inbox: &Inbox) -> bool {
-    let tag = format!("{key}@{:?}", Instant::now());
-    from.put(key, tag.clone()).await.unwrap();
-    let marker = format!("marker {tag}");
-    from.put(marker_key, marker.clone()).await.unwrap();
-    let t0 = Instant::now();
-    loop {
-        {
-            let got = inbox.lock().unwrap();
-            if got.iter().any(|(_, p)| *p == marker) {
-                return got.iter().any(|(k, p)| k == key && *p == tag);
-            }
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(5),
-            "the marker on {marker_key} never arrived"
-        );
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_router_lets_each_role_put_only_its_own_keys() {

@@ -21,18 +21,59 @@ pub struct Role(pub Child);
 
 impl Role {
     pub fn start(args: &[&str], role: &str, router: &Zenohd) -> Role {
-        let cfg = config(&format!("client-{role}.json5"));
+        Role::start_with(
+            args,
+            &config(&format!("client-{role}.json5")),
+            &router.endpoint,
+        )
+    }
+
+    /// `lps ARGS --config CONFIG --connect ENDPOINT`.
+    pub fn start_with(args: &[&str], cfg: &std::path::Path, endpoint: &str) -> Role {
+        Role::start_logged(args, cfg, endpoint, None)
+    }
+
+    /// [`Role::start_with`], its stderr into `log` when given.
+    pub fn start_logged(
+        args: &[&str],
+        cfg: &std::path::Path,
+        endpoint: &str,
+        log: Option<&std::path::Path>,
+    ) -> Role {
+        let stderr = match log {
+            Some(p) => Stdio::from(std::fs::File::create(p).unwrap()),
+            None => Stdio::null(),
+        };
         let child = Command::new(env!("CARGO_BIN_EXE_lps"))
             .args(args)
             .arg("--config")
-            .arg(&cfg)
-            .args(["--connect", &router.endpoint])
+            .arg(cfg)
+            .args(["--connect", endpoint])
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(stderr)
             .spawn()
             .unwrap();
         Role(child)
     }
+
+    /// CPU seconds it has used (user and system), from /proc.
+    pub fn cpu_s(&self) -> f64 {
+        cpu_s(self.0.id())
+    }
+}
+
+/// CPU seconds process `pid` has used (user and system), from /proc/PID/stat (ticks of 10 ms).
+pub fn cpu_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // The fields after the command's closing parenthesis: utime and stime are the 12th and 13th.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<u64> = rest
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    f.iter().sum::<u64>() as f64 / 100.0
 }
 
 impl Drop for Role {
@@ -54,18 +95,20 @@ pub fn operator(args: &[&str], router: &Zenohd) -> (bool, String, String) {
     lps(&all)
 }
 
+/// The arguments of test 2's robot r1 as a role of its own.
+pub const ROBOT_ARGS: [&str; 7] = [
+    "robot",
+    "--scenario",
+    SCENARIO,
+    "--id",
+    "r1",
+    "--drive",
+    "sim",
+];
+
 /// Robot r1 of test 2 as a role of its own on `router`.
 pub fn robot_role(router: &Zenohd) -> Role {
-    let robot = [
-        "robot",
-        "--scenario",
-        SCENARIO,
-        "--id",
-        "r1",
-        "--drive",
-        "sim",
-    ];
-    Role::start(&robot, "robot", router)
+    Role::start(&ROBOT_ARGS, "robot", router)
 }
 
 /// Test 2's camera `camera` as an edge of its own on `router`.
