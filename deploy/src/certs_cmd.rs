@@ -12,6 +12,7 @@ pub enum CertsCommand {
     /// Make a private CA: DIR/ca.pem (trusted by every router and client) and DIR/ca.key
     /// (keep it off the hosts). An existing CA is not replaced.
     Init {
+        /// The CA's directory (created if missing).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// How long the CA is valid.
@@ -30,6 +31,7 @@ pub enum CertsCommand {
         /// The robot's id, the edge's or router's name, the operator's.
         #[arg(long)]
         name: String,
+        /// Where the certificate and its key are written (created if missing).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// A host name or address the holder answers as (repeat; a router's clients check it

@@ -68,8 +68,9 @@ enum Command {
     /// Locate robots: detect their beacons in one image per calibrated camera and fuse the
     /// views into each robot's pose (paper §4).
     Locate(locate_cmd::LocateArgs),
-    /// Run the fleet's core again on a recording (`--record`): its estimates, or with --check
-    /// how they differ from the live ones.
+    /// Run the fleet's core again on a recording (`--record`, one file or a split run's parts):
+    /// its estimates, with --check how they differ from the live ones, with --channels what
+    /// each channel costs.
     Replay(replay_cmd::ReplayArgs),
     /// The simulated world: render a camera's frame, draw a scenario's camera coverage.
     #[command(subcommand)]
