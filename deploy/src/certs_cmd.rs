@@ -26,7 +26,7 @@ pub enum CertsCommand {
         #[arg(long, value_name = "DIR")]
         ca: PathBuf,
         /// fleet, edge, robot, operator or router.
-        #[arg(long, value_parser = clap::value_parser!(String))]
+        #[arg(long)]
         role: String,
         /// The robot's id, the edge's or router's name, the operator's.
         #[arg(long)]
