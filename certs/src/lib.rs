@@ -38,11 +38,8 @@ pub enum CertError {
         "{path} exists: a new CA would leave every certificate the old one signed untrusted; remove it first to start over"
     )]
     CaExists { path: String },
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("{path}: {cause}")]
+    Io { path: String, cause: std::io::Error },
     #[error("{path}: not a CA this command can sign with: {message}")]
     Ca { path: String, message: String },
     #[error("--name {name:?}: {why}")]
@@ -148,9 +145,9 @@ pub struct Issued {
 }
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> CertError + '_ {
-    move |source| CertError::Io {
+    move |cause| CertError::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     }
 }
 
