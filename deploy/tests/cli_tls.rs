@@ -3,7 +3,8 @@
 //! `deploy/zenoh/tls/`, each role with its certificate and `tls/client-{role}.json5`, robot r1
 //! held to its own keys. The robot is localized and driven; the same run over plain TCP
 //! (`deploy/zenoh/`) beside it, each with its capture → estimate latency and every role's CPU
-//! (`cargo test -p deploy --test cli_tls -- --nocapture` prints them; BENCHMARKS.md).
+//! (`cargo test -p deploy --test cli_tls test_2_runs -- --nocapture` prints them; BENCHMARKS.md).
+//! And a robot added by a rolling restart of the two routers, with no mission stopped.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -50,6 +51,7 @@ fn make_site(dir: &Path) {
     issue("fleet", "main", &[]);
     issue("edge", "cam1", &[]);
     issue("robot", "r1", &[]);
+    issue("robot", "r2", &[]);
     issue("operator", "console", &[]);
     let (ok, _, err) = lps(&[
         "certs",
@@ -274,4 +276,276 @@ fn test_2_runs_over_tls_with_certificates_as_over_tcp() {
         assert!(r.samples > 100, "{} samples", r.samples);
         assert!(r.p50_ms.is_finite() && r.p99_ms.is_finite());
     }
+}
+
+/// `router.json5` with robot `id`'s rules and subject beside r1's, as a site adds a robot.
+fn with_robot(router_json5: &str, id: &str) -> String {
+    let start = router_json5
+        .find("      // Robot r1 (one set per robot)")
+        .unwrap();
+    let end = router_json5
+        .find("      // Every robot learns who subscribes")
+        .unwrap();
+    let rules = router_json5[start..end].replace("r1", id);
+    let mut out = format!("{}{rules}{}", &router_json5[..end], &router_json5[end..]);
+    out = out.replace(
+        r#"{ id: "robot-r1", cert_common_names: ["robot-r1"] },"#,
+        &format!(r#"{{ id: "robot-r1", cert_common_names: ["robot-r1"] }}, {{ id: "robot-{id}", cert_common_names: ["robot-{id}"] }},"#),
+    );
+    out = out.replace(
+        r#"{ id: "robots", cert_common_names: ["robot-r1"] },"#,
+        &format!(r#"{{ id: "robots", cert_common_names: ["robot-r1", "robot-{id}"] }},"#),
+    );
+    let policy = r#"{ rules: ["r1-put", "r1-serve", "r1-asked", "r1-hear", "r1-setpoints", "r1-alive"], subjects: ["robot-r1"] },"#;
+    out.replace(
+        policy,
+        &format!("{policy}\n      {}", policy.replace("r1", id)),
+    )
+}
+
+/// What is heard of robot r1 through each of `endpoints` (an operator's session on each),
+/// merged: its true wheel speeds by stamp (|v_left| + |v_right|), and the stamps of the
+/// setpoints the fleet sends it.
+#[derive(Default)]
+struct Heard {
+    speeds: std::collections::BTreeMap<u64, f64>,
+    setpoints: std::collections::BTreeSet<u64>,
+}
+
+type Shared = std::sync::Arc<std::sync::Mutex<Heard>>;
+
+fn watch_r1(endpoints: &[String], certs: &Path) -> (tokio::runtime::Runtime, Shared) {
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let seen: Shared = Default::default();
+    for ep in endpoints {
+        let config = zenohd::tls_client_config("operator", ep, certs);
+        let (truth_sink, setpoint_sink) = (seen.clone(), seen.clone());
+        rt.block_on(async move {
+            let session = zenoh::open(config).await.unwrap();
+            let truth = session
+                .declare_subscriber(schemas::keys::sim_truth("r1"))
+                .callback(move |s| {
+                    if let Ok(t) =
+                        schemas::decode::<schemas::messages::SimTruth>(&s.payload().to_bytes())
+                    {
+                        let v = t.v_left_mps.abs() + t.v_right_mps.abs();
+                        truth_sink.lock().unwrap().speeds.insert(t.stamp_ns, v);
+                    }
+                })
+                .await
+                .unwrap();
+            let setpoints = session
+                .declare_subscriber(schemas::keys::setpoint("r1"))
+                .callback(move |s| {
+                    if let Ok(p) =
+                        schemas::decode::<schemas::messages::Setpoint>(&s.payload().to_bytes())
+                    {
+                        setpoint_sink.lock().unwrap().setpoints.insert(p.stamp_ns);
+                    }
+                })
+                .await
+                .unwrap();
+            std::mem::forget((truth, setpoints));
+            std::mem::forget(session);
+        });
+    }
+    (rt, seen)
+}
+
+#[test]
+fn a_robot_added_by_a_rolling_restart_of_the_routers_stops_no_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    let certs = dir.path().join("certs");
+    make_site(&certs);
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/traffic-corridor.toml"
+    );
+    let (ep1, ep2) = (zenohd::free_tls_endpoint(), zenohd::free_tls_endpoint());
+    let mut first = Zenohd::start_tls("router.json5", &certs, &ep1, None);
+    let mut second = Zenohd::start_tls("router-2.json5", &certs, &ep2, Some(&ep1));
+    // Every role lists both routers: its own first, the other for while its own restarts.
+    let config = |role: &str, own: &str, other: &str| {
+        let mut c = zenohd::tls_client_config(role, own, &certs);
+        c.insert_json5("connect/endpoints", &format!(r#"["{own}", "{other}"]"#))
+            .unwrap();
+        let path = dir.path().join(format!(
+            "client-{role}-{}.json5",
+            own.rsplit(':').next().unwrap()
+        ));
+        std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
+        path
+    };
+    let (fleet_cfg, field_cfg) = (config("fleet", &ep1, &ep2), config("edge", &ep2, &ep1));
+    let robot_cfg = config("robot", &ep2, &ep1);
+    let _fleet = Role::start_with(&["fleet", "--scenario", scenario], &fleet_cfg, &ep1);
+    let _r1 = Role::start_with(
+        &[
+            "robot",
+            "--scenario",
+            scenario,
+            "--id",
+            "r1",
+            "--drive",
+            "sim",
+        ],
+        &robot_cfg,
+        &ep2,
+    );
+    let _edges: Vec<Role> = ["C5", "C6", "C3", "C4"]
+        .iter()
+        .map(|c| {
+            Role::start_with(
+                &["edge", "--scenario", scenario, "--camera", c],
+                &field_cfg,
+                &ep2,
+            )
+        })
+        .collect();
+    let op_cfg = config("operator", &ep1, &ep2);
+    let operator = |args: &[&str]| {
+        let mut all = args.to_vec();
+        all.extend(["--config", s(&op_cfg), "--connect", &ep1]);
+        lps(&all)
+    };
+    let state = |robot: &str| -> serde_json::Value {
+        let (_, out, _) = operator(&["status", "--json"]);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap_or_default();
+        v["robots"]
+            .as_array()
+            .and_then(|rs| rs.iter().find(|r| r["robot"] == robot).cloned())
+            .unwrap_or_default()
+    };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while state("r1")["mode"] != "vision" {
+        assert!(
+            Instant::now() < deadline,
+            "r1 not localized: {}",
+            state("r1")
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let (_rt, heard) = watch_r1(&[ep1.clone(), ep2.clone()], &certs);
+    // A mission of some 15 s, and the routers restarted one after the other under it with the
+    // rules of robot r2 added.
+    let (ok, out, err) = operator(&["goto", "r1", "12.0", "-1.5", "--speed", "0.4", "--no-wait"]);
+    assert!(ok, "{out}{err}");
+    std::thread::sleep(Duration::from_secs(2));
+    let added = dir.path().join("router-r2.json5");
+    let added_2 = dir.path().join("router-2-r2.json5");
+    std::fs::write(
+        &added,
+        with_robot(
+            &std::fs::read_to_string(config_path("tls/router.json5")).unwrap(),
+            "r2",
+        ),
+    )
+    .unwrap();
+    std::fs::write(
+        &added_2,
+        with_robot(
+            &std::fs::read_to_string(config_path("tls/router-2.json5")).unwrap(),
+            "r2",
+        ),
+    )
+    .unwrap();
+    first.kill();
+    first = Zenohd::start_tls_file(&added, &certs, &ep1, None);
+    std::thread::sleep(Duration::from_secs(3));
+    second.kill();
+    second = Zenohd::start_tls_file(&added_2, &certs, &ep2, Some(&ep1));
+    // The new robot, let in by the new rules.
+    let _r2 = Role::start_with(
+        &[
+            "robot",
+            "--scenario",
+            scenario,
+            "--id",
+            "r2",
+            "--drive",
+            "sim",
+        ],
+        &robot_cfg_for(&certs, dir.path(), &ep2, &ep1),
+        &ep2,
+    );
+    let deadline = Instant::now() + Duration::from_secs(40);
+    loop {
+        let (r1, r2) = (state("r1"), state("r2"));
+        if r1["mission"]["status"] == "reached" && r2["mode"] == "vision" {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "r1: {r1}\nr2: {r2}\n{}\n{}",
+            first.log(),
+            second.log()
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    // The longest the fleet's setpoints stopped while r1 drove (the robot brakes once its
+    // setpoint's 150 ms deadline passes), and the longest it stood still.
+    let heard = std::mem::take(&mut *heard.lock().unwrap());
+    let speeds: Vec<(u64, f64)> = heard.speeds.into_iter().collect();
+    let start = speeds.iter().position(|(_, v)| *v > 0.05).unwrap();
+    let end = speeds.iter().rposition(|(_, v)| *v > 0.05).unwrap();
+    let (t_start, t_end) = (speeds[start].0, speeds[end].0);
+    let (mut still, mut since) = (0u64, None);
+    for (t, v) in &speeds[start..=end] {
+        match (since, *v < 0.01) {
+            (None, true) => since = Some(*t),
+            (Some(t0), false) => {
+                still = still.max(t - t0);
+                since = None;
+            }
+            _ => {}
+        }
+    }
+    let stamps: Vec<u64> = heard.setpoints.range(t_start..=t_end).copied().collect();
+    let gap = stamps
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .max()
+        .unwrap_or(u64::MAX);
+    println!(
+        "during the rolling restart: setpoints to r1 stopped for at most {:.2} s ({} heard), r1 stood still for at most {:.2} s",
+        gap as f64 * 1e-9,
+        stamps.len(),
+        still as f64 * 1e-9
+    );
+    assert!(stamps.len() > 100, "{} setpoints heard", stamps.len());
+    // Braked no longer than its deadline plus one second.
+    assert!(
+        gap < 1_150_000_000 + 150_000_000,
+        "setpoints stopped for {:.2} s",
+        gap as f64 * 1e-9
+    );
+    assert!(
+        still < 1_150_000_000,
+        "r1 stood still for {:.2} s",
+        still as f64 * 1e-9
+    );
+}
+
+fn config_path(name: &str) -> PathBuf {
+    zenohd::config(name)
+}
+
+/// Robot r2's client config: r1's with r2's certificate, both routers listed.
+fn robot_cfg_for(certs: &Path, dir: &Path, own: &str, other: &str) -> PathBuf {
+    let mut c = zenohd::tls_client_config("robot", own, certs);
+    c.insert_json5("connect/endpoints", &format!(r#"["{own}", "{other}"]"#))
+        .unwrap();
+    for (key, file) in [
+        ("connect_certificate", "robot-r2.pem"),
+        ("connect_private_key", "robot-r2.key"),
+    ] {
+        c.insert_json5(
+            &format!("transport/link/tls/{key}"),
+            &format!("{:?}", certs.join(file).display().to_string()),
+        )
+        .unwrap();
+    }
+    let path = dir.join("client-robot-r2.json5");
+    std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
+    path
 }

@@ -83,6 +83,17 @@ impl Zenohd {
         endpoint: &str,
         connect: Option<&str>,
     ) -> Zenohd {
+        let path = config(&format!("tls/{config_name}"));
+        Zenohd::start_tls_file(&path, certs, endpoint, connect)
+    }
+
+    /// [`Zenohd::start_tls`] of a config file anywhere (a site's edited copy).
+    pub fn start_tls_file(
+        config_path: &Path,
+        certs: &Path,
+        endpoint: &str,
+        connect: Option<&str>,
+    ) -> Zenohd {
         let dir = tempfile::tempdir().unwrap();
         let own = dir.path().join("certs");
         std::fs::create_dir(&own).unwrap();
@@ -92,12 +103,7 @@ impl Zenohd {
                 std::fs::copy(f.path(), own.join(f.file_name())).unwrap();
             }
         }
-        Zenohd::spawn(
-            &config(&format!("tls/{config_name}")),
-            endpoint,
-            connect,
-            dir,
-        )
+        Zenohd::spawn(config_path, endpoint, connect, dir)
     }
 
     fn spawn(
