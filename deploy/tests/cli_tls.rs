@@ -535,16 +535,7 @@ fn robot_cfg_for(certs: &Path, dir: &Path, own: &str, other: &str) -> PathBuf {
     let mut c = zenohd::tls_client_config("robot", own, certs);
     c.insert_json5("connect/endpoints", &format!(r#"["{own}", "{other}"]"#))
         .unwrap();
-    for (key, file) in [
-        ("connect_certificate", "robot-r2.pem"),
-        ("connect_private_key", "robot-r2.key"),
-    ] {
-        c.insert_json5(
-            &format!("transport/link/tls/{key}"),
-            &format!("{:?}", certs.join(file).display().to_string()),
-        )
-        .unwrap();
-    }
+    zenohd::with_certificate(&mut c, certs, "robot-r2");
     let path = dir.join("client-robot-r2.json5");
     std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
     path

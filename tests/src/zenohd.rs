@@ -233,3 +233,22 @@ pub fn tls_client_config(role: &str, endpoint: &str, certs: &Path) -> zenoh::Con
     }
     c
 }
+
+/// `config` holding the certificate and key of common name `cn` from `certs` instead of its own
+/// (another robot with the same role's config).
+pub fn with_certificate(config: &mut zenoh::Config, certs: &Path, cn: &str) {
+    for (key, ext) in [
+        ("connect_certificate", "pem"),
+        ("connect_private_key", "key"),
+    ] {
+        config
+            .insert_json5(
+                &format!("transport/link/tls/{key}"),
+                &format!(
+                    "{:?}",
+                    certs.join(format!("{cn}.{ext}")).display().to_string()
+                ),
+            )
+            .unwrap();
+    }
+}

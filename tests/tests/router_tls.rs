@@ -136,16 +136,7 @@ async fn a_client_without_a_good_certificate_is_refused_and_told_why() {
 /// A session of robot `r2`: robot r1's client config with r2's certificate.
 async fn robot_r2(endpoint: &str, certs: &Path) -> Session {
     let mut c = tls_client_config("robot", endpoint, certs);
-    for (key, file) in [
-        ("connect_certificate", "robot-r2.pem"),
-        ("connect_private_key", "robot-r2.key"),
-    ] {
-        c.insert_json5(
-            &format!("transport/link/tls/{key}"),
-            &format!("{:?}", certs.join(file).display().to_string()),
-        )
-        .unwrap();
-    }
+    lps_tests::zenohd::with_certificate(&mut c, certs, "robot-r2");
     zenoh::open(c).await.unwrap()
 }
 
