@@ -476,6 +476,7 @@ impl Channels {
             (w.received_ns, publish),
             &w.bytes,
         )
+        .map(drop)
     }
 
     /// A Foxglove message (JSON) on `topic`.
@@ -491,18 +492,19 @@ impl Channels {
         }
         self.id_with_schema(writer, topic, "json", Some(schema))?;
         let data = serde_json::to_vec(message)?;
-        self.write(writer, (topic, "json"), times, &data)
+        self.write(writer, (topic, "json"), times, &data).map(drop)
     }
 
+    /// Write a message on `topic`; whether it was written (not left out).
     fn write<W: std::io::Write + std::io::Seek>(
         &mut self,
         writer: &mut mcap::Writer<W>,
         (topic, encoding): (&str, &str),
         (log_time, publish_time): (u64, u64),
         data: &[u8],
-    ) -> Result<()> {
+    ) -> Result<bool> {
         if self.exclude.leaves_out(topic) {
-            return Ok(());
+            return Ok(false);
         }
         let channel_id = self.id(writer, topic, encoding)?;
         self.written += 1;
@@ -515,7 +517,8 @@ impl Channels {
         };
         writer
             .write_to_known_channel(&header, data)
-            .map_err(|e| anyhow!("writing {topic}: {e}"))
+            .map_err(|e| anyhow!("writing {topic}: {e}"))?;
+        Ok(true)
     }
 }
 
@@ -639,8 +642,7 @@ impl<W: std::io::Write + std::io::Seek> RecordWriter<W> {
                     _ => now.clock_ns,
                 };
                 let times = (now.clock_ns, stamp);
-                channels.write(writer, (INPUTS_TOPIC, "postcard"), times, &step.encode())?;
-                if !channels.exclude.leaves_out(INPUTS_TOPIC) {
+                if channels.write(writer, (INPUTS_TOPIC, "postcard"), times, &step.encode())? {
                     self.steps += 1;
                 }
             }

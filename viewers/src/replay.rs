@@ -71,8 +71,6 @@ pub struct Recorded {
     pub files: Vec<PathBuf>,
     /// The channels left out when it was recorded (`--record-exclude`).
     pub excluded: Vec<String>,
-    /// Bytes of the messages per topic, as written before compression.
-    pub bytes: BTreeMap<String, u64>,
     /// The first and the last message's log time, ns.
     pub span_ns: Option<(u64, u64)>,
 }
@@ -143,9 +141,6 @@ pub fn read_run(paths: &[PathBuf]) -> Result<Recorded, ReplayError> {
         run.estimates.extend(next.estimates);
         for (t, n) in next.topics {
             *run.topics.entry(t).or_default() += n;
-        }
-        for (t, n) in next.bytes {
-            *run.bytes.entry(t).or_default() += n;
         }
         for (t, s) in next.schemas {
             run.schemas.entry(t.clone()).or_insert(s);
@@ -228,7 +223,6 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         .split_whitespace()
         .map(str::to_string)
         .collect();
-    let mut bytes_of: BTreeMap<String, u64> = BTreeMap::new();
     let mut span_ns: Option<(u64, u64)> = None;
     let mut steps = Vec::new();
     let mut estimates = Vec::new();
@@ -250,7 +244,6 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         };
         let topic = m.channel.topic.as_str();
         *topics.entry(topic.to_string()).or_default() += 1;
-        *bytes_of.entry(topic.to_string()).or_default() += m.data.len() as u64;
         span_ns = Some(match span_ns {
             None => (m.log_time, m.log_time),
             Some((a, b)) => (a.min(m.log_time), b.max(m.log_time)),
@@ -291,7 +284,6 @@ pub fn read(path: &Path) -> Result<Recorded, ReplayError> {
         part,
         files: vec![path.to_path_buf()],
         excluded,
-        bytes: bytes_of,
         span_ns,
     })
 }

@@ -206,6 +206,7 @@ impl NetOptions {
     }
 
     /// Open a session with these options.
+    ///
     /// A refused TLS session says what is wrong with its own certificate, where its files tell
     /// (Zenoh says only that it could not connect; the router logs the cause).
     pub async fn open(&self) -> Result<zenoh::Session, NetError> {
@@ -283,23 +284,21 @@ where
 
 /// The TLS files of `config`, when it connects over TLS.
 fn tls_files(config: &zenoh::Config) -> Option<certs::ClientFiles> {
-    let connect: Vec<String> =
-        serde_json::from_str(&config.get_json("connect/endpoints").ok()?).ok()?;
+    fn get<T: serde::de::DeserializeOwned>(config: &zenoh::Config, key: &str) -> Option<T> {
+        serde_json::from_str(&config.get_json(key).ok()?).ok()
+    }
+    let connect: Vec<String> = get(config, "connect/endpoints")?;
     if !connect.iter().any(|e| e.starts_with("tls/")) {
         return None;
     }
-    let path = |key: &str| -> Option<std::path::PathBuf> {
-        let v: Option<String> =
-            serde_json::from_str(&config.get_json(&format!("transport/link/tls/{key}")).ok()?)
-                .ok()?;
-        v.map(std::path::PathBuf::from)
-    };
-    let mtls: Option<bool> =
-        serde_json::from_str(&config.get_json("transport/link/tls/enable_mtls").ok()?).ok()?;
+    let tls = |key: &str| format!("transport/link/tls/{key}");
+    let path = |key: &str| get::<Option<std::path::PathBuf>>(config, &tls(key)).flatten();
     Some(certs::ClientFiles {
         root_ca_certificate: path("root_ca_certificate"),
         connect_certificate: path("connect_certificate"),
-        enable_mtls: mtls.unwrap_or(false),
+        enable_mtls: get::<Option<bool>>(config, &tls("enable_mtls"))
+            .flatten()
+            .unwrap_or(false),
     })
 }
 

@@ -33,8 +33,8 @@ impl Split {
     }
 }
 
-/// Part `index` of the split recording `base`: `run.mcap` → `run_0003.mcap`.
-pub fn part_path(base: &Path, index: u32) -> PathBuf {
+/// The stem and the extension (`mcap` when there is none) of `base`'s file name.
+fn stem_and_ext(base: &Path) -> (String, String) {
     let stem = base
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
@@ -43,6 +43,12 @@ pub fn part_path(base: &Path, index: u32) -> PathBuf {
         .extension()
         .map(|e| e.to_string_lossy().into_owned())
         .unwrap_or_else(|| "mcap".to_string());
+    (stem, ext)
+}
+
+/// Part `index` of the split recording `base`: `run.mcap` → `run_0003.mcap`.
+pub fn part_path(base: &Path, index: u32) -> PathBuf {
+    let (stem, ext) = stem_and_ext(base);
     base.with_file_name(format!("{stem}_{index:04}.{ext}"))
 }
 
@@ -52,13 +58,10 @@ pub fn parts_of(base: &Path) -> Vec<(u32, PathBuf)> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let Some(stem) = base.file_stem().map(|s| s.to_string_lossy().into_owned()) else {
+    let (stem, ext) = stem_and_ext(base);
+    if stem.is_empty() {
         return Vec::new();
-    };
-    let ext = base
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "mcap".to_string());
+    }
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return Vec::new();
     };
