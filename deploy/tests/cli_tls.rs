@@ -107,10 +107,27 @@ fn make_site(dir: &Path) {
     }
 }
 
-/// A role's TLS client config with the site's files, written where `lps --config` reads it.
-fn tls_config(role: &str, certs: &Path, dir: &Path) -> PathBuf {
-    let c = zenohd::tls_client_config(role, "tls/127.0.0.1:7447", certs);
-    let path = dir.join(format!("client-{role}.json5"));
+/// A role's TLS client config with the site's files (the certificate of common name `cn`
+/// instead of the config's own, when given), connecting to `endpoints` in order, written where
+/// `lps --config` reads it.
+fn tls_config(
+    role: &str,
+    cn: Option<&str>,
+    endpoints: &[&str],
+    certs: &Path,
+    dir: &Path,
+) -> PathBuf {
+    let mut c = zenohd::tls_client_config(role, endpoints[0], certs);
+    c.insert_json5(
+        "connect/endpoints",
+        &serde_json::to_string(endpoints).unwrap(),
+    )
+    .unwrap();
+    if let Some(cn) = cn {
+        zenohd::with_certificate(&mut c, certs, cn);
+    }
+    let port = endpoints[0].rsplit(':').next().unwrap();
+    let path = dir.join(format!("client-{role}-{}-{port}.json5", cn.unwrap_or(role)));
     std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
     path
 }
@@ -140,7 +157,7 @@ fn run(routers: (&Zenohd, &Zenohd), configs: &dyn Fn(&str) -> PathBuf, window: D
         Some(&log("fleet")),
     );
     let robot = Role::start_logged(
-        &routers::ROBOT_ARGS,
+        &routers::robot_args(SCENARIO, "r1"),
         &configs("robot"),
         &second.endpoint,
         Some(&log("robot")),
@@ -257,7 +274,7 @@ fn test_2_runs_over_tls_with_certificates_as_over_tcp() {
     );
     let tls = run(
         (&first, &second),
-        &|role| tls_config(role, &certs, dir.path()),
+        &|role| tls_config(role, None, &["tls/127.0.0.1:7447"], &certs, dir.path()),
         window,
     );
     drop((first, second));
@@ -365,33 +382,13 @@ fn a_robot_added_by_a_rolling_restart_of_the_routers_stops_no_mission() {
     let mut first = Zenohd::start_tls("router.json5", &certs, &ep1, None);
     let mut second = Zenohd::start_tls("router-2.json5", &certs, &ep2, Some(&ep1));
     // Every role lists both routers: its own first, the other for while its own restarts.
-    let config = |role: &str, own: &str, other: &str| {
-        let mut c = zenohd::tls_client_config(role, own, &certs);
-        c.insert_json5("connect/endpoints", &format!(r#"["{own}", "{other}"]"#))
-            .unwrap();
-        let path = dir.path().join(format!(
-            "client-{role}-{}.json5",
-            own.rsplit(':').next().unwrap()
-        ));
-        std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
-        path
+    let client = |role: &str, own: &str, other: &str| {
+        tls_config(role, None, &[own, other], &certs, dir.path())
     };
-    let (fleet_cfg, field_cfg) = (config("fleet", &ep1, &ep2), config("edge", &ep2, &ep1));
-    let robot_cfg = config("robot", &ep2, &ep1);
+    let (fleet_cfg, field_cfg) = (client("fleet", &ep1, &ep2), client("edge", &ep2, &ep1));
+    let robot_cfg = client("robot", &ep2, &ep1);
     let _fleet = Role::start_with(&["fleet", "--scenario", scenario], &fleet_cfg, &ep1);
-    let _r1 = Role::start_with(
-        &[
-            "robot",
-            "--scenario",
-            scenario,
-            "--id",
-            "r1",
-            "--drive",
-            "sim",
-        ],
-        &robot_cfg,
-        &ep2,
-    );
+    let _r1 = Role::start_with(&routers::robot_args(scenario, "r1"), &robot_cfg, &ep2);
     let _edges: Vec<Role> = ["C5", "C6", "C3", "C4"]
         .iter()
         .map(|c| {
@@ -402,7 +399,7 @@ fn a_robot_added_by_a_rolling_restart_of_the_routers_stops_no_mission() {
             )
         })
         .collect();
-    let op_cfg = config("operator", &ep1, &ep2);
+    let op_cfg = client("operator", &ep1, &ep2);
     let operator = |args: &[&str]| {
         let mut all = args.to_vec();
         all.extend(["--config", s(&op_cfg), "--connect", &ep1]);
@@ -431,43 +428,20 @@ fn a_robot_added_by_a_rolling_restart_of_the_routers_stops_no_mission() {
     let (ok, out, err) = operator(&["goto", "r1", "12.0", "-1.5", "--speed", "0.4", "--no-wait"]);
     assert!(ok, "{out}{err}");
     std::thread::sleep(Duration::from_secs(2));
-    let added = dir.path().join("router-r2.json5");
-    let added_2 = dir.path().join("router-2-r2.json5");
-    std::fs::write(
-        &added,
-        with_robot(
-            &std::fs::read_to_string(config_path("tls/router.json5")).unwrap(),
-            "r2",
-        ),
-    )
-    .unwrap();
-    std::fs::write(
-        &added_2,
-        with_robot(
-            &std::fs::read_to_string(config_path("tls/router-2.json5")).unwrap(),
-            "r2",
-        ),
-    )
-    .unwrap();
+    let [added, added_2] = ["router.json5", "router-2.json5"].map(|name| {
+        let path = dir.path().join(format!("r2-{name}"));
+        let site = std::fs::read_to_string(config(&format!("tls/{name}"))).unwrap();
+        std::fs::write(&path, with_robot(&site, "r2")).unwrap();
+        path
+    });
     first.kill();
     first = Zenohd::start_tls_file(&added, &certs, &ep1, None);
     std::thread::sleep(Duration::from_secs(3));
     second.kill();
     second = Zenohd::start_tls_file(&added_2, &certs, &ep2, Some(&ep1));
     // The new robot, let in by the new rules.
-    let _r2 = Role::start_with(
-        &[
-            "robot",
-            "--scenario",
-            scenario,
-            "--id",
-            "r2",
-            "--drive",
-            "sim",
-        ],
-        &robot_cfg_for(&certs, dir.path(), &ep2, &ep1),
-        &ep2,
-    );
+    let r2_cfg = tls_config("robot", Some("robot-r2"), &[&ep2, &ep1], &certs, dir.path());
+    let _r2 = Role::start_with(&routers::robot_args(scenario, "r2"), &r2_cfg, &ep2);
     let deadline = Instant::now() + Duration::from_secs(40);
     loop {
         let (r1, r2) = (state("r1"), state("r2"));
@@ -524,19 +498,4 @@ fn a_robot_added_by_a_rolling_restart_of_the_routers_stops_no_mission() {
         "r1 stood still for {:.2} s",
         still as f64 * 1e-9
     );
-}
-
-fn config_path(name: &str) -> PathBuf {
-    zenohd::config(name)
-}
-
-/// Robot r2's client config: r1's with r2's certificate, both routers listed.
-fn robot_cfg_for(certs: &Path, dir: &Path, own: &str, other: &str) -> PathBuf {
-    let mut c = zenohd::tls_client_config("robot", own, certs);
-    c.insert_json5("connect/endpoints", &format!(r#"["{own}", "{other}"]"#))
-        .unwrap();
-    zenohd::with_certificate(&mut c, certs, "robot-r2");
-    let path = dir.join("client-robot-r2.json5");
-    std::fs::write(&path, serde_json::to_string(&c).unwrap()).unwrap();
-    path
 }

@@ -225,11 +225,7 @@ pub fn tls_client_config(role: &str, endpoint: &str, certs: &Path) -> zenoh::Con
             serde_json::from_str(&c.get_json(&format!("transport/link/tls/{key}")).unwrap())
                 .unwrap();
         let file = Path::new(&rel).file_name().unwrap();
-        c.insert_json5(
-            &format!("transport/link/tls/{key}"),
-            &format!("{:?}", certs.join(file).display().to_string()),
-        )
-        .unwrap();
+        set_tls_file(&mut c, key, &certs.join(file));
     }
     c
 }
@@ -241,14 +237,16 @@ pub fn with_certificate(config: &mut zenoh::Config, certs: &Path, cn: &str) {
         ("connect_certificate", "pem"),
         ("connect_private_key", "key"),
     ] {
-        config
-            .insert_json5(
-                &format!("transport/link/tls/{key}"),
-                &format!(
-                    "{:?}",
-                    certs.join(format!("{cn}.{ext}")).display().to_string()
-                ),
-            )
-            .unwrap();
+        set_tls_file(config, key, &certs.join(format!("{cn}.{ext}")));
     }
+}
+
+/// Point `config`'s TLS setting `key` (`connect_certificate`, ...) at `file`.
+fn set_tls_file(config: &mut zenoh::Config, key: &str, file: &Path) {
+    config
+        .insert_json5(
+            &format!("transport/link/tls/{key}"),
+            &format!("{:?}", file.display().to_string()),
+        )
+        .unwrap();
 }

@@ -95,20 +95,22 @@ pub fn operator(args: &[&str], router: &Zenohd) -> (bool, String, String) {
     lps(&all)
 }
 
-/// The arguments of test 2's robot r1 as a role of its own.
-pub const ROBOT_ARGS: [&str; 7] = [
-    "robot",
-    "--scenario",
-    SCENARIO,
-    "--id",
-    "r1",
-    "--drive",
-    "sim",
-];
+/// The arguments of `scenario`'s simulated robot `id` as a role of its own.
+pub fn robot_args<'a>(scenario: &'a str, id: &'a str) -> [&'a str; 7] {
+    [
+        "robot",
+        "--scenario",
+        scenario,
+        "--id",
+        id,
+        "--drive",
+        "sim",
+    ]
+}
 
 /// Robot r1 of test 2 as a role of its own on `router`.
 pub fn robot_role(router: &Zenohd) -> Role {
-    Role::start(&ROBOT_ARGS, "robot", router)
+    Role::start(&robot_args(SCENARIO, "r1"), "robot", router)
 }
 
 /// Test 2's camera `camera` as an edge of its own on `router`.
